@@ -1,0 +1,399 @@
+//! Sample tables and demonstration files.
+//!
+//! A [`Table`] is `n` samples of dimension `d`, row-major. [`Demos`] are the
+//! demonstration CSV of DESIGN.md: one row per sample, `demo,t,<state columns…>`; the
+//! columns after `demo,t` are the state, in any dimension. Velocities are derived by
+//! finite differences over `t` (second-order central differences inside, one-sided at the
+//! two ends, as `numpy.gradient` with uneven spacing does).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// `n` samples of dimension `d`, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    /// Dimension of one sample.
+    pub d: usize,
+    /// `n * d` values, sample after sample.
+    pub values: Vec<f64>,
+}
+
+impl Table {
+    /// An empty table of dimension `d`.
+    pub fn new(d: usize) -> Self {
+        Self {
+            d,
+            values: Vec::new(),
+        }
+    }
+    /// A table from row-major values; `values.len()` must be a multiple of `d`.
+    pub fn from_rows(d: usize, values: Vec<f64>) -> Result<Self, DataError> {
+        if d == 0 || !values.len().is_multiple_of(d) {
+            return Err(DataError::Shape {
+                what: format!("{} values cannot be split into rows of {d}", values.len()),
+            });
+        }
+        Ok(Self { d, values })
+    }
+    /// Number of samples.
+    pub fn n(&self) -> usize {
+        self.values.len().checked_div(self.d).unwrap_or(0)
+    }
+    /// Sample `i`.
+    pub fn row(&self, i: usize) -> &[f64] {
+        &self.values[i * self.d..(i + 1) * self.d]
+    }
+    /// Appends one sample (`row.len() == d`).
+    pub fn push(&mut self, row: &[f64]) {
+        debug_assert_eq!(row.len(), self.d);
+        self.values.extend_from_slice(row);
+    }
+    /// Iterator over the samples.
+    pub fn rows(&self) -> impl Iterator<Item = &[f64]> {
+        self.values.chunks_exact(self.d.max(1))
+    }
+    /// Reads a CSV with a header row in which every column is a feature.
+    pub fn read_csv(path: &Path) -> Result<Self, DataError> {
+        let text = read_text(path)?;
+        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+        let (_, header) = lines.next().ok_or_else(|| DataError::Parse {
+            path: path.display().to_string(),
+            line: 1,
+            what: "the file is empty; expected a header row".into(),
+        })?;
+        let d = header.split(',').count();
+        let mut t = Table::new(d);
+        for (i, line) in lines {
+            let row = parse_row(path, i + 1, line, d)?;
+            t.push(&row);
+        }
+        Ok(t)
+    }
+}
+
+/// Why data could not be read or used.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    /// The file could not be opened.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// Cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A line of the file is not what the format says.
+    #[error("{path}:{line}: {what}")]
+    Parse {
+        /// File.
+        path: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// The data has the wrong shape for what was asked.
+    #[error("bad data shape: {what}")]
+    Shape {
+        /// What is wrong.
+        what: String,
+    },
+}
+
+fn read_text(path: &Path) -> Result<String, DataError> {
+    std::fs::read_to_string(path).map_err(|source| DataError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+fn parse_row(path: &Path, line_no: usize, line: &str, d: usize) -> Result<Vec<f64>, DataError> {
+    let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+    if fields.len() != d {
+        return Err(DataError::Parse {
+            path: path.display().to_string(),
+            line: line_no,
+            what: format!("{} columns, the header has {d}", fields.len()),
+        });
+    }
+    fields
+        .iter()
+        .enumerate()
+        .map(|(j, f)| {
+            let v: f64 = f.parse().map_err(|_| DataError::Parse {
+                path: path.display().to_string(),
+                line: line_no,
+                what: format!("column {} is {f:?}, not a number", j + 1),
+            })?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(DataError::Parse {
+                    path: path.display().to_string(),
+                    line: line_no,
+                    what: format!("column {} is {f}, not a finite number", j + 1),
+                })
+            }
+        })
+        .collect()
+}
+
+/// One demonstration: times and states (row-major `t.len() × dim`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Demo {
+    /// Sample times [s], strictly increasing.
+    pub t: Vec<f64>,
+    /// States, one row per sample.
+    pub x: Table,
+}
+
+impl Demo {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+    /// Whether the demo has no samples.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+    /// Duration from the first to the last sample [s].
+    pub fn duration(&self) -> f64 {
+        match (self.t.first(), self.t.last()) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        }
+    }
+    /// Mean sample period [s].
+    pub fn mean_dt(&self) -> f64 {
+        self.duration() / (self.len().max(2) - 1) as f64
+    }
+    /// Velocities by finite differences (see the module docs), one row per sample.
+    pub fn velocities(&self) -> Table {
+        let d = self.x.d;
+        let n = self.len();
+        let mut v = Table {
+            d,
+            values: vec![0.0; n * d],
+        };
+        if n < 2 {
+            return v;
+        }
+        for i in 0..n {
+            for j in 0..d {
+                let x = |k: usize| self.x.values[k * d + j];
+                v.values[i * d + j] = if i == 0 {
+                    (x(1) - x(0)) / (self.t[1] - self.t[0])
+                } else if i == n - 1 {
+                    (x(n - 1) - x(n - 2)) / (self.t[n - 1] - self.t[n - 2])
+                } else {
+                    let h1 = self.t[i] - self.t[i - 1];
+                    let h2 = self.t[i + 1] - self.t[i];
+                    // Second-order accurate on uneven grids.
+                    (h1 * h1 * x(i + 1) - h2 * h2 * x(i - 1) + (h2 * h2 - h1 * h1) * x(i))
+                        / (h1 * h2 * (h1 + h2))
+                };
+            }
+        }
+        v
+    }
+}
+
+/// A set of demonstrations of one motion, all of the same state dimension.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Demos {
+    /// Names of the state columns (from the header, after `demo,t`).
+    pub columns: Vec<String>,
+    /// The demonstrations, in file order.
+    pub demos: Vec<Demo>,
+}
+
+impl Demos {
+    /// State dimension.
+    pub fn dim(&self) -> usize {
+        self.columns.len()
+    }
+
+    /// Reads a demonstration CSV (`demo,t,<state…>`). Rows of one demo must be contiguous
+    /// and in increasing time.
+    pub fn read_csv(path: &Path) -> Result<Self, DataError> {
+        let text = read_text(path)?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses demonstration CSV text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, DataError> {
+        let perr = |line: usize, what: String| DataError::Parse {
+            path: origin.to_string(),
+            line,
+            what,
+        };
+        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+        let (_, header) = lines
+            .next()
+            .ok_or_else(|| perr(1, "the file is empty; expected the header `demo,t,...`".into()))?;
+        let cols: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+        if cols.len() < 3 || cols[0] != "demo" || cols[1] != "t" {
+            return Err(perr(
+                1,
+                format!("header {header:?}: expected `demo,t,` followed by the state columns"),
+            ));
+        }
+        let columns = cols[2..].to_vec();
+        let d = columns.len();
+        let mut demos: Vec<Demo> = Vec::new();
+        let mut ids: Vec<String> = Vec::new();
+        for (i, line) in lines {
+            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+            if fields.len() != d + 2 {
+                return Err(perr(
+                    i + 1,
+                    format!("{} columns, the header has {}", fields.len(), d + 2),
+                ));
+            }
+            let id = fields[0];
+            let mut nums = [0.0f64; 0].to_vec();
+            for (j, f) in fields[1..].iter().enumerate() {
+                let v: f64 = f.parse().map_err(|_| {
+                    perr(
+                        i + 1,
+                        format!("column {} ({}) is {f:?}, not a number", j + 2, cols[j + 1]),
+                    )
+                })?;
+                if !v.is_finite() {
+                    return Err(perr(
+                        i + 1,
+                        format!("column {} ({}) is not finite", j + 2, cols[j + 1]),
+                    ));
+                }
+                nums.push(v);
+            }
+            if ids.last().map(String::as_str) != Some(id) {
+                if ids.iter().any(|s| s == id) {
+                    return Err(perr(
+                        i + 1,
+                        format!("rows of demo {id:?} are not contiguous; sort the file by demo, then t"),
+                    ));
+                }
+                ids.push(id.to_string());
+                demos.push(Demo {
+                    t: Vec::new(),
+                    x: Table::new(d),
+                });
+            }
+            let demo = demos.last_mut().expect("a demo was just pushed");
+            if let Some(&prev) = demo.t.last()
+                && nums[0] <= prev
+            {
+                return Err(perr(
+                    i + 1,
+                    format!(
+                        "t = {} does not increase (previous {prev}) in demo {id:?}",
+                        nums[0]
+                    ),
+                ));
+            }
+            demo.t.push(nums[0]);
+            demo.x.push(&nums[1..]);
+        }
+        if demos.is_empty() {
+            return Err(perr(2, "no samples after the header".into()));
+        }
+        if let Some((j, _)) = demos.iter().enumerate().find(|(_, d)| d.len() < 3) {
+            return Err(perr(0, format!("demo {:?} has fewer than 3 samples", ids[j])));
+        }
+        Ok(Self { columns, demos })
+    }
+
+    /// Writes the demonstrations as CSV (`demo,t,<columns…>`).
+    pub fn to_csv(&self) -> String {
+        let mut s = String::from("demo,t");
+        for c in &self.columns {
+            s.push(',');
+            s.push_str(c);
+        }
+        s.push('\n');
+        for (k, demo) in self.demos.iter().enumerate() {
+            for (i, t) in demo.t.iter().enumerate() {
+                let _ = write!(s, "{k},{t}");
+                for v in demo.x.row(i) {
+                    let _ = write!(s, ",{v}");
+                }
+                s.push('\n');
+            }
+        }
+        s
+    }
+
+    /// The common final state of the demonstrations (their mean end point): the attractor.
+    pub fn mean_end(&self) -> Vec<f64> {
+        let d = self.dim();
+        let mut m = vec![0.0; d];
+        for demo in &self.demos {
+            let last = demo.x.row(demo.len() - 1);
+            for j in 0..d {
+                m[j] += last[j] / self.demos.len() as f64;
+            }
+        }
+        m
+    }
+
+    /// Every sample as a row `[x; ẋ]` (dimension `2 d`), velocities derived.
+    pub fn state_velocity_table(&self) -> Table {
+        let d = self.dim();
+        let mut t = Table::new(2 * d);
+        let mut row = vec![0.0; 2 * d];
+        for demo in &self.demos {
+            let v = demo.velocities();
+            for i in 0..demo.len() {
+                row[..d].copy_from_slice(demo.x.row(i));
+                row[d..].copy_from_slice(v.row(i));
+                t.push(&row);
+            }
+        }
+        t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn velocities_are_exact_for_quadratics_on_uneven_grids() {
+        let t = vec![0.0, 0.1, 0.25, 0.3, 0.5];
+        let mut x = Table::new(1);
+        for &ti in &t {
+            x.push(&[3.0 * ti * ti + 2.0 * ti]);
+        }
+        let demo = Demo { t: t.clone(), x };
+        let v = demo.velocities();
+        for i in 1..t.len() - 1 {
+            assert!((v.values[i] - (6.0 * t[i] + 2.0)).abs() < 1e-12, "at {i}");
+        }
+    }
+
+    #[test]
+    fn parse_round_trip_and_errors_name_the_line() {
+        let text = "demo,t,x,y\n0,0,1,2\n0,0.1,1.5,2\n0,0.2,2,2\n1,0,0,0\n1,0.1,1,1\n1,0.2,2,2\n";
+        let d = Demos::parse(text, "mem").unwrap();
+        assert_eq!(d.demos.len(), 2);
+        assert_eq!(d.dim(), 2);
+        let again = Demos::parse(&d.to_csv(), "mem").unwrap();
+        assert_eq!(again, d);
+
+        let bad = "demo,t,x\n0,0,1\n0,0.1,nan\n0,0.2,2\n";
+        let e = Demos::parse(bad, "f.csv").unwrap_err().to_string();
+        assert!(e.contains("f.csv:3"), "{e}");
+        let e = Demos::parse("x,y\n1,2\n", "f.csv").unwrap_err().to_string();
+        assert!(e.contains("demo,t"), "{e}");
+        let e = Demos::parse("demo,t,x\n0,0,1\n0,0,2\n0,1,3\n", "f")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("does not increase"), "{e}");
+        let e = Demos::parse("demo,t,x\n0,0,1\n1,0,1\n0,1,2\n", "f")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("contiguous"), "{e}");
+    }
+}

@@ -1,0 +1,1 @@
+//! (issue 4) ik: not built yet.

@@ -1,0 +1,25 @@
+//! catchds-controller: learning and control for catching, after Kim, Gribovskaya & Billard,
+//! "Learning Motion Dynamics to Catch a Moving Object" (Humanoids 2010).
+//!
+//! - [`gmm`]: Gaussian mixtures by EM (the encoding of demonstrations).
+//! - [`gmr`]: Gaussian mixture regression (Eq. 1, Eq. 10).
+//! - [`ds`], [`seds`]: a DS ξ̇ = f(ξ) learned from demonstrations, certified globally
+//!   asymptotically stable (SEDS).
+//! - [`model`]: model files.
+//! - [`data`], [`metrics`], [`rng`]: demonstrations, reproduction metrics, seeded randomness.
+//!
+//! Everything here is pure: no I/O besides explicit file loading, no clock, no global RNG.
+#![warn(missing_docs)]
+
+pub mod data;
+pub mod ds;
+pub mod gmm;
+pub mod gmr;
+pub mod hand;
+pub mod ik;
+pub mod kinematics;
+pub mod metrics;
+pub mod model;
+pub mod reach;
+pub mod rng;
+pub mod seds;

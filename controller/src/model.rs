@@ -1,0 +1,377 @@
+//! Model files: a learned DS as JSON (DESIGN.md, "Files").
+//!
+//! ```json
+//! { "format_version": 1, "kind": "dynamical_system", "method": "seds", "dim": 2, "k": 6,
+//!   "columns": ["x", "y"], "priors": [...], "means": [[...]], "covariances": [[[...]]],
+//!   "attractor": [...], "training": {...} }
+//! ```
+//! `means` and `covariances` are those of the joint mixture over [ξ; ξ̇] (2·dim wide).
+//! Loading checks the version, every shape, finiteness, priors, symmetric positive
+//! definite covariances and, for `method = "seds"`, the stability certificate; a file that
+//! fails any of them is refused with a message that names what is wrong.
+
+use std::path::Path;
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::ds::{Ds, Method, StabilityError};
+use crate::gmm::Gmm;
+use crate::seds::TrainReport;
+
+/// Version of the model file layout.
+pub const FORMAT_VERSION: u32 = 1;
+/// Value of the `kind` field of DS files.
+pub const KIND_DS: &str = "dynamical_system";
+/// Contraction margin required of a `seds` file on load, relative to its largest rate.
+pub const LOAD_MARGIN: f64 = 0.0;
+
+/// Why a model file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// Cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not JSON, or not the expected fields.
+    #[error("{path}: not a catchds model file: {reason}")]
+    Json {
+        /// File.
+        path: String,
+        /// What the parser said (with line and column).
+        reason: String,
+    },
+    /// Written by another layout version.
+    #[error("{path}: format_version {got}, this build reads {FORMAT_VERSION}; retrain with `catchds train`")]
+    Version {
+        /// File.
+        path: String,
+        /// Found.
+        got: u32,
+    },
+    /// A field is inconsistent with the others or invalid.
+    #[error("{path}: field `{field}`: {reason}")]
+    Field {
+        /// File.
+        path: String,
+        /// Field (with index, e.g. `covariances[2]`).
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The DS in the file is not certified stable.
+    #[error("{path}: not a stable DS: {source}; retrain it with `catchds train ds --method seds`")]
+    Unstable {
+        /// File.
+        path: String,
+        /// Which condition failed.
+        #[source]
+        source: StabilityError,
+    },
+}
+
+/// The JSON layout of a DS file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DsFile {
+    /// [`FORMAT_VERSION`].
+    pub format_version: u32,
+    /// [`KIND_DS`].
+    pub kind: String,
+    /// How it was learned.
+    pub method: Method,
+    /// State dimension.
+    pub dim: usize,
+    /// Components.
+    pub k: usize,
+    /// Names of the state dimensions.
+    pub columns: Vec<String>,
+    /// Mixture priors.
+    pub priors: Vec<f64>,
+    /// Joint means over [ξ; ξ̇], each 2·dim.
+    pub means: Vec<Vec<f64>>,
+    /// Joint covariances, each (2·dim)², row-major nested.
+    pub covariances: Vec<Vec<Vec<f64>>>,
+    /// Attractor ξ*.
+    pub attractor: Vec<f64>,
+    /// What training measured (informative; not checked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training: Option<TrainReport>,
+}
+
+impl DsFile {
+    /// The file form of `ds`.
+    pub fn from_ds(ds: &Ds, training: Option<TrainReport>) -> Self {
+        let dd = 2 * ds.dim();
+        Self {
+            format_version: FORMAT_VERSION,
+            kind: KIND_DS.to_string(),
+            method: ds.method,
+            dim: ds.dim(),
+            k: ds.k(),
+            columns: ds.columns.clone(),
+            priors: ds.gmm.weights.clone(),
+            means: ds.gmm.means.iter().map(|m| m.iter().copied().collect()).collect(),
+            covariances: ds
+                .gmm
+                .covariances
+                .iter()
+                .map(|c| (0..dd).map(|r| (0..dd).map(|q| c[(r, q)]).collect()).collect())
+                .collect(),
+            attractor: ds.attractor.clone(),
+            training,
+        }
+    }
+
+    /// Checks the file and builds the DS (see the module docs for what is checked).
+    pub fn into_ds(self, path: &str) -> Result<Ds, ModelError> {
+        let field = |field: String, reason: String| ModelError::Field {
+            path: path.to_string(),
+            field,
+            reason,
+        };
+        if self.format_version != FORMAT_VERSION {
+            return Err(ModelError::Version {
+                path: path.to_string(),
+                got: self.format_version,
+            });
+        }
+        if self.kind != KIND_DS {
+            return Err(field(
+                "kind".into(),
+                format!("{:?}, expected {KIND_DS:?}", self.kind),
+            ));
+        }
+        let (d, k) = (self.dim, self.k);
+        if d == 0 {
+            return Err(field("dim".into(), "must be at least 1".into()));
+        }
+        if k == 0 {
+            return Err(field("k".into(), "must be at least 1".into()));
+        }
+        if self.columns.len() != d {
+            return Err(field(
+                "columns".into(),
+                format!("{} names for dim {d}", self.columns.len()),
+            ));
+        }
+        if self.attractor.len() != d {
+            return Err(field(
+                "attractor".into(),
+                format!("{} entries, expected dim = {d}", self.attractor.len()),
+            ));
+        }
+        if let Some(j) = self.attractor.iter().position(|v| !v.is_finite()) {
+            return Err(field(format!("attractor[{j}]"), "not finite".into()));
+        }
+        for (name, len) in [
+            ("priors", self.priors.len()),
+            ("means", self.means.len()),
+            ("covariances", self.covariances.len()),
+        ] {
+            if len != k {
+                return Err(field(name.into(), format!("{len} entries, expected k = {k}")));
+            }
+        }
+        for (i, &p) in self.priors.iter().enumerate() {
+            if !(p.is_finite() && p > 0.0) {
+                return Err(field(
+                    format!("priors[{i}]"),
+                    format!("{p} must be positive and finite"),
+                ));
+            }
+        }
+        let total: f64 = self.priors.iter().sum();
+        if (total - 1.0).abs() > 1e-6 {
+            return Err(field("priors".into(), format!("sum to {total}, expected 1")));
+        }
+        let dd = 2 * d;
+        let mut means = Vec::with_capacity(k);
+        let mut covs = Vec::with_capacity(k);
+        for c in 0..k {
+            let m = &self.means[c];
+            if m.len() != dd {
+                return Err(field(
+                    format!("means[{c}]"),
+                    format!("{} entries, expected 2·dim = {dd}", m.len()),
+                ));
+            }
+            if let Some(j) = m.iter().position(|v| !v.is_finite()) {
+                return Err(field(format!("means[{c}][{j}]"), "not finite".into()));
+            }
+            means.push(DVector::from_column_slice(m));
+            let rows = &self.covariances[c];
+            if rows.len() != dd || rows.iter().any(|r| r.len() != dd) {
+                return Err(field(format!("covariances[{c}]"), format!("must be {dd}×{dd}")));
+            }
+            let cov = DMatrix::from_fn(dd, dd, |r, q| rows[r][q]);
+            if cov.iter().any(|v| !v.is_finite()) {
+                return Err(field(
+                    format!("covariances[{c}]"),
+                    "has a non-finite entry".into(),
+                ));
+            }
+            let asym = (&cov - cov.transpose()).amax();
+            if asym > 1e-9 * cov.amax().max(1.0) {
+                return Err(field(
+                    format!("covariances[{c}]"),
+                    format!("not symmetric (max |C − Cᵀ| = {asym:e})"),
+                ));
+            }
+            if nalgebra::Cholesky::new(cov.clone()).is_none() {
+                return Err(field(format!("covariances[{c}]"), "not positive definite".into()));
+            }
+            covs.push(cov);
+        }
+        let gmm = Gmm {
+            weights: self.priors,
+            means,
+            covariances: covs,
+            report: Default::default(),
+        };
+        let ds = Ds::new(self.method, gmm, self.attractor, self.columns)
+            .map_err(|e| field("covariances".into(), e.to_string()))?;
+        if ds.method == Method::Seds {
+            ds.stability_certificate(LOAD_MARGIN)
+                .map_err(|source| ModelError::Unstable {
+                    path: path.to_string(),
+                    source,
+                })?;
+        }
+        Ok(ds)
+    }
+}
+
+/// Writes `ds` (and what training measured) to `path` as JSON.
+pub fn save_ds(ds: &Ds, training: Option<TrainReport>, path: &Path) -> Result<(), ModelError> {
+    let file = DsFile::from_ds(ds, training);
+    let text = serde_json::to_string_pretty(&file).map_err(|e| ModelError::Json {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    std::fs::write(path, text).map_err(|source| ModelError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Parses and checks a DS from JSON text; `origin` names it in errors.
+pub fn parse_ds(text: &str, origin: &str) -> Result<Ds, ModelError> {
+    let file: DsFile = serde_json::from_str(text).map_err(|e| ModelError::Json {
+        path: origin.to_string(),
+        reason: e.to_string(),
+    })?;
+    file.into_ds(origin)
+}
+
+/// Reads, checks and builds a DS from `path`.
+pub fn load_ds(path: &Path) -> Result<Ds, ModelError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    parse_ds(&text, &path.display().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::{Demo, Demos, Table};
+    use crate::seds::{SedsParams, fit};
+
+    fn demos() -> Demos {
+        let mut ds = Vec::new();
+        for s in [1.0, 1.3] {
+            let mut t = Vec::new();
+            let mut x = Table::new(2);
+            for i in 0..200 {
+                let ti = i as f64 * 0.01;
+                t.push(ti);
+                x.push(&[
+                    s * 3.0 * (1.0 - ti / 2.0).powi(2),
+                    s * (3.0 * ti).sin() * (1.0 - ti / 2.0),
+                ]);
+            }
+            ds.push(Demo { t, x });
+        }
+        Demos {
+            columns: vec!["x".into(), "y".into()],
+            demos: ds,
+        }
+    }
+
+    fn trained_text() -> (Ds, String) {
+        let (ds, rep) = fit(&demos(), &SedsParams::default()).unwrap();
+        let text = serde_json::to_string(&DsFile::from_ds(&ds, Some(rep))).unwrap();
+        (ds, text)
+    }
+
+    #[test]
+    fn save_load_gives_identical_predictions() {
+        let (ds, text) = trained_text();
+        let back = parse_ds(&text, "mem").unwrap();
+        for x in [[0.5, 0.2], [3.0, -1.0], [10.0, 7.0]] {
+            assert_eq!(ds.velocity(&x), back.velocity(&x));
+        }
+    }
+
+    fn edit(text: &str, f: impl FnOnce(&mut serde_json::Value)) -> String {
+        let mut v: serde_json::Value = serde_json::from_str(text).unwrap();
+        f(&mut v);
+        v.to_string()
+    }
+
+    #[test]
+    fn corrupt_files_are_refused_with_the_reason() {
+        let (_, text) = trained_text();
+        let cases: Vec<(String, &str)> = vec![
+            (text[..text.len() / 2].to_string(), "not a catchds model file"),
+            (
+                edit(&text, |v| v["format_version"] = 9.into()),
+                "format_version 9",
+            ),
+            (edit(&text, |v| v["priors"][0] = (-0.1).into()), "priors[0]"),
+            (
+                edit(&text, |v| v["means"][1] = serde_json::json!([1.0])),
+                "means[1]",
+            ),
+            (
+                edit(&text, |v| v["covariances"][0][0][1] = 1e6.into()),
+                "not symmetric",
+            ),
+            (
+                edit(&text, |v| v["attractor"] = serde_json::json!([0.0])),
+                "attractor",
+            ),
+            (edit(&text, |v| v["surprise"] = 1.into()), "unknown field"),
+            (
+                edit(&text, |v| {
+                    // Negate the velocity block's coupling: A → −A, now expanding.
+                    let d = 2;
+                    for c in 0..v["k"].as_u64().unwrap() as usize {
+                        for r in 0..d {
+                            for q in 0..d {
+                                let a = v["covariances"][c][r][d + q].as_f64().unwrap();
+                                v["covariances"][c][r][d + q] = (-a).into();
+                                v["covariances"][c][d + q][r] = (-a).into();
+                            }
+                            let m = v["means"][c][d + r].as_f64().unwrap();
+                            v["means"][c][d + r] = (-m).into();
+                        }
+                    }
+                }),
+                "not a stable DS",
+            ),
+        ];
+        for (bad, want) in cases {
+            let e = parse_ds(&bad, "m.json").unwrap_err().to_string();
+            assert!(e.contains(want), "expected {want:?} in {e:?}");
+            assert!(e.starts_with("m.json"), "{e}");
+        }
+    }
+}

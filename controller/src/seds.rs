@@ -1,0 +1,826 @@
+//! Learning a globally asymptotically stable DS from demonstrations, in the spirit of SEDS
+//! (Khansari-Zadeh & Billard, "Learning Stable Nonlinear Dynamical Systems With Gaussian
+//! Mixture Models", IEEE T-RO 2011): f(ξ) = Σₖ hₖ(ξ) Aₖ (ξ − ξ*) with every Aₖ + Aₖᵀ ≺ 0
+//! and bₖ = −Aₖ ξ* (the conditions of [`crate::ds`]).
+//!
+//! How it is fitted (and how that differs from the original SEDS):
+//! 1. EM fits a K-component mixture to the joint samples [ξ − ξ*; ξ̇], exactly as SEDS
+//!    initialises; its ξ-marginal gives the gating hₖ(ξ), which is then held fixed.
+//! 2. With hₖ fixed, the mean squared velocity error
+//!    J(A) = (1/N) Σᵢ ‖Σₖ hₖ(ξᵢ) Aₖ (ξᵢ − ξ*) − ξ̇ᵢ‖² is a convex quadratic in A = [A₁ … A_K],
+//!    and the constraint set {Aₖ : (Aₖ + Aₖᵀ)/2 ≼ −ε I} is convex. We minimise J over that
+//!    set by accelerated projected gradient (FISTA, Beck & Teboulle 2009, with adaptive
+//!    restart, O'Donoghue & Candès 2015). The Frobenius projection keeps the skew part of
+//!    Aₖ and clips the eigenvalues of its symmetric part at −ε. Started from the projected
+//!    least-squares solution; stops when a step changes A by less than `tol` (relative).
+//!    Original SEDS instead optimises priors, means and covariances jointly with a
+//!    non-convex SQP; fixing the gating makes the problem convex, so the optimum found is
+//!    the global one for that gating (the approach of LPV-DS, Figueroa & Billard 2018).
+//! 3. The result is written back as a joint mixture whose GMR is exactly f: means
+//!    [μₖ; Aₖ(μₖ − ξ*)], covariances [[Σₖ, Σₖ Aₖᵀ], [Aₖ Σₖ, Aₖ Σₖ Aₖᵀ + σ²I]] with σ² the
+//!    residual variance, so the model file is the GMM of DESIGN.md and the certificate can
+//!    be re-checked on load.
+//!
+//! ε (`min_rate`, in 1/s) bounds the slowest contraction: V = ‖ξ − ξ*‖² decays at least as
+//! e^(−2εt). Default: 0.5 / (mean demo duration).
+
+use std::time::Instant;
+
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
+
+use crate::data::{Demos, Table};
+use crate::ds::{Ds, Method, StabilityError};
+use crate::gmm::{GmmError, GmmParams, select_k_bic};
+use crate::gmr::GmrError;
+
+/// Why learning failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SedsError {
+    /// The mixture could not be fitted.
+    #[error(transparent)]
+    Gmm(#[from] GmmError),
+    /// The regression could not be built.
+    #[error(transparent)]
+    Gmr(#[from] GmrError),
+    /// The result failed its own certificate (a bug, reported rather than hidden).
+    #[error("the learned DS failed its stability certificate: {0}")]
+    Unstable(#[from] StabilityError),
+    /// A parameter is out of range.
+    #[error("invalid parameter {name}: {reason}")]
+    InvalidParam {
+        /// Parameter.
+        name: &'static str,
+        /// Allowed range.
+        reason: String,
+    },
+    /// The demonstrations cannot be learned from.
+    #[error("bad demonstrations: {0}")]
+    Demos(String),
+}
+
+/// Number of components: fixed, or chosen by BIC up to a maximum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Components {
+    /// Exactly this many.
+    Fixed(usize),
+    /// BIC over 1..=max.
+    Auto {
+        /// Largest K tried.
+        max: usize,
+    },
+}
+
+impl std::str::FromStr for Components {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == "auto" {
+            return Ok(Self::Auto { max: 10 });
+        }
+        match s.parse::<usize>() {
+            Ok(k) if k > 0 => Ok(Self::Fixed(k)),
+            _ => Err(format!("{s:?}: give a positive number of components or `auto`")),
+        }
+    }
+}
+
+/// Settings of [`fit`]. Plain fields with their defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SedsParams {
+    /// Components (default: `Fixed(6)`).
+    pub components: Components,
+    /// How the DS is learned (default: [`Method::Seds`]).
+    pub method: Method,
+    /// Seed of the EM initialisation (default: 0).
+    pub seed: u64,
+    /// Slowest contraction rate ε [1/s]; `None` = 0.5 / mean demo duration (default).
+    pub min_rate: Option<f64>,
+    /// Projected-gradient iterations at most (default: 20 000).
+    pub max_iter: usize,
+    /// Relative change of A that ends the optimisation (default: 1e-10).
+    pub tol: f64,
+    /// Covariance regularisation of EM, relative to the data's variance (default: 1e-6).
+    pub reg_covar: f64,
+    /// Keep every `subsample`-th sample of each demonstration for fitting (default: 1).
+    pub subsample: usize,
+    /// Rounds of gating refinement (gradient steps on the mixing weights' means, shapes
+    /// and priors, then a new convex A-solve); 0 keeps the EM gating (default: 40; stops
+    /// earlier once a round improves J by less than 0.01 %).
+    pub refine_iters: usize,
+}
+
+impl Default for SedsParams {
+    fn default() -> Self {
+        Self {
+            components: Components::Fixed(6),
+            method: Method::Seds,
+            seed: 0,
+            min_rate: None,
+            max_iter: 20_000,
+            tol: 1e-10,
+            reg_covar: 1e-6,
+            subsample: 1,
+            refine_iters: 40,
+        }
+    }
+}
+
+/// What training measured.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrainReport {
+    /// Components used.
+    pub k: usize,
+    /// Samples fitted.
+    pub samples: usize,
+    /// RMS velocity error on the fitted samples (data units per second).
+    pub vrmse: f64,
+    /// Optimiser iterations (0 for `gmr`).
+    pub iterations: usize,
+    /// Contraction margin ε used (0 for `gmr`).
+    pub min_rate: f64,
+    /// Wall time of the fit [s].
+    pub fit_s: f64,
+}
+
+/// Learns a DS from demonstrations. The attractor is the demonstrations' mean end point.
+pub fn fit(demos: &Demos, params: &SedsParams) -> Result<(Ds, TrainReport), SedsError> {
+    let start = Instant::now();
+    let d = demos.dim();
+    if demos.demos.is_empty() {
+        return Err(SedsError::Demos("no demonstrations".into()));
+    }
+    if params.subsample == 0 {
+        return Err(SedsError::InvalidParam {
+            name: "subsample",
+            reason: "must be at least 1".into(),
+        });
+    }
+    let attractor = demos.mean_end();
+    // Joint samples [x; ẋ] (absolute positions: the mixture lives in the data frame).
+    let full = demos.state_velocity_table();
+    let mut joint = Table::new(2 * d);
+    let mut start_row = 0;
+    for demo in &demos.demos {
+        for i in (0..demo.len()).step_by(params.subsample) {
+            joint.push(full.row(start_row + i));
+        }
+        start_row += demo.len();
+    }
+    let var_scale = {
+        let n = joint.n() as f64;
+        let mut s = 0.0;
+        for j in 0..2 * d {
+            let m: f64 = joint.rows().map(|r| r[j]).sum::<f64>() / n;
+            s += joint.rows().map(|r| (r[j] - m).powi(2)).sum::<f64>() / n;
+        }
+        s / (2 * d) as f64
+    };
+    let em = GmmParams::new(1)
+        .seed(params.seed)
+        .reg_covar(params.reg_covar * var_scale.max(f64::MIN_POSITIVE));
+    let gmm = match params.components {
+        Components::Fixed(k) => {
+            let mut p = em;
+            p.k = k;
+            p.fit(&joint)?
+        }
+        Components::Auto { max } => select_k_bic(&em, &joint, max)?,
+    };
+    let k = gmm.k();
+    if params.method == Method::Gmr {
+        let ds = Ds::new(Method::Gmr, gmm, attractor, demos.columns.clone())?;
+        let vrmse = velocity_rmse(&ds, &joint);
+        return Ok((
+            ds,
+            TrainReport {
+                k,
+                samples: joint.n(),
+                vrmse,
+                iterations: 0,
+                min_rate: 0.0,
+                fit_s: start.elapsed().as_secs_f64(),
+            },
+        ));
+    }
+
+    let mean_duration = demos.demos.iter().map(|m| m.duration()).sum::<f64>() / demos.demos.len() as f64;
+    let eps = match params.min_rate {
+        Some(r) if r > 0.0 && r.is_finite() => r,
+        Some(r) => {
+            return Err(SedsError::InvalidParam {
+                name: "min_rate",
+                reason: format!("{r} must be positive and finite"),
+            });
+        }
+        None => 0.5 / mean_duration.max(1e-9),
+    };
+
+    let n = joint.n();
+    let mut e = vec![0.0; n * d];
+    let mut xdot = vec![0.0; n * d];
+    for (i, row) in joint.rows().enumerate() {
+        for j in 0..d {
+            e[i * d + j] = row[j] - attractor[j];
+            xdot[i * d + j] = row[d + j];
+        }
+    }
+    let problem = Problem {
+        n,
+        d,
+        k,
+        e: &e,
+        xdot: &xdot,
+        eps,
+    };
+    // Gating from the ξ-marginal of the joint mixture, in coordinates scaled per axis.
+    let mut gating = Gating::from_gmm(&gmm, &attractor, &e, n)?;
+    let mut h = vec![0.0; n * k];
+    gating.weights(&mut h);
+    let (mut a, mut iterations) = problem.solve_a(&h, None, params.max_iter, params.tol);
+    let mut cost = problem.cost(&h, &a);
+    for round in 0..params.refine_iters {
+        let before = cost;
+        gating.descend(&problem, &a, 10);
+        gating.weights(&mut h);
+        // Inner solves are warm-started and looser; the last one is run to `tol`.
+        let last = round + 1 == params.refine_iters;
+        let (iters, tol) = if last {
+            (params.max_iter, params.tol)
+        } else {
+            (2000, 1e-7)
+        };
+        let (a_new, it) = problem.solve_a(&h, Some(&a), iters, tol);
+        iterations += it;
+        let c_new = problem.cost(&h, &a_new);
+        a = a_new;
+        cost = c_new;
+        if before - cost < 1e-4 * before {
+            let (a_fin, it) = problem.solve_a(&h, Some(&a), params.max_iter, params.tol);
+            iterations += it;
+            cost = problem.cost(&h, &a_fin);
+            a = a_fin;
+            break;
+        }
+    }
+
+    // Back to a joint mixture whose GMR is f (see the module docs).
+    let sigma2 = (cost * n as f64 / (n * d) as f64).max(1e-12 * var_scale.max(1e-300));
+    let mut gmm_out = gmm.clone();
+    let (priors, means_x, covs_x) = gating.to_mixture(&attractor);
+    gmm_out.weights = priors;
+    for kk in 0..k {
+        let a_k = a.columns(kk * d, d).into_owned();
+        let sx = covs_x[kk].clone();
+        let mx = means_x[kk].clone();
+        let ex = &mx - DVector::from_column_slice(&attractor);
+        let mv = &a_k * ex;
+        let sxv = &sx * a_k.transpose();
+        let svv = &a_k * &sx * a_k.transpose() + DMatrix::identity(d, d) * sigma2;
+        let mut cov = DMatrix::zeros(2 * d, 2 * d);
+        cov.view_mut((0, 0), (d, d)).copy_from(&sx);
+        cov.view_mut((0, d), (d, d)).copy_from(&sxv);
+        cov.view_mut((d, 0), (d, d)).copy_from(&sxv.transpose());
+        cov.view_mut((d, d), (d, d)).copy_from(&svv);
+        let mut mean = DVector::zeros(2 * d);
+        mean.rows_mut(0, d).copy_from(&mx);
+        mean.rows_mut(d, d).copy_from(&mv);
+        gmm_out.means[kk] = mean;
+        gmm_out.covariances[kk] = cov;
+    }
+    let ds = Ds::new(Method::Seds, gmm_out, attractor, demos.columns.clone())?;
+    // The projection guarantees max eig ≤ −ε up to rounding; certify with half the margin.
+    ds.stability_certificate(0.5 * eps)?;
+    let vrmse = velocity_rmse(&ds, &joint);
+    Ok((
+        ds,
+        TrainReport {
+            k,
+            samples: n,
+            vrmse,
+            iterations,
+            min_rate: eps,
+            fit_s: start.elapsed().as_secs_f64(),
+        },
+    ))
+}
+
+/// The data of the A-subproblem: target-relative states eᵢ = ξᵢ − ξ*, velocities ξ̇ᵢ.
+struct Problem<'a> {
+    n: usize,
+    d: usize,
+    k: usize,
+    e: &'a [f64],
+    xdot: &'a [f64],
+    eps: f64,
+}
+
+impl Problem<'_> {
+    /// J(A) = (1/N) Σᵢ ‖Σₖ hᵢₖ Aₖ eᵢ − ξ̇ᵢ‖² for gating `h` (n × k).
+    fn cost(&self, h: &[f64], a: &DMatrix<f64>) -> f64 {
+        let (d, k) = (self.d, self.k);
+        let mut total = 0.0;
+        for i in 0..self.n {
+            let ei = &self.e[i * d..(i + 1) * d];
+            for r in 0..d {
+                let mut v = 0.0;
+                for kk in 0..k {
+                    let hk = h[i * k + kk];
+                    for q in 0..d {
+                        v += hk * a[(r, kk * d + q)] * ei[q];
+                    }
+                }
+                total += (v - self.xdot[i * d + r]).powi(2);
+            }
+        }
+        total / self.n as f64
+    }
+
+    /// Minimises J over {Aₖ : (Aₖ + Aₖᵀ)/2 ≼ −ε I} by FISTA with adaptive restart, from
+    /// `warm` or from the projected least-squares solution. Returns A (d × Kd) and the
+    /// iterations run.
+    fn solve_a(
+        &self,
+        h: &[f64],
+        warm: Option<&DMatrix<f64>>,
+        max_iter: usize,
+        tol: f64,
+    ) -> (DMatrix<f64>, usize) {
+        let (n, d, k) = (self.n, self.d, self.k);
+        let kd = k * d;
+        // Sufficient statistics: G = (1/N) Σ zᵢ zᵢᵀ with zᵢ = hᵢ ⊗ eᵢ, C = (1/N) Σ ξ̇ᵢ zᵢᵀ.
+        let mut g = DMatrix::<f64>::zeros(kd, kd);
+        let mut c = DMatrix::<f64>::zeros(d, kd);
+        let mut z = vec![0.0; kd];
+        for i in 0..n {
+            for kk in 0..k {
+                for q in 0..d {
+                    z[kk * d + q] = h[i * k + kk] * self.e[i * d + q];
+                }
+            }
+            for p in 0..kd {
+                let zp = z[p];
+                if zp == 0.0 {
+                    continue;
+                }
+                for q in p..kd {
+                    g[(p, q)] += zp * z[q];
+                }
+                for r in 0..d {
+                    c[(r, p)] += self.xdot[i * d + r] * zp;
+                }
+            }
+        }
+        for p in 0..kd {
+            for q in 0..p {
+                g[(p, q)] = g[(q, p)];
+            }
+        }
+        g /= n as f64;
+        c /= n as f64;
+        let lip = SymmetricEigen::new(g.clone()).eigenvalues.max().max(1e-300);
+        let mut x = match warm {
+            Some(w) => w.clone(),
+            None => {
+                let ridge = &g + DMatrix::identity(kd, kd) * (lip * 1e-9);
+                match ridge.cholesky() {
+                    Some(ch) => ch.solve(&c.transpose()).transpose(),
+                    None => DMatrix::from_fn(d, kd, |r, q| if q % d == r { -self.eps } else { 0.0 }),
+                }
+            }
+        };
+        project(&mut x, d, k, self.eps);
+        // J up to a constant: tr(A G Aᵀ) − 2 tr(A Cᵀ).
+        let objective = |a: &DMatrix<f64>| -> f64 {
+            (a * &g * a.transpose()).trace() - 2.0 * (a * c.transpose()).trace()
+        };
+        let mut y = x.clone();
+        let mut t = 1.0f64;
+        let mut f_prev = objective(&x);
+        let mut iterations = 0;
+        for it in 0..max_iter {
+            iterations = it + 1;
+            let grad = &y * &g - &c; // ∇J / 2
+            let mut xn = &y - grad * (1.0 / lip);
+            project(&mut xn, d, k, self.eps);
+            let f_new = objective(&xn);
+            if f_new > f_prev {
+                // Adaptive restart: drop the momentum.
+                t = 1.0;
+                y = x.clone();
+                continue;
+            }
+            let step = (&xn - &x).norm();
+            let scale = x.norm().max(1e-300);
+            let tn = 0.5 * (1.0 + (1.0 + 4.0 * t * t).sqrt());
+            y = &xn + (&xn - &x) * ((t - 1.0) / tn);
+            t = tn;
+            x = xn;
+            f_prev = f_new;
+            if step <= tol * scale {
+                break;
+            }
+        }
+        (x, iterations)
+    }
+}
+
+/// Softmax gating hₖ(ξ) ∝ exp(wₖ + ln det Pₖ − ½ ‖Pₖ (uᵢ − μₖ)‖²), uᵢ = S⁻¹ eᵢ with S the
+/// per-axis spread of the data: the ξ-marginal of a mixture, parameterised for descent
+/// (Pₖ lower triangular with a log diagonal, so every Pₖ stays invertible).
+struct Gating {
+    n: usize,
+    d: usize,
+    k: usize,
+    scale: Vec<f64>,
+    u: Vec<f64>,
+    w: Vec<f64>,
+    mu: Vec<f64>,
+    /// Packed lower triangle of Pₖ; diagonal entries hold ln Pₖ,ₐₐ.
+    p: Vec<f64>,
+}
+
+impl Gating {
+    fn from_gmm(gmm: &crate::gmm::Gmm, attractor: &[f64], e: &[f64], n: usize) -> Result<Self, SedsError> {
+        let d = attractor.len();
+        let k = gmm.k();
+        let tl = d * (d + 1) / 2;
+        let scale: Vec<f64> = (0..d)
+            .map(|j| {
+                let m = (0..n).map(|i| e[i * d + j]).sum::<f64>() / n as f64;
+                let v = (0..n).map(|i| (e[i * d + j] - m).powi(2)).sum::<f64>() / n as f64;
+                v.sqrt().max(1e-12)
+            })
+            .collect();
+        let u: Vec<f64> = (0..n * d).map(|i| e[i] / scale[i % d]).collect();
+        let mut g = Self {
+            n,
+            d,
+            k,
+            scale,
+            u,
+            w: gmm.weights.iter().map(|w| w.max(1e-300).ln()).collect(),
+            mu: Vec::with_capacity(k * d),
+            p: Vec::with_capacity(k * tl),
+        };
+        for c in 0..k {
+            for j in 0..d {
+                g.mu.push((gmm.means[c][j] - attractor[j]) / g.scale[j]);
+            }
+            let su = DMatrix::from_fn(d, d, |a, b| {
+                gmm.covariances[c][(a, b)] / (g.scale[a] * g.scale[b])
+            });
+            let chol = su
+                .cholesky()
+                .ok_or(SedsError::Gmr(GmrError::NotPositiveDefinite(c)))?;
+            let linv = chol
+                .l()
+                .solve_lower_triangular(&DMatrix::identity(d, d))
+                .ok_or(SedsError::Gmr(GmrError::NotPositiveDefinite(c)))?;
+            for a in 0..d {
+                for b in 0..=a {
+                    g.p.push(if a == b { linv[(a, a)].ln() } else { linv[(a, b)] });
+                }
+            }
+        }
+        Ok(g)
+    }
+
+    /// Scores sᵢₖ for sample i into `s`; `z`, `q` scratch of length d.
+    fn scores(&self, i: usize, s: &mut [f64], z: &mut [f64], q: &mut [f64]) {
+        let (d, tl) = (self.d, self.d * (self.d + 1) / 2);
+        let ui = &self.u[i * d..(i + 1) * d];
+        for c in 0..self.k {
+            let p = &self.p[c * tl..(c + 1) * tl];
+            let mut logdet = 0.0;
+            let mut m = 0.0;
+            let mut idx = 0;
+            for a in 0..d {
+                z[a] = ui[a] - self.mu[c * d + a];
+            }
+            for a in 0..d {
+                let mut y = 0.0;
+                for b in 0..=a {
+                    let pab = if a == b {
+                        logdet += p[idx];
+                        p[idx].exp()
+                    } else {
+                        p[idx]
+                    };
+                    y += pab * z[b];
+                    idx += 1;
+                }
+                q[a] = y;
+                m += y * y;
+            }
+            s[c] = self.w[c] + logdet - 0.5 * m;
+        }
+    }
+
+    /// hᵢₖ for every sample into `h` (n × k).
+    fn weights(&self, h: &mut [f64]) {
+        let (d, k) = (self.d, self.k);
+        let (mut z, mut q) = (vec![0.0; d], vec![0.0; d]);
+        for i in 0..self.n {
+            let row = &mut h[i * k..(i + 1) * k];
+            self.scores(i, row, &mut z, &mut q);
+            let lse = crate::gmm::log_sum_exp(row);
+            for v in row.iter_mut() {
+                *v = (*v - lse).exp();
+            }
+        }
+    }
+
+    fn params(&self) -> Vec<f64> {
+        [self.w.as_slice(), &self.mu, &self.p].concat()
+    }
+
+    fn set_params(&mut self, v: &[f64]) {
+        let (k, kd) = (self.k, self.k * self.d);
+        self.w.copy_from_slice(&v[..k]);
+        self.mu.copy_from_slice(&v[k..k + kd]);
+        self.p.copy_from_slice(&v[k + kd..]);
+    }
+
+    /// J at fixed A and, if `grad` is given, ∂J/∂θ into it.
+    fn cost_grad(&self, prob: &Problem<'_>, a: &DMatrix<f64>, mut grad: Option<&mut [f64]>) -> f64 {
+        let (d, k, n) = (self.d, self.k, self.n);
+        let tl = d * (d + 1) / 2;
+        let (mut z, mut q) = (vec![0.0; d], vec![0.0; d]);
+        let mut s = vec![0.0; k];
+        let mut y = vec![0.0; k * d];
+        let mut f = vec![0.0; d];
+        let mut r = vec![0.0; d];
+        if let Some(g) = grad.as_deref_mut() {
+            g.fill(0.0);
+        }
+        let mut total = 0.0;
+        for i in 0..n {
+            self.scores(i, &mut s, &mut z, &mut q);
+            let lse = crate::gmm::log_sum_exp(&s);
+            for v in s.iter_mut() {
+                *v = (*v - lse).exp();
+            }
+            let ei = &prob.e[i * d..(i + 1) * d];
+            f.fill(0.0);
+            for c in 0..k {
+                for row in 0..d {
+                    let mut v = 0.0;
+                    for col in 0..d {
+                        v += a[(row, c * d + col)] * ei[col];
+                    }
+                    y[c * d + row] = v;
+                    f[row] += s[c] * v;
+                }
+            }
+            for row in 0..d {
+                r[row] = f[row] - prob.xdot[i * d + row];
+                total += r[row] * r[row];
+            }
+            let Some(g) = grad.as_deref_mut() else {
+                continue;
+            };
+            let ui = &self.u[i * d..(i + 1) * d];
+            for c in 0..k {
+                // ∂J/∂sᵢₖ = (2/N) hᵢₖ rᵢ·(yᵢₖ − fᵢ)
+                let mut dot = 0.0;
+                for row in 0..d {
+                    dot += r[row] * (y[c * d + row] - f[row]);
+                }
+                let gs = 2.0 / n as f64 * s[c] * dot;
+                if gs == 0.0 {
+                    continue;
+                }
+                g[c] += gs;
+                let p = &self.p[c * tl..(c + 1) * tl];
+                for a in 0..d {
+                    z[a] = ui[a] - self.mu[c * d + a];
+                }
+                // q = P z
+                let mut idx = 0;
+                for a2 in 0..d {
+                    let mut v = 0.0;
+                    for b in 0..=a2 {
+                        let pab = if a2 == b { p[idx].exp() } else { p[idx] };
+                        v += pab * z[b];
+                        idx += 1;
+                    }
+                    q[a2] = v;
+                }
+                // ∂s/∂μ = Pᵀ q
+                let gmu = &mut g[k + c * d..k + (c + 1) * d];
+                let mut idx = 0;
+                for a2 in 0..d {
+                    for b in 0..=a2 {
+                        let pab = if a2 == b { p[idx].exp() } else { p[idx] };
+                        gmu[b] += gs * pab * q[a2];
+                        idx += 1;
+                    }
+                }
+                // ∂s/∂P_ab = −q_a z_b (+ 1 on the log diagonal, chain rule through exp).
+                let gp = &mut g[k + k * d + c * tl..k + k * d + (c + 1) * tl];
+                let mut idx = 0;
+                for a2 in 0..d {
+                    for b in 0..=a2 {
+                        gp[idx] += if a2 == b {
+                            gs * (1.0 - q[a2] * z[b] * p[idx].exp())
+                        } else {
+                            -gs * q[a2] * z[b]
+                        };
+                        idx += 1;
+                    }
+                }
+            }
+        }
+        total / n as f64
+    }
+
+    /// Up to `steps` gradient steps on J(θ) at fixed A, each with a backtracking line
+    /// search, so J never increases.
+    fn descend(&mut self, prob: &Problem<'_>, a: &DMatrix<f64>, steps: usize) {
+        let mut theta = self.params();
+        let mut grad = vec![0.0; theta.len()];
+        let mut lr = 1.0;
+        let mut j = self.cost_grad(prob, a, Some(&mut grad));
+        for _ in 0..steps {
+            let gnorm2: f64 = grad.iter().map(|g| g * g).sum();
+            if gnorm2 == 0.0 || !gnorm2.is_finite() {
+                return;
+            }
+            // Step length normalised by the gradient (θ is O(1) in scaled coordinates).
+            let mut accepted = false;
+            for _ in 0..30 {
+                let step = lr / gnorm2.sqrt();
+                let trial: Vec<f64> = theta.iter().zip(&grad).map(|(t, g)| t - step * g).collect();
+                self.set_params(&trial);
+                let jt = self.cost_grad(prob, a, None);
+                if jt.is_finite() && jt < j - 1e-4 * step * gnorm2 {
+                    theta = trial;
+                    accepted = true;
+                    lr *= 1.5;
+                    break;
+                }
+                lr *= 0.5;
+            }
+            self.set_params(&theta);
+            if !accepted {
+                return;
+            }
+            j = self.cost_grad(prob, a, Some(&mut grad));
+        }
+    }
+
+    /// Priors, ξ-means and ξ-covariances of the gating as a mixture in data coordinates.
+    fn to_mixture(&self, attractor: &[f64]) -> (Vec<f64>, Vec<DVector<f64>>, Vec<DMatrix<f64>>) {
+        let (d, k) = (self.d, self.k);
+        let tl = d * (d + 1) / 2;
+        let lse = crate::gmm::log_sum_exp(&self.w);
+        let priors: Vec<f64> = self.w.iter().map(|w| (w - lse).exp()).collect();
+        let mut means = Vec::with_capacity(k);
+        let mut covs = Vec::with_capacity(k);
+        for c in 0..k {
+            means.push(DVector::from_fn(d, |j, _| {
+                self.mu[c * d + j] * self.scale[j] + attractor[j]
+            }));
+            let p = &self.p[c * tl..(c + 1) * tl];
+            let mut pm = DMatrix::<f64>::zeros(d, d);
+            let mut idx = 0;
+            for a in 0..d {
+                for b in 0..=a {
+                    pm[(a, b)] = if a == b { p[idx].exp() } else { p[idx] };
+                    idx += 1;
+                }
+            }
+            // Σᵤ = (Pᵀ P)⁻¹; Σₓ = S Σᵤ S.
+            let pinv = pm
+                .solve_lower_triangular(&DMatrix::identity(d, d))
+                .unwrap_or_else(|| DMatrix::identity(d, d));
+            let su = &pinv * pinv.transpose();
+            let sx = DMatrix::from_fn(d, d, |a, b| su[(a, b)] * self.scale[a] * self.scale[b]);
+            covs.push((&sx + sx.transpose()) * 0.5);
+        }
+        (priors, means, covs)
+    }
+}
+
+/// Frobenius projection of each d×d block of `a` (d × Kd) onto {A : (A + Aᵀ)/2 ≼ −ε I}.
+fn project(a: &mut DMatrix<f64>, d: usize, k: usize, eps: f64) {
+    for kk in 0..k {
+        let blk = a.columns(kk * d, d).into_owned();
+        let sym = (&blk + blk.transpose()) * 0.5;
+        let skew = (&blk - blk.transpose()) * 0.5;
+        let eig = SymmetricEigen::new(sym);
+        if eig.eigenvalues.max() <= -eps {
+            continue;
+        }
+        let clipped = eig.eigenvalues.map(|l| l.min(-eps));
+        let s = &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose();
+        let s = (&s + s.transpose()) * 0.5;
+        a.columns_mut(kk * d, d).copy_from(&(s + skew));
+    }
+}
+
+/// RMS of ‖f(ξᵢ) − ξ̇ᵢ‖ over rows `[ξ; ξ̇]` of `joint`.
+pub fn velocity_rmse(ds: &Ds, joint: &Table) -> f64 {
+    let d = ds.dim();
+    let mut ws = ds.workspace();
+    let mut v = vec![0.0; d];
+    let mut s = 0.0;
+    for row in joint.rows() {
+        ds.velocity_into(&row[..d], &mut ws, &mut v);
+        s += (0..d).map(|j| (v[j] - row[d + j]).powi(2)).sum::<f64>();
+    }
+    (s / joint.n().max(1) as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Demo;
+    use crate::ds::rollout;
+
+    /// Demos of a curved 2-D motion into the origin: x(t) = R(ωt) x0 e^(−t).
+    fn spiral_demos() -> Demos {
+        let mut demos = Vec::new();
+        for (k, x0) in [[4.0, 1.0], [3.5, 2.0], [4.5, 0.0]].iter().enumerate() {
+            let mut t = Vec::new();
+            let mut x = Table::new(2);
+            for i in 0..300 {
+                let ti = i as f64 * 0.02;
+                let (s, c) = (1.5 * ti).sin_cos();
+                let decay = (-0.8 * ti).exp() * (1.0 - ti / 6.0);
+                t.push(ti);
+                x.push(&[decay * (c * x0[0] - s * x0[1]), decay * (s * x0[0] + c * x0[1])]);
+            }
+            let _ = k;
+            demos.push(Demo { t, x });
+        }
+        Demos {
+            columns: vec!["x".into(), "y".into()],
+            demos,
+        }
+    }
+
+    #[test]
+    fn learned_ds_is_certified_and_converges_from_anywhere() {
+        let demos = spiral_demos();
+        let (ds, rep) = fit(&demos, &SedsParams::default()).unwrap();
+        let cert = ds.stability_certificate(0.0).unwrap();
+        assert!(cert.max_sym_eigenvalue.iter().all(|&e| e < 0.0));
+        assert!(rep.vrmse < 0.5, "vrmse {}", rep.vrmse);
+        for x0 in [[20.0, -30.0], [-5.0, 5.0], [0.1, 0.0], [100.0, 100.0]] {
+            let path = rollout(&ds, &x0, 0.02, 3000);
+            let end = path.row(path.n() - 1);
+            assert!(end[0].hypot(end[1]) < 1e-3, "from {x0:?} ended at {end:?}");
+        }
+    }
+
+    #[test]
+    fn unconstrained_gmr_is_not_certified_on_divergent_data() {
+        // Demos that move *away* from their end point first: the unconstrained fit has a
+        // component with a positive eigenvalue; the stable fit cannot.
+        let mut demos = spiral_demos();
+        for demo in &mut demos.demos {
+            for v in demo.x.values.iter_mut() {
+                *v = -*v;
+            }
+        }
+        let mut demos_out = demos.clone();
+        for demo in &mut demos_out.demos {
+            let n = demo.len();
+            let mut x = Table::new(2);
+            for i in 0..n {
+                let r = demo.x.row(n - 1 - i).to_vec();
+                x.push(&r);
+            }
+            demo.x = x;
+        }
+        let p = SedsParams {
+            method: Method::Gmr,
+            components: Components::Fixed(3),
+            ..SedsParams::default()
+        };
+        let (gmr, _) = fit(&demos_out, &p).unwrap();
+        assert!(gmr.stability_certificate(0.0).is_err());
+        let (seds, _) = fit(&demos_out, &SedsParams::default()).unwrap();
+        assert!(seds.stability_certificate(0.0).is_ok());
+    }
+
+    #[test]
+    fn auto_k_and_bad_parameters() {
+        let demos = spiral_demos();
+        let p = SedsParams {
+            components: "auto".parse().unwrap(),
+            ..SedsParams::default()
+        };
+        let (ds, _) = fit(&demos, &p).unwrap();
+        assert!(ds.k() >= 2);
+        assert!("0".parse::<Components>().is_err());
+        let p = SedsParams {
+            min_rate: Some(-1.0),
+            ..SedsParams::default()
+        };
+        assert!(matches!(
+            fit(&demos, &p),
+            Err(SedsError::InvalidParam { name: "min_rate", .. })
+        ));
+    }
+}

@@ -1,0 +1,25 @@
+//! catchds-schemas: what crosses a process boundary in catchds.
+//!
+//! - [`messages`]: the payloads of the keys in DESIGN.md's table ([`JointState`],
+//!   [`JointCommand`], [`BallObservation`], [`CatchPlan`], [`ResetRequest`]/[`ResetReply`],
+//!   [`EpisodeEvent`]).
+//! - [`codec`]: the only way to turn them into bytes and back (MessagePack with named
+//!   fields, strict typed decoding, [`PROTOCOL_VERSION`]).
+//! - [`keys`]: every Zenoh key expression, built from a validated [`keys::RobotName`].
+//!
+//! ```
+//! use catchds_schemas::{codec, BallObservation};
+//! let obs = BallObservation::new(1.25, [-1.0, 0.2, 0.3]);
+//! let bytes = codec::encode(&obs);
+//! let back: BallObservation = codec::decode(&bytes).unwrap();
+//! assert_eq!(back, obs);
+//! ```
+#![warn(missing_docs)]
+
+pub mod codec;
+pub mod keys;
+pub mod messages;
+
+pub use codec::{CodecError, PROTOCOL_VERSION};
+pub use messages::*;
+pub mod robot;

@@ -1,0 +1,314 @@
+//! The messages of DESIGN.md's key table. Every message carries `version`
+//! ([`PROTOCOL_VERSION`]) and a `stamp_s` (seconds on the publisher's clock: simulated time
+//! in simulation, the robot's clock on hardware). Positions are in the iCub root frame
+//! (origin on the torso-pitch axis, x backward, y to the robot's right, z up), metres;
+//! joint values in radians, in the right_arm control-board order (7 arm + 9 hand).
+
+use serde::{Deserialize, Serialize};
+
+use crate::codec::{CodecError, Message, PROTOCOL_VERSION, all_finite, finite, length};
+
+/// Number of joints on the iCub right_arm control board: 7 arm + 9 hand.
+pub const RIGHT_ARM_JOINTS: usize = 16;
+/// Dimension of the catching state ξ = [x; o; ρ]: position (3), palm direction (3), grasp (1).
+pub const XI_DIM: usize = 7;
+
+/// `catchds/{robot}/right_arm/state`: measured joint positions and velocities.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointState {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Time of the measurement [s].
+    pub stamp_s: f64,
+    /// Joint positions [rad], 16, control-board order.
+    pub q: Vec<f64>,
+    /// Joint velocities [rad/s], 16, control-board order.
+    pub qdot: Vec<f64>,
+}
+
+impl JointState {
+    /// A state at `stamp_s` with the given positions and velocities.
+    pub fn new(stamp_s: f64, q: [f64; RIGHT_ARM_JOINTS], qdot: [f64; RIGHT_ARM_JOINTS]) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            stamp_s,
+            q: q.to_vec(),
+            qdot: qdot.to_vec(),
+        }
+    }
+}
+
+impl Message for JointState {
+    const NAME: &'static str = "JointState";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        finite(Self::NAME, "stamp_s", self.stamp_s)?;
+        length(Self::NAME, "q", &self.q, RIGHT_ARM_JOINTS)?;
+        length(Self::NAME, "qdot", &self.qdot, RIGHT_ARM_JOINTS)?;
+        all_finite(Self::NAME, "q", &self.q)?;
+        all_finite(Self::NAME, "qdot", &self.qdot)
+    }
+}
+
+/// `catchds/{robot}/right_arm/command`: position-direct targets for the 16 joints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointCommand {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Time the command was computed [s].
+    pub stamp_s: f64,
+    /// Sequence number, increasing by one per command from one publisher.
+    pub seq: u64,
+    /// Joint position targets [rad], 16, control-board order.
+    pub q: Vec<f64>,
+}
+
+impl JointCommand {
+    /// A command with the given targets.
+    pub fn new(stamp_s: f64, seq: u64, q: [f64; RIGHT_ARM_JOINTS]) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            stamp_s,
+            seq,
+            q: q.to_vec(),
+        }
+    }
+}
+
+impl Message for JointCommand {
+    const NAME: &'static str = "JointCommand";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        finite(Self::NAME, "stamp_s", self.stamp_s)?;
+        length(Self::NAME, "q", &self.q, RIGHT_ARM_JOINTS)?;
+        all_finite(Self::NAME, "q", &self.q)
+    }
+}
+
+/// `catchds/{robot}/ball/observation`: one measured ball position. Nothing is published
+/// while the ball is not detected.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BallObservation {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Time the position was measured (not when it was published) [s].
+    pub stamp_s: f64,
+    /// Ball centre in the root frame [m].
+    pub position_m: [f64; 3],
+}
+
+impl BallObservation {
+    /// An observation of the ball at `position_m` measured at `stamp_s`.
+    pub fn new(stamp_s: f64, position_m: [f64; 3]) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            stamp_s,
+            position_m,
+        }
+    }
+}
+
+impl Message for BallObservation {
+    const NAME: &'static str = "BallObservation";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        finite(Self::NAME, "stamp_s", self.stamp_s)?;
+        all_finite(Self::NAME, "position_m", &self.position_m)
+    }
+}
+
+/// Phase of the catcher (Algorithm 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// No ball seen yet.
+    Wait,
+    /// Ball seen; gathering observations before a prediction is trusted.
+    Track,
+    /// Moving the hand toward the catch point with the timed DS.
+    Reach,
+    /// Closing the fingers around the ball.
+    Close,
+    /// Holding a caught ball.
+    Hold,
+    /// Ball judged not catchable: returning to (or staying at) rest.
+    Return,
+}
+
+/// `catchds/{robot}/catch/plan`: what the catcher currently intends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CatchPlan {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Controller time of this plan [s].
+    pub stamp_s: f64,
+    /// Whether the predicted path crosses the reachable workspace in time.
+    pub catchable: bool,
+    /// Target ξᵍ = [x; o; ρ]: catch position [m], palm direction (unit), grasp (0 = closed).
+    pub target: [f64; XI_DIM],
+    /// Wanted total duration T from motion onset [s].
+    pub duration_s: f64,
+    /// Predicted total duration T̂ at the current λ [s].
+    pub predicted_s: f64,
+    /// Current velocity multiplier λ.
+    pub lambda: f64,
+    /// Phase of the catcher.
+    pub phase: Phase,
+}
+
+impl Message for CatchPlan {
+    const NAME: &'static str = "CatchPlan";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        finite(Self::NAME, "stamp_s", self.stamp_s)?;
+        all_finite(Self::NAME, "target", &self.target)?;
+        finite(Self::NAME, "duration_s", self.duration_s)?;
+        finite(Self::NAME, "predicted_s", self.predicted_s)?;
+        finite(Self::NAME, "lambda", self.lambda)
+    }
+}
+
+/// Longest scenario name accepted in a [`ResetRequest`].
+pub const MAX_SCENARIO_NAME: usize = 128;
+
+/// `catchds/{robot}/sim/reset` request: start a new episode.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResetRequest {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Scenario name (`throw`, `slope`, `wire`, or a name the service was given).
+    pub scenario: String,
+    /// Seed of the episode's randomness.
+    pub seed: u64,
+}
+
+impl ResetRequest {
+    /// A request for `scenario` with `seed`.
+    pub fn new(scenario: impl Into<String>, seed: u64) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            scenario: scenario.into(),
+            seed,
+        }
+    }
+}
+
+impl Message for ResetRequest {
+    const NAME: &'static str = "ResetRequest";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        let ok = !self.scenario.is_empty()
+            && self.scenario.len() <= MAX_SCENARIO_NAME
+            && self
+                .scenario
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if ok {
+            Ok(())
+        } else {
+            Err(CodecError::Invalid {
+                message: Self::NAME,
+                field: "scenario",
+                reason: format!(
+                    "{:?} is not a scenario name: use 1..={MAX_SCENARIO_NAME} characters from [A-Za-z0-9_-]",
+                    self.scenario
+                ),
+            })
+        }
+    }
+}
+
+/// `catchds/{robot}/sim/reset` reply: the episode that started.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResetReply {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Number of the episode that started (counts up from 1 per service run).
+    pub episode: u64,
+    /// Scenario that was loaded.
+    pub scenario: String,
+    /// Seed it was loaded with.
+    pub seed: u64,
+    /// Simulated time at the start of the episode [s].
+    pub stamp_s: f64,
+}
+
+impl Message for ResetReply {
+    const NAME: &'static str = "ResetReply";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        finite(Self::NAME, "stamp_s", self.stamp_s)
+    }
+}
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// The ball stayed in the closed hand, moving with it, for the hold time.
+    Caught,
+    /// The ball reached the ground or left the scene.
+    Missed,
+    /// The ball was judged not catchable and no attempt was made.
+    Rejected,
+}
+
+/// `catchds/{robot}/sim/events`: the end of an episode, with its metrics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeEvent {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Episode number (see [`ResetReply::episode`]).
+    pub episode: u64,
+    /// Simulated time of the event [s].
+    pub stamp_s: f64,
+    /// How the episode ended.
+    pub outcome: Outcome,
+    /// Time from the episode start to the first ball–hand contact [s], if there was one.
+    pub contact_time_s: Option<f64>,
+    /// Ball position at the first ball–hand contact [m], if there was one.
+    pub catch_position_m: Option<[f64; 3]>,
+    /// Ball speed at the first ball–hand contact [m/s], if there was one.
+    pub ball_speed_at_contact_mps: Option<f64>,
+    /// Why the episode ended, in words (`"ball held 0.5 s"`, `"ball hit the ground"`).
+    pub reason: String,
+}
+
+impl Message for EpisodeEvent {
+    const NAME: &'static str = "EpisodeEvent";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        finite(Self::NAME, "stamp_s", self.stamp_s)?;
+        if let Some(t) = self.contact_time_s {
+            finite(Self::NAME, "contact_time_s", t)?;
+        }
+        if let Some(p) = &self.catch_position_m {
+            all_finite(Self::NAME, "catch_position_m", p)?;
+        }
+        if let Some(v) = self.ball_speed_at_contact_mps {
+            finite(Self::NAME, "ball_speed_at_contact_mps", v)?;
+        }
+        Ok(())
+    }
+}

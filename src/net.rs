@@ -1,0 +1,142 @@
+//! Zenoh session flags shared by every subcommand that opens a session (the same as
+//! zenoh's own examples), and `catchds status`.
+//!
+//! With no flag the session is zenoh's default peer: it listens on an ephemeral TCP port and
+//! finds other catchds processes on this host or LAN by multicast scouting, so nothing has
+//! to be started by hand. `--connect`/`--listen` add explicit endpoints (repeatable),
+//! `--mode` picks peer, client or router, and `--zenoh-config FILE` (or `ZENOH_CONFIG`)
+//! loads a full zenoh json5 configuration first; flags given beside it override it.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use catchds_schemas::keys;
+
+/// Zenoh session mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Peer-to-peer (the default).
+    Peer,
+    /// Client of a router.
+    Client,
+    /// Router.
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Self::Peer => "peer",
+            Self::Client => "client",
+            Self::Router => "router",
+        }
+    }
+}
+
+/// How to reach the Zenoh network.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).
+    #[arg(long = "connect", value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    #[arg(long = "listen", value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Zenoh json5 configuration file.
+    #[arg(long = "zenoh-config", value_name = "FILE", env = "ZENOH_CONFIG")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Session mode (default: peer, or what the configuration file says).
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+}
+
+impl ZenohArgs {
+    /// The zenoh configuration these flags describe.
+    pub fn config(&self) -> anyhow::Result<zenoh::Config> {
+        let mut config = match &self.zenoh_config {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| anyhow::anyhow!("{e}"))
+                .with_context(|| format!("reading zenoh configuration {}", path.display()))?,
+            None => zenoh::Config::default(),
+        };
+        if let Some(mode) = self.mode {
+            insert(&mut config, "mode", &format!("{:?}", mode.as_str()))?;
+        }
+        if !self.connect.is_empty() {
+            insert(&mut config, "connect/endpoints", &json_list(&self.connect))?;
+        }
+        if !self.listen.is_empty() {
+            insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
+        }
+        Ok(config)
+    }
+
+    /// Opens a session with this configuration.
+    pub async fn open(&self) -> anyhow::Result<zenoh::Session> {
+        let config = self.config()?;
+        zenoh::open(config)
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .context("opening the zenoh session (check --connect/--listen endpoints and --zenoh-config)")
+    }
+}
+
+fn json_list(items: &[String]) -> String {
+    serde_json::to_string(items).unwrap_or_else(|_| "[]".to_string())
+}
+
+fn insert(config: &mut zenoh::Config, key: &str, json5: &str) -> anyhow::Result<()> {
+    config
+        .insert_json5(key, json5)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("setting zenoh config `{key}` to {json5}"))
+}
+
+/// `catchds status`: which catchds services are alive.
+#[derive(Debug, clap::Args)]
+pub struct StatusArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// How long to wait for answers [s].
+    #[arg(long, default_value_t = 1.0)]
+    timeout: f64,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `catchds status`.
+pub fn status(args: StatusArgs) -> anyhow::Result<()> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let session = args.zenoh.open().await?;
+        let replies = session
+            .liveliness()
+            .get(keys::alive_all())
+            .timeout(Duration::from_secs_f64(args.timeout.max(0.01)))
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let mut alive = Vec::new();
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                alive.push(sample.key_expr().as_str().to_string());
+            }
+        }
+        alive.sort();
+        if args.json {
+            println!("{}", serde_json::json!({ "alive": alive }));
+        } else if alive.is_empty() {
+            println!("no catchds service answered within {} s", args.timeout);
+        } else {
+            for a in &alive {
+                println!("{a}");
+            }
+        }
+        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(())
+    })
+}
