@@ -44,6 +44,7 @@ bench-peers: lasa
 	$(CARGO) build --release --locked
 	env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE $(PY) bench/peers/gmm_sklearn.py
 	env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE $(PY) bench/peers/lasa_gmr.py
+	$(PY) bench/peers/dmp_movement_primitives.py
 
 clean-venv:
 	rm -rf $(VENV) $(LASA)

@@ -1,8 +1,12 @@
 //! `catchds`: the one command-line entry point. See `catchds --help` and the README.
 
 mod bench;
+mod bench_dmp;
 mod kin;
 mod net;
+mod plot;
+mod record;
+mod repro;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -30,6 +34,12 @@ enum Command {
     /// iCub right-arm kinematics: forward kinematics and IK.
     #[command(subcommand)]
     Kin(kin::KinCommand),
+    /// Generate data sets (synthetic catching demonstrations).
+    #[command(subcommand)]
+    Record(RecordCommand),
+    /// Reproduce the paper's experiments.
+    #[command(subcommand)]
+    Repro(ReproCommand),
     /// List the catchds services alive on the Zenoh network.
     Status(net::StatusArgs),
 }
@@ -41,6 +51,20 @@ enum TrainCommand {
 }
 
 #[derive(Debug, Subcommand)]
+enum RecordCommand {
+    /// Human-like catching demonstrations of ξ = [x; o; ρ] (synthetic; see the README).
+    Demos(record::RecordDemosArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum ReproCommand {
+    /// Fig. 3: DS and DMP timed to a target that jumps twice, in space and in time.
+    Fig3(repro::Fig3Args),
+    /// Arrival-time accuracy over wanted durations 0.3–1.5 s with random target jumps.
+    TimingGrid(repro::TimingGridArgs),
+}
+
+#[derive(Debug, Subcommand)]
 enum BenchCommand {
     /// DS learning on the LASA handwriting set: accuracy and convergence per shape.
     Lasa(bench::LasaArgs),
@@ -48,6 +72,10 @@ enum BenchCommand {
     Gmm(bench::GmmArgs),
     /// Damped-least-squares IK on random reachable targets.
     Ik(kin::BenchIkArgs),
+    /// One timing-controller step on the 7-D SEDS DS (prediction + λ update).
+    Timing(repro::BenchTimingArgs),
+    /// One DMP integration step (Eq. 7–9): µs per step.
+    Dmp(bench_dmp::BenchDmpArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -63,7 +91,12 @@ fn main() -> std::process::ExitCode {
         Command::Bench(BenchCommand::Lasa(a)) => bench::lasa(a),
         Command::Bench(BenchCommand::Gmm(a)) => bench::gmm(a),
         Command::Bench(BenchCommand::Ik(a)) => kin::bench_ik(a),
+        Command::Bench(BenchCommand::Timing(a)) => repro::run_bench_timing(a),
+        Command::Bench(BenchCommand::Dmp(a)) => bench_dmp::bench_dmp(a),
         Command::Kin(c) => kin::run(c),
+        Command::Record(RecordCommand::Demos(a)) => record::record_demos(a),
+        Command::Repro(ReproCommand::Fig3(a)) => repro::run_fig3(a),
+        Command::Repro(ReproCommand::TimingGrid(a)) => repro::run_timing_grid(a),
         Command::Status(a) => net::status(a),
     };
     match result {

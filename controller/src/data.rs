@@ -325,6 +325,21 @@ impl Demos {
         s
     }
 
+    /// The demonstrations expressed relative to their own final states (each demo shifted so
+    /// that it ends at the origin): the target frame in which a DS toward a goal that moves
+    /// from motion to motion is learned (Kim et al. 2010, Sec. II).
+    pub fn relative_to_end(&self) -> Self {
+        let mut out = self.clone();
+        for demo in &mut out.demos {
+            let d = demo.x.d;
+            let end = demo.x.row(demo.len() - 1).to_vec();
+            for (i, v) in demo.x.values.iter_mut().enumerate() {
+                *v -= end[i % d];
+            }
+        }
+        out
+    }
+
     /// The common final state of the demonstrations (their mean end point): the attractor.
     pub fn mean_end(&self) -> Vec<f64> {
         let d = self.dim();

@@ -12,6 +12,8 @@
 #![warn(missing_docs)]
 
 pub mod data;
+pub mod demos;
+pub mod dmp;
 pub mod ds;
 pub mod gmm;
 pub mod gmr;
@@ -23,3 +25,4 @@ pub mod model;
 pub mod reach;
 pub mod rng;
 pub mod seds;
+pub mod timing;

@@ -207,3 +207,58 @@ mod tests {
         assert_eq!(swept_error_area(&a, &a), 0.0);
     }
 }
+
+/// Hausdorff distance between two paths taken as polylines: the largest distance from a
+/// vertex of either path to the nearest point (on a segment, not only a vertex) of the
+/// other. Sampling the same curve at different rates gives ≈ 0, as it should for "the same
+/// path". Brute force, O(n m).
+pub fn hausdorff(a: &Table, b: &Table) -> f64 {
+    fn to_polyline(x: &[f64], q: &Table) -> f64 {
+        if q.n() == 1 {
+            return dist(x, q.row(0));
+        }
+        let mut best = f64::INFINITY;
+        for i in 0..q.n() - 1 {
+            let (p0, p1) = (q.row(i), q.row(i + 1));
+            let mut dd = 0.0;
+            let mut dx = 0.0;
+            for j in 0..x.len() {
+                let s = p1[j] - p0[j];
+                dd += s * s;
+                dx += (x[j] - p0[j]) * s;
+            }
+            let u = if dd > 0.0 { (dx / dd).clamp(0.0, 1.0) } else { 0.0 };
+            let mut e = 0.0;
+            for j in 0..x.len() {
+                let c = p0[j] + u * (p1[j] - p0[j]);
+                e += (x[j] - c) * (x[j] - c);
+            }
+            best = best.min(e.sqrt());
+        }
+        best
+    }
+    let directed = |p: &Table, q: &Table| p.rows().map(|x| to_polyline(x, q)).fold(0.0, f64::max);
+    if a.n() == 0 || b.n() == 0 {
+        return f64::INFINITY;
+    }
+    directed(a, b).max(directed(b, a))
+}
+
+#[cfg(test)]
+mod hausdorff_tests {
+    use super::*;
+
+    #[test]
+    fn hausdorff_of_paths_ignores_sampling_but_not_shape() {
+        let a = Table::from_rows(2, vec![0.0, 0.0, 1.0, 0.0, 2.0, 0.0]).unwrap();
+        // The same segment sampled differently: distance 0.
+        let b = Table::from_rows(2, vec![0.0, 0.0, 0.3, 0.0, 2.0, 0.0]).unwrap();
+        assert!(hausdorff(&a, &b) < 1e-12);
+        // A path that goes further: its end is 3 away from a's end.
+        let c = Table::from_rows(2, vec![0.0, 0.0, 2.0, 0.0, 5.0, 0.0]).unwrap();
+        assert!((hausdorff(&a, &c) - 3.0).abs() < 1e-12);
+        // A bump of height 0.5 in the middle.
+        let d = Table::from_rows(2, vec![0.0, 0.0, 1.0, 0.5, 2.0, 0.0]).unwrap();
+        assert!((hausdorff(&a, &d) - 0.5).abs() < 1e-12);
+    }
+}

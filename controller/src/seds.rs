@@ -102,6 +102,10 @@ pub struct SedsParams {
     pub reg_covar: f64,
     /// Keep every `subsample`-th sample of each demonstration for fitting (default: 1).
     pub subsample: usize,
+    /// Fastest contraction [1/s]: the symmetric part of every Aₖ is kept ≽ −`max_rate` I,
+    /// which bounds how stiff the DS is (explicit Euler at step h stays accurate while
+    /// h · λ · max_rate ≪ 1); `None` leaves it free (default: `None`).
+    pub max_rate: Option<f64>,
     /// Rounds of gating refinement (gradient steps on the mixing weights' means, shapes
     /// and priors, then a new convex A-solve); 0 keeps the EM gating (default: 40; stops
     /// earlier once a round improves J by less than 0.01 %).
@@ -120,6 +124,7 @@ impl Default for SedsParams {
             reg_covar: 1e-6,
             subsample: 1,
             refine_iters: 40,
+            max_rate: None,
         }
     }
 }
@@ -213,6 +218,14 @@ pub fn fit(demos: &Demos, params: &SedsParams) -> Result<(Ds, TrainReport), Seds
         }
         None => 0.5 / mean_duration.max(1e-9),
     };
+    if let Some(r) = params.max_rate
+        && !(r.is_finite() && r > eps)
+    {
+        return Err(SedsError::InvalidParam {
+            name: "max_rate",
+            reason: format!("{r} must be finite and above the slowest rate ε = {eps}"),
+        });
+    }
 
     let n = joint.n();
     let mut e = vec![0.0; n * d];
@@ -230,6 +243,7 @@ pub fn fit(demos: &Demos, params: &SedsParams) -> Result<(Ds, TrainReport), Seds
         e: &e,
         xdot: &xdot,
         eps,
+        max_rate: params.max_rate,
     };
     // Gating from the ξ-marginal of the joint mixture, in coordinates scaled per axis.
     let mut gating = Gating::from_gmm(&gmm, &attractor, &e, n)?;
@@ -311,6 +325,7 @@ struct Problem<'a> {
     e: &'a [f64],
     xdot: &'a [f64],
     eps: f64,
+    max_rate: Option<f64>,
 }
 
 impl Problem<'_> {
@@ -387,7 +402,7 @@ impl Problem<'_> {
                 }
             }
         };
-        project(&mut x, d, k, self.eps);
+        project(&mut x, d, k, self.eps, self.max_rate);
         // J up to a constant: tr(A G Aᵀ) − 2 tr(A Cᵀ).
         let objective = |a: &DMatrix<f64>| -> f64 {
             (a * &g * a.transpose()).trace() - 2.0 * (a * c.transpose()).trace()
@@ -400,7 +415,7 @@ impl Problem<'_> {
             iterations = it + 1;
             let grad = &y * &g - &c; // ∇J / 2
             let mut xn = &y - grad * (1.0 / lip);
-            project(&mut xn, d, k, self.eps);
+            project(&mut xn, d, k, self.eps, self.max_rate);
             let f_new = objective(&xn);
             if f_new > f_prev {
                 // Adaptive restart: drop the momentum.
@@ -701,17 +716,20 @@ impl Gating {
     }
 }
 
-/// Frobenius projection of each d×d block of `a` (d × Kd) onto {A : (A + Aᵀ)/2 ≼ −ε I}.
-fn project(a: &mut DMatrix<f64>, d: usize, k: usize, eps: f64) {
+/// Frobenius projection of each d×d block of `a` (d × Kd) onto
+/// {A : −r_max I ≼ (A + Aᵀ)/2 ≼ −ε I} (r_max = ∞ when `max_rate` is `None`): the skew part
+/// is kept and the eigenvalues of the symmetric part are clipped into [−r_max, −ε].
+fn project(a: &mut DMatrix<f64>, d: usize, k: usize, eps: f64, max_rate: Option<f64>) {
+    let lo = max_rate.map_or(f64::NEG_INFINITY, |r| -r);
     for kk in 0..k {
         let blk = a.columns(kk * d, d).into_owned();
         let sym = (&blk + blk.transpose()) * 0.5;
         let skew = (&blk - blk.transpose()) * 0.5;
         let eig = SymmetricEigen::new(sym);
-        if eig.eigenvalues.max() <= -eps {
+        if eig.eigenvalues.max() <= -eps && eig.eigenvalues.min() >= lo {
             continue;
         }
-        let clipped = eig.eigenvalues.map(|l| l.min(-eps));
+        let clipped = eig.eigenvalues.map(|l| l.clamp(lo, -eps));
         let s = &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose();
         let s = (&s + s.transpose()) * 0.5;
         a.columns_mut(kk * d, d).copy_from(&(s + skew));

@@ -1,0 +1,1102 @@
+//! Discrete dynamic movement primitives (Ijspeert, Nakanishi, Hoffmann, Pastor & Schaal,
+//! Neural Computation 2013), the paper's Eq. 7–8, timed by the controller of Eq. 2–6
+//! through τ̃ = λτ (Eq. 9).
+//!
+//! τ is a *speed* (1 / duration) multiplying the whole system, as in Kim et al. (2010):
+//!
+//! ```text
+//! canonical system:      ż = −τ α_z z,                                  z(0) = 1
+//! transformation system: v̇ = τ (K (g − x) − D v + (g − x₀) ⊙ f_m(z)),   v(0) = 0
+//!                        ẋ = τ v                                         x(0) = x₀
+//! forcing term:          f_m(z) = Σᵢ ψᵢ(z) wᵢ z / Σᵢ ψᵢ(z),   ψᵢ(z) = exp(−hᵢ (z − cᵢ)²)
+//! ```
+//! `v = ẋ / τ` is the velocity in normalised time s = τ t, so K and D are dimensionless:
+//! the defaults K = 25 · 25/4 and D = 2√K = 25 (critically damped) are Ijspeert's α_y, β_y.
+//! The M centres cᵢ = exp(−α_z i / (M − 1)) are evenly spaced in time over one natural
+//! duration 1/τ; neighbours cross at half height (hᵢ = 4 ln 2 / (cᵢ₊₁ − cᵢ)², the last
+//! width repeats the one before).
+//!
+//! **Learning** ([`DmpParams::fit`]): every demonstration k is normalised by its own
+//! duration Tₖ (τₖ = 1/Tₖ), start x₀ₖ (first sample) and goal gₖ (last sample). Its
+//! samples give the forcing needed, in normalised time, Fₖ = dv/ds − K (gₖ − x) + D v with
+//! v = Tₖ ẋ and dv/ds = Tₖ² ẍ (finite differences as [`Demo::velocities`]). The samples of
+//! all demonstrations are pooled, and each weight solves its locally weighted regression
+//! minᵢ Σ ψᵢ(z) (F − Aₖ z wᵢ)², with Aₖ = gₖ − x₀ₖ per dimension:
+//! wᵢ = Σ ψᵢ Aₖ z F / (Σ ψᵢ Aₖ² z² + r Σ ψᵢ) (r = `regularization`). This is Ijspeert's
+//! Eq. 2.14 for one demonstration; for many it weighs each by its amplitude, so no division
+//! by g − x₀ happens. A demonstration whose |Aₖ| < `min_amplitude` in a dimension is left
+//! out of that dimension; a dimension left with none gets zero weights (a critically damped
+//! spring to the goal, see [`Dmp::shaped`]). The model's τ is 1 / (mean Tₖ).
+//!
+//! **Goal changes.** The goal is an argument of every [`Dmp::step`], so it can change
+//! between any two steps. x₀ is part of the [`DmpState`] and stays the start of the
+//! current motion: after a goal change the forcing term is rescaled by g_new − x₀ and the
+//! spring pulls toward g_new at once (Ijspeert's formulation; a new motion from the current
+//! point is [`Dmp::start`] again).
+//!
+//! **Integration** ([`Dmp::step`]): semi-implicit (symplectic) Euler with τ̃ = λτ, velocity
+//! first, then position with the new velocity; the phase decays exactly,
+//! z ← z exp(−τ̃ α_z Δt), so the phase and hence the timing do not drift with Δt. It is
+//! stable while τ̃ √K Δt < 2 (≈ 0.25 at τ̃ = 1.6 /s, Δt = 0.01 s). A step allocates
+//! nothing: the state is `Copy` and the model's basis is read in place.
+//!
+//! ```
+//! use catchds_controller::dmp::{DmpParams, minimum_jerk_demo};
+//! use catchds_controller::data::Demos;
+//! use catchds_controller::timing::TimedModel;
+//! let demos = Demos { columns: vec!["x".into()],
+//!                     demos: vec![minimum_jerk_demo(&[0.0], &[0.3], 0.8, 200)] };
+//! let dmp = DmpParams::default().fit::<1>(&demos).unwrap();
+//! assert!((dmp.natural_duration() - 0.8).abs() < 1e-9);
+//! let goal = dmp.learned_goal();
+//! let mut s = dmp.start(dmp.learned_start());
+//! for _ in 0..1600 { dmp.step(&mut s, &goal, 1.0, 0.001); }
+//! assert!((dmp.position(&s)[0] - 0.3).abs() < 1e-3);
+//! ```
+
+use std::path::Path;
+
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+use crate::data::{Demo, Demos, Table};
+use crate::timing::TimedModel;
+
+/// Version of the DMP file layout.
+pub const FORMAT_VERSION: u32 = 1;
+/// Value of the `kind` field of DMP files.
+pub const KIND_DMP: &str = "dmp";
+/// Fewest samples a demonstration needs (accelerations are second differences).
+pub const MIN_SAMPLES: usize = 3;
+
+/// Why a DMP could not be learned, loaded or saved.
+#[derive(Debug, thiserror::Error)]
+pub enum DmpError {
+    /// A parameter is out of its range.
+    #[error("DMP parameter `{name}` = {value}: must be {expected}")]
+    Param {
+        /// Field of [`DmpParams`].
+        name: &'static str,
+        /// Value given.
+        value: f64,
+        /// The allowed range.
+        expected: &'static str,
+    },
+    /// `basis` = 0.
+    #[error("basis = 0: the forcing term needs at least one basis function (30 is a good start)")]
+    NoBasis,
+    /// No demonstration to learn from.
+    #[error("no demonstrations: give at least one demo to learn a DMP from")]
+    NoDemos,
+    /// The demonstrations' state dimension is not the model's.
+    #[error(
+        "the DMP is {expected}-dimensional but the demonstrations have {got} state columns; \
+         learn a Dmp::<{got}> or select {expected} columns"
+    )]
+    Dimension {
+        /// The model's D.
+        expected: usize,
+        /// The demonstrations'.
+        got: usize,
+    },
+    /// A demonstration is too short.
+    #[error(
+        "demo {demo} has {got} samples; a DMP needs at least {min} per demo \
+         (accelerations are finite differences): drop it or record it longer"
+    )]
+    TooFewSamples {
+        /// Index of the demo.
+        demo: usize,
+        /// Samples it has.
+        got: usize,
+        /// [`MIN_SAMPLES`].
+        min: usize,
+    },
+    /// Times are not finite and strictly increasing.
+    #[error("demo {demo}, sample {sample}: times must be finite and strictly increasing; sort the demo by t")]
+    Time {
+        /// Index of the demo.
+        demo: usize,
+        /// Index of the sample.
+        sample: usize,
+    },
+    /// A state value is NaN or infinite.
+    #[error("demo {demo}, sample {sample}: the state is not finite; repair or remove the sample")]
+    NonFinite {
+        /// Index of the demo.
+        demo: usize,
+        /// Index of the sample.
+        sample: usize,
+    },
+    /// A demonstration's table does not match its times.
+    #[error("demo {demo}: {what}")]
+    Shape {
+        /// Index of the demo.
+        demo: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// The file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// Cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not JSON, or not the expected fields.
+    #[error("{path}: not a catchds DMP file: {reason}")]
+    Json {
+        /// File.
+        path: String,
+        /// What the parser said (with line and column).
+        reason: String,
+    },
+    /// Written by another layout version.
+    #[error("{path}: format_version {got}, this build reads {FORMAT_VERSION}; learn the DMP again")]
+    Version {
+        /// File.
+        path: String,
+        /// Found.
+        got: u32,
+    },
+    /// A field of the file is invalid or inconsistent with the others.
+    #[error("{path}: field `{field}`: {reason}")]
+    Field {
+        /// File.
+        path: String,
+        /// Field (with index, e.g. `weights[3]`).
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// How a DMP is learned. Build with the setters, then [`DmpParams::fit`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DmpParams {
+    /// Number M of Gaussian basis functions of the forcing term (default: `30`).
+    pub basis: usize,
+    /// Phase decay α_z: the phase is exp(−α_z) at the end of one natural duration
+    /// (default: `4.605170185988092` = ln 100, so z = 0.01 there).
+    pub alpha_z: f64,
+    /// Spring constant K of the transformation system, dimensionless (default: `156.25`
+    /// = Ijspeert's α_y β_y = 25 · 25/4).
+    pub stiffness: f64,
+    /// Damping D; `None` is critical damping 2√K (default: `None`, i.e. 25 at the default K).
+    pub damping: Option<f64>,
+    /// Ridge r of each basis function's regression, relative to its total activation, in
+    /// (state units)² (default: `1e-10`).
+    pub regularization: f64,
+    /// A demonstration whose |g − x₀| is below this in a dimension is left out of that
+    /// dimension's regression, in state units (default: `1e-6`).
+    pub min_amplitude: f64,
+}
+
+impl Default for DmpParams {
+    fn default() -> Self {
+        Self {
+            basis: 30,
+            alpha_z: 100f64.ln(),
+            stiffness: 156.25,
+            damping: None,
+            regularization: 1e-10,
+            min_amplitude: 1e-6,
+        }
+    }
+}
+
+/// [`DmpParams`] checked, damping resolved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Checked {
+    basis: usize,
+    alpha_z: f64,
+    stiffness: f64,
+    damping: f64,
+    regularization: f64,
+    min_amplitude: f64,
+}
+
+impl DmpParams {
+    /// Sets [`DmpParams::basis`].
+    #[must_use]
+    pub fn basis(mut self, m: usize) -> Self {
+        self.basis = m;
+        self
+    }
+    /// Sets [`DmpParams::alpha_z`].
+    #[must_use]
+    pub fn alpha_z(mut self, a: f64) -> Self {
+        self.alpha_z = a;
+        self
+    }
+    /// Sets [`DmpParams::stiffness`].
+    #[must_use]
+    pub fn stiffness(mut self, k: f64) -> Self {
+        self.stiffness = k;
+        self
+    }
+    /// Sets [`DmpParams::damping`].
+    #[must_use]
+    pub fn damping(mut self, d: Option<f64>) -> Self {
+        self.damping = d;
+        self
+    }
+    /// Sets [`DmpParams::regularization`].
+    #[must_use]
+    pub fn regularization(mut self, r: f64) -> Self {
+        self.regularization = r;
+        self
+    }
+    /// Sets [`DmpParams::min_amplitude`].
+    #[must_use]
+    pub fn min_amplitude(mut self, a: f64) -> Self {
+        self.min_amplitude = a;
+        self
+    }
+
+    fn check(&self) -> Result<Checked, DmpError> {
+        let param = |name, value, expected| {
+            Err(DmpError::Param {
+                name,
+                value,
+                expected,
+            })
+        };
+        if self.basis == 0 {
+            return Err(DmpError::NoBasis);
+        }
+        if !(self.alpha_z.is_finite() && self.alpha_z > 0.0) {
+            return param(
+                "alpha_z",
+                self.alpha_z,
+                "positive and finite (ln 100 ≈ 4.6 is usual)",
+            );
+        }
+        if !(self.stiffness.is_finite() && self.stiffness > 0.0) {
+            return param(
+                "stiffness",
+                self.stiffness,
+                "positive and finite (156.25 is usual)",
+            );
+        }
+        let damping = self.damping.unwrap_or(2.0 * self.stiffness.sqrt());
+        if !(damping.is_finite() && damping > 0.0) {
+            return param("damping", damping, "positive and finite, or None for 2√K");
+        }
+        if !(self.regularization.is_finite() && self.regularization >= 0.0) {
+            return param("regularization", self.regularization, "≥ 0 and finite");
+        }
+        if !(self.min_amplitude.is_finite() && self.min_amplitude >= 0.0) {
+            return param("min_amplitude", self.min_amplitude, "≥ 0 and finite");
+        }
+        Ok(Checked {
+            basis: self.basis,
+            alpha_z: self.alpha_z,
+            stiffness: self.stiffness,
+            damping,
+            regularization: self.regularization,
+            min_amplitude: self.min_amplitude,
+        })
+    }
+
+    /// Learns a `D`-dimensional DMP from `demos` (see the module docs).
+    pub fn fit<const D: usize>(&self, demos: &Demos) -> Result<Dmp<D>, DmpError> {
+        Dmp::learn(demos, self)
+    }
+}
+
+/// One Gaussian basis function of the forcing term with its weights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Basis<const D: usize> {
+    center: f64,
+    width: f64,
+    weight: SVector<f64, D>,
+}
+
+/// Centres and widths of `m` basis functions (module docs).
+fn basis_layout(m: usize, alpha_z: f64) -> Vec<(f64, f64)> {
+    if m == 1 {
+        // One basis: the normalised forcing term is w z whatever the width.
+        return vec![((-0.5 * alpha_z).exp(), 1.0)];
+    }
+    let c: Vec<f64> = (0..m)
+        .map(|i| (-alpha_z * i as f64 / (m - 1) as f64).exp())
+        .collect();
+    (0..m)
+        .map(|i| {
+            let gap = if i + 1 < m {
+                c[i] - c[i + 1]
+            } else {
+                c[i - 1] - c[i]
+            };
+            (c[i], 4.0 * std::f64::consts::LN_2 / (gap * gap))
+        })
+        .collect()
+}
+
+/// Integration state of a [`Dmp`]: position, scaled velocity, phase and motion start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DmpState<const D: usize> {
+    /// Position x.
+    pub x: SVector<f64, D>,
+    /// Velocity in normalised time, v = ẋ / τ̃.
+    pub v: SVector<f64, D>,
+    /// Phase z, 1 at the start, decaying to 0.
+    pub z: f64,
+    /// Start x₀ of the current motion (kept on goal changes).
+    pub x0: SVector<f64, D>,
+}
+
+/// A learned discrete DMP of dimension `D` (module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dmp<const D: usize> {
+    params: DmpParams,
+    checked: Checked,
+    tau: f64,
+    start: SVector<f64, D>,
+    goal: SVector<f64, D>,
+    columns: Vec<String>,
+    basis: Vec<Basis<D>>,
+}
+
+fn check_demos<const D: usize>(demos: &Demos) -> Result<(), DmpError> {
+    if demos.demos.is_empty() {
+        return Err(DmpError::NoDemos);
+    }
+    if demos.dim() != D {
+        return Err(DmpError::Dimension {
+            expected: D,
+            got: demos.dim(),
+        });
+    }
+    for (k, demo) in demos.demos.iter().enumerate() {
+        if demo.x.d != D {
+            return Err(DmpError::Dimension {
+                expected: D,
+                got: demo.x.d,
+            });
+        }
+        if demo.x.values.len() != demo.t.len() * D {
+            return Err(DmpError::Shape {
+                demo: k,
+                what: format!(
+                    "{} times but {} state values (dimension {D})",
+                    demo.t.len(),
+                    demo.x.values.len()
+                ),
+            });
+        }
+        if demo.len() < MIN_SAMPLES {
+            return Err(DmpError::TooFewSamples {
+                demo: k,
+                got: demo.len(),
+                min: MIN_SAMPLES,
+            });
+        }
+        for (i, &t) in demo.t.iter().enumerate() {
+            if !t.is_finite() || (i > 0 && !(t > demo.t[i - 1])) {
+                return Err(DmpError::Time { demo: k, sample: i });
+            }
+        }
+        if let Some(i) = demo.x.rows().position(|r| r.iter().any(|v| !v.is_finite())) {
+            return Err(DmpError::NonFinite { demo: k, sample: i });
+        }
+    }
+    Ok(())
+}
+
+fn row<const D: usize>(t: &Table, i: usize) -> SVector<f64, D> {
+    SVector::from_column_slice(t.row(i))
+}
+
+impl<const D: usize> Dmp<D> {
+    /// Learns from `demos` with `params` (module docs): their dimension must be `D`, each
+    /// demo needs [`MIN_SAMPLES`] finite samples at strictly increasing times.
+    pub fn learn(demos: &Demos, params: &DmpParams) -> Result<Self, DmpError> {
+        let p = params.check()?;
+        check_demos::<D>(demos)?;
+        let layout = basis_layout(p.basis, p.alpha_z);
+        let zero = SVector::<f64, D>::zeros();
+        let (mut num, mut den, mut mass) = (vec![zero; p.basis], vec![zero; p.basis], vec![zero; p.basis]);
+        let n = demos.demos.len() as f64;
+        let (mut start, mut goal, mut mean_duration) = (zero, zero, 0.0);
+        let mut psi = vec![0.0; p.basis];
+        for demo in &demos.demos {
+            let dur = demo.duration();
+            let x0 = row::<D>(&demo.x, 0);
+            let g = row::<D>(&demo.x, demo.len() - 1);
+            start += x0 / n;
+            goal += g / n;
+            mean_duration += dur / n;
+            let amp = g - x0;
+            let used = amp.map(|a| {
+                if a.abs() >= p.min_amplitude && a != 0.0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            });
+            let vel = demo.velocities();
+            let acc = Demo {
+                t: demo.t.clone(),
+                x: vel.clone(),
+            }
+            .velocities();
+            for i in 0..demo.len() {
+                let z = (-p.alpha_z * (demo.t[i] - demo.t[0]) / dur).exp();
+                let x = row::<D>(&demo.x, i);
+                let v = row::<D>(&vel, i) * dur;
+                let dv = row::<D>(&acc, i) * (dur * dur);
+                let f = dv - (g - x) * p.stiffness + v * p.damping;
+                for (b, &(c, h)) in layout.iter().enumerate() {
+                    psi[b] = (-h * (z - c) * (z - c)).exp();
+                }
+                let s = amp.component_mul(&used) * z;
+                for b in 0..p.basis {
+                    num[b] += s.component_mul(&f) * psi[b];
+                    den[b] += s.component_mul(&s) * psi[b];
+                    mass[b] += used * psi[b];
+                }
+            }
+        }
+        let basis = layout
+            .iter()
+            .enumerate()
+            .map(|(b, &(center, width))| {
+                let weight = SVector::from_fn(|j, _| {
+                    let d = den[b][j] + p.regularization * mass[b][j];
+                    if d > 0.0 { num[b][j] / d } else { 0.0 }
+                });
+                Basis {
+                    center,
+                    width,
+                    weight,
+                }
+            })
+            .collect();
+        Ok(Self {
+            params: *params,
+            checked: p,
+            tau: 1.0 / mean_duration,
+            start,
+            goal,
+            columns: demos.columns.clone(),
+            basis,
+        })
+    }
+
+    /// The speed τ learned (1 / mean demonstration duration) [1/s].
+    pub fn tau(&self) -> f64 {
+        self.tau
+    }
+    /// The duration 1/τ of a motion at λ = 1 [s]: the mean demonstration duration.
+    pub fn natural_duration(&self) -> f64 {
+        1.0 / self.tau
+    }
+    /// The parameters it was learned with.
+    pub fn params(&self) -> &DmpParams {
+        &self.params
+    }
+    /// Damping D in use (2√K unless given).
+    pub fn damping(&self) -> f64 {
+        self.checked.damping
+    }
+    /// Number of basis functions M.
+    pub fn basis_count(&self) -> usize {
+        self.basis.len()
+    }
+    /// Names of the state dimensions.
+    pub fn columns(&self) -> &[String] {
+        &self.columns
+    }
+    /// Mean start of the demonstrations.
+    pub fn learned_start(&self) -> SVector<f64, D> {
+        self.start
+    }
+    /// Mean goal (end point) of the demonstrations.
+    pub fn learned_goal(&self) -> SVector<f64, D> {
+        self.goal
+    }
+    /// Whether each dimension has a learned shape (false: no demonstration moved in it by at
+    /// least `min_amplitude`, so it is a plain critically damped spring to the goal).
+    pub fn shaped(&self) -> [bool; D] {
+        std::array::from_fn(|j| self.basis.iter().any(|b| b.weight[j] != 0.0))
+    }
+    /// Weights of basis function `i`, one per dimension.
+    pub fn weights(&self, i: usize) -> SVector<f64, D> {
+        self.basis[i].weight
+    }
+
+    /// A new motion from `x0`: at rest, phase 1.
+    pub fn start(&self, x0: SVector<f64, D>) -> DmpState<D> {
+        DmpState {
+            x: x0,
+            v: SVector::zeros(),
+            z: 1.0,
+            x0,
+        }
+    }
+
+    /// The normalised forcing term f_m(z) (before scaling by g − x₀); allocation-free.
+    #[inline]
+    pub fn forcing(&self, z: f64) -> SVector<f64, D> {
+        let mut acc = SVector::<f64, D>::zeros();
+        let mut sum = 0.0;
+        for b in &self.basis {
+            let d = z - b.center;
+            let psi = (-b.width * d * d).exp();
+            sum += psi;
+            acc.axpy(psi, &b.weight, 1.0);
+        }
+        if sum > f64::MIN_POSITIVE {
+            acc * (z / sum)
+        } else {
+            SVector::zeros()
+        }
+    }
+
+    /// Runs `steps` steps of [`Dmp::step`] toward `goal` at speed `lambda`, starting a new
+    /// motion from `x0` every 1.5 natural durations: a steady workload for benchmarks (the
+    /// phase never decays into subnormal numbers). Returns the last state.
+    pub fn repeat_motions(
+        &self,
+        x0: SVector<f64, D>,
+        goal: &SVector<f64, D>,
+        lambda: f64,
+        dt: f64,
+        steps: usize,
+    ) -> DmpState<D> {
+        let per_motion = ((1.5 / (lambda * self.tau * dt)).ceil() as usize).max(1);
+        let mut s = self.start(x0);
+        for i in 0..steps {
+            if i % per_motion == 0 {
+                s = self.start(x0);
+            }
+            self.step(&mut s, goal, lambda, dt);
+        }
+        s
+    }
+
+    /// The file form of the model.
+    pub fn to_file(&self) -> DmpFile {
+        DmpFile {
+            format_version: FORMAT_VERSION,
+            kind: KIND_DMP.to_string(),
+            dim: D,
+            basis: self.basis.len(),
+            columns: self.columns.clone(),
+            params: self.params,
+            tau: self.tau,
+            start: self.start.iter().copied().collect(),
+            goal: self.goal.iter().copied().collect(),
+            weights: self
+                .basis
+                .iter()
+                .map(|b| b.weight.iter().copied().collect())
+                .collect(),
+        }
+    }
+
+    /// Writes the model to `path` as JSON.
+    pub fn save(&self, path: &Path) -> Result<(), DmpError> {
+        let p = path.display().to_string();
+        let text = serde_json::to_string_pretty(&self.to_file()).map_err(|e| DmpError::Json {
+            path: p.clone(),
+            reason: e.to_string(),
+        })?;
+        std::fs::write(path, text).map_err(|source| DmpError::Io { path: p, source })
+    }
+
+    /// Reads and checks a model written by [`Dmp::save`].
+    pub fn load(path: &Path) -> Result<Self, DmpError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| DmpError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        DmpFile::parse(&text, &p)?.into_dmp(&p)
+    }
+}
+
+impl<const D: usize> TimedModel<D> for Dmp<D> {
+    type State = DmpState<D>;
+
+    fn position(&self, state: &DmpState<D>) -> SVector<f64, D> {
+        state.x
+    }
+
+    /// One semi-implicit Euler step of Eq. 7–8 with τ̃ = λτ (Eq. 9), toward `goal`; the
+    /// phase decays exactly. `lambda` and `dt` are used as given (the timing controller
+    /// bounds λ). Allocation-free.
+    #[inline]
+    fn step(&self, state: &mut DmpState<D>, goal: &SVector<f64, D>, lambda: f64, dt: f64) {
+        let h = lambda * self.tau * dt;
+        let f = self.forcing(state.z);
+        let p = &self.checked;
+        let acc = (goal - state.x) * p.stiffness - state.v * p.damping + (goal - state.x0).component_mul(&f);
+        state.v += acc * h;
+        state.x += state.v * h;
+        state.z *= (-p.alpha_z * h).exp();
+    }
+}
+
+/// The JSON layout of a DMP file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DmpFile {
+    /// [`FORMAT_VERSION`].
+    pub format_version: u32,
+    /// [`KIND_DMP`].
+    pub kind: String,
+    /// State dimension D.
+    pub dim: usize,
+    /// Number of basis functions M (= `params.basis`).
+    pub basis: usize,
+    /// Names of the state dimensions.
+    pub columns: Vec<String>,
+    /// Learning parameters (α_z, K, D are used to run the model).
+    pub params: DmpParams,
+    /// Speed τ [1/s].
+    pub tau: f64,
+    /// Mean start of the demonstrations (dim entries).
+    pub start: Vec<f64>,
+    /// Mean goal of the demonstrations (dim entries).
+    pub goal: Vec<f64>,
+    /// Weights, `basis` rows of `dim`.
+    pub weights: Vec<Vec<f64>>,
+}
+
+impl DmpFile {
+    /// Parses the JSON text of a file; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, DmpError> {
+        serde_json::from_str(text).map_err(|e| DmpError::Json {
+            path: origin.to_string(),
+            reason: e.to_string(),
+        })
+    }
+
+    /// Checks every field (version, kind, shapes against `D`, finite values, parameters)
+    /// and builds the model; `origin` names the file in errors.
+    pub fn into_dmp<const D: usize>(self, origin: &str) -> Result<Dmp<D>, DmpError> {
+        let field = |field: String, reason: String| DmpError::Field {
+            path: origin.to_string(),
+            field,
+            reason,
+        };
+        if self.format_version != FORMAT_VERSION {
+            return Err(DmpError::Version {
+                path: origin.to_string(),
+                got: self.format_version,
+            });
+        }
+        if self.kind != KIND_DMP {
+            return Err(field(
+                "kind".into(),
+                format!("{:?}, expected {KIND_DMP:?}", self.kind),
+            ));
+        }
+        if self.dim != D {
+            return Err(field(
+                "dim".into(),
+                format!("{}, but a {D}-dimensional DMP was asked for", self.dim),
+            ));
+        }
+        let checked = self
+            .params
+            .check()
+            .map_err(|e| field("params".into(), e.to_string()))?;
+        if self.basis != checked.basis {
+            return Err(field(
+                "basis".into(),
+                format!("{}, but params.basis is {}", self.basis, checked.basis),
+            ));
+        }
+        if self.columns.len() != D {
+            return Err(field(
+                "columns".into(),
+                format!("{} names for dim {D}", self.columns.len()),
+            ));
+        }
+        if !(self.tau.is_finite() && self.tau > 0.0) {
+            return Err(field(
+                "tau".into(),
+                format!("{} must be positive and finite", self.tau),
+            ));
+        }
+        let vector = |name: &str, v: &[f64]| -> Result<SVector<f64, D>, DmpError> {
+            if v.len() != D {
+                return Err(field(
+                    name.into(),
+                    format!("{} entries, expected dim = {D}", v.len()),
+                ));
+            }
+            if let Some(j) = v.iter().position(|x| !x.is_finite()) {
+                return Err(field(format!("{name}[{j}]"), "not finite".into()));
+            }
+            Ok(SVector::from_column_slice(v))
+        };
+        let start = vector("start", &self.start)?;
+        let goal = vector("goal", &self.goal)?;
+        if self.weights.len() != self.basis {
+            return Err(field(
+                "weights".into(),
+                format!("{} rows, expected basis = {}", self.weights.len(), self.basis),
+            ));
+        }
+        let layout = basis_layout(checked.basis, checked.alpha_z);
+        let mut basis = Vec::with_capacity(self.basis);
+        for (i, (w, &(center, width))) in self.weights.iter().zip(&layout).enumerate() {
+            let weight = vector(&format!("weights[{i}]"), w)?;
+            basis.push(Basis {
+                center,
+                width,
+                weight,
+            });
+        }
+        Ok(Dmp {
+            params: self.params,
+            checked,
+            tau: self.tau,
+            start,
+            goal,
+            columns: self.columns,
+            basis,
+        })
+    }
+}
+
+/// A minimum-jerk demonstration from `x0` to `goal` (same length) over `duration_s`, with
+/// `samples` evenly spaced samples: x(t) = x₀ + (g − x₀)(10 s³ − 15 s⁴ + 6 s⁵), s = t/T. A
+/// synthetic motion for tests and benchmarks.
+pub fn minimum_jerk_demo(x0: &[f64], goal: &[f64], duration_s: f64, samples: usize) -> Demo {
+    let d = x0.len().min(goal.len());
+    let n = samples.max(2);
+    let mut x = Table::new(d);
+    let mut t = Vec::with_capacity(n);
+    let mut r = vec![0.0; d];
+    for i in 0..n {
+        let s = i as f64 / (n - 1) as f64;
+        let shape = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+        for j in 0..d {
+            r[j] = x0[j] + (goal[j] - x0[j]) * shape;
+        }
+        t.push(s * duration_s);
+        x.push(&r);
+    }
+    Demo { t, x }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Vector1, Vector3};
+
+    fn demos(list: Vec<Demo>) -> Demos {
+        let d = list[0].x.d;
+        Demos {
+            columns: (0..d).map(|j| format!("q{j}")).collect(),
+            demos: list,
+        }
+    }
+
+    /// A curved 3-D demonstration: minimum jerk plus a bump (s(1 − s))² per dimension.
+    fn curved(x0: [f64; 3], g: [f64; 3], bump: [f64; 3], dur: f64, n: usize) -> Demo {
+        let mut demo = minimum_jerk_demo(&x0, &g, dur, n);
+        for i in 0..n {
+            let s = demo.t[i] / dur;
+            for j in 0..3 {
+                demo.x.values[i * 3 + j] += 16.0 * bump[j] * (s * (1.0 - s)).powi(2);
+            }
+        }
+        demo
+    }
+
+    /// Runs from `x0` toward `goal` at `lambda` with step `dt`, sampling at `times`.
+    fn rollout<const D: usize>(
+        dmp: &Dmp<D>,
+        x0: SVector<f64, D>,
+        goal: SVector<f64, D>,
+        lambda: f64,
+        dt: f64,
+        times: &[f64],
+    ) -> Vec<SVector<f64, D>> {
+        let mut s = dmp.start(x0);
+        let mut t = 0.0;
+        let mut out = Vec::new();
+        for &tk in times {
+            while t + 0.5 * dt < tk {
+                dmp.step(&mut s, &goal, lambda, dt);
+                t += dt;
+            }
+            out.push(s.x);
+        }
+        out
+    }
+
+    fn rms<const D: usize>(a: &[SVector<f64, D>], demo: &Demo) -> f64 {
+        let e: f64 = a
+            .iter()
+            .enumerate()
+            .map(|(i, x)| (x - row::<D>(&demo.x, i)).norm_squared())
+            .sum();
+        (e / a.len() as f64).sqrt()
+    }
+
+    fn arrival<const D: usize>(dmp: &Dmp<D>, x0: SVector<f64, D>, g: SVector<f64, D>, lambda: f64) -> f64 {
+        let (dt, mut t) = (1e-4, 0.0);
+        let mut s = dmp.start(x0);
+        while (s.x - g).norm() > 1e-3 * (g - x0).norm() && t < 20.0 {
+            dmp.step(&mut s, &g, lambda, dt);
+            t += dt;
+        }
+        t
+    }
+
+    #[test]
+    fn reproduces_a_minimum_jerk_demo_in_1d() {
+        let demo = minimum_jerk_demo(&[0.1], &[0.4], 0.8, 401);
+        let dmp = DmpParams::default().fit::<1>(&demos(vec![demo.clone()])).unwrap();
+        assert!((dmp.tau() - 1.25).abs() < 1e-12);
+        let got = rollout(&dmp, Vector1::new(0.1), dmp.learned_goal(), 1.0, 1e-4, &demo.t);
+        let e = rms(&got, &demo);
+        assert!(e < 0.003 * 0.3, "rms {e}");
+        // Without the forcing term the spring alone is far off the demonstration.
+        let spring = DmpParams::default()
+            .min_amplitude(1.0)
+            .fit::<1>(&demos(vec![demo.clone()]))
+            .unwrap();
+        assert_eq!(spring.shaped(), [false]);
+        let e0 = rms(
+            &rollout(
+                &spring,
+                Vector1::new(0.1),
+                spring.learned_goal(),
+                1.0,
+                1e-4,
+                &demo.t,
+            ),
+            &demo,
+        );
+        assert!(e0 > 10.0 * e, "spring {e0} vs dmp {e}");
+    }
+
+    #[test]
+    fn reproduces_a_curved_3d_demo_and_scales_with_the_goal() {
+        let demo = curved([0.0, 0.2, -0.1], [0.3, -0.1, 0.2], [0.05, 0.08, -0.04], 1.0, 501);
+        let dmp = DmpParams::default().fit::<3>(&demos(vec![demo.clone()])).unwrap();
+        let x0 = Vector3::new(0.0, 0.2, -0.1);
+        let g = dmp.learned_goal();
+        let got = rollout(&dmp, x0, g, 1.0, 1e-3, &demo.t);
+        let e = rms(&got, &demo);
+        assert!(e < 0.005 * (g - x0).norm(), "rms {e}");
+        // Doubling g − x₀ doubles the motion about x₀ (the forcing term scales with it).
+        let g2 = x0 + (g - x0) * 2.0;
+        let got2 = rollout(&dmp, x0, g2, 1.0, 1e-3, &demo.t);
+        for (a, b) in got.iter().zip(&got2) {
+            assert!(((b - x0) - (a - x0) * 2.0).norm() < 1e-9, "{a} {b}");
+        }
+    }
+
+    #[test]
+    fn converges_to_a_goal_changed_mid_motion() {
+        let demo = curved([0.0, 0.0, 0.0], [0.3, 0.2, 0.1], [0.05, -0.05, 0.02], 0.8, 201);
+        let dmp = DmpParams::default().fit::<3>(&demos(vec![demo])).unwrap();
+        let (g1, g2) = (dmp.learned_goal(), Vector3::new(0.1, 0.35, -0.15));
+        let mut s = dmp.start(Vector3::zeros());
+        let dt = 0.002;
+        for _ in 0..200 {
+            dmp.step(&mut s, &g1, 1.0, dt);
+        }
+        assert!((s.x - g1).norm() > 0.01 && (s.x - g2).norm() > 0.1, "{}", s.x);
+        for _ in 0..1500 {
+            dmp.step(&mut s, &g2, 1.0, dt);
+        }
+        assert_eq!(s.x0, Vector3::zeros(), "x0 is kept on a goal change");
+        assert!((s.x - g2).norm() < 1e-4, "{}", s.x);
+        assert!(s.v.norm() < 1e-3);
+    }
+
+    #[test]
+    fn lambda_two_arrives_in_half_the_time() {
+        let demo = curved([0.0, 0.0, 0.0], [0.3, 0.2, 0.1], [0.05, -0.05, 0.02], 0.8, 201);
+        let dmp = DmpParams::default().fit::<3>(&demos(vec![demo])).unwrap();
+        let (x0, g) = (Vector3::zeros(), dmp.learned_goal());
+        let t1 = arrival(&dmp, x0, g, 1.0);
+        let t2 = arrival(&dmp, x0, g, 2.0);
+        assert!(
+            t1 > 0.5 * dmp.natural_duration() && t1 < 3.0 * dmp.natural_duration(),
+            "{t1}"
+        );
+        assert!((t2 / t1 - 0.5).abs() < 0.005, "{t1} {t2}");
+    }
+
+    #[test]
+    fn learns_one_shape_from_demos_of_different_durations_and_amplitudes() {
+        let a = curved([0.0, 0.0, 0.0], [0.2, 0.1, -0.1], [0.03, 0.02, 0.01], 0.6, 151);
+        let b = curved(
+            [0.1, -0.1, 0.0],
+            [0.6, 0.15, -0.25],
+            [0.075, 0.05, 0.025],
+            1.0,
+            301,
+        );
+        let set = demos(vec![a.clone(), b.clone()]);
+        let dmp = DmpParams::default().fit::<3>(&set).unwrap();
+        assert!((dmp.natural_duration() - 0.8).abs() < 1e-12);
+        for (demo, x0, dur) in [(&a, [0.0, 0.0, 0.0], 0.6), (&b, [0.1, -0.1, 0.0], 1.0)] {
+            let x0 = Vector3::from(x0);
+            let g = row::<3>(&demo.x, demo.len() - 1);
+            let lambda = dmp.natural_duration() / dur;
+            let e = rms(&rollout(&dmp, x0, g, lambda, 1e-4, &demo.t), demo);
+            assert!(e < 0.005 * (g - x0).norm(), "demo of {dur} s: rms {e}");
+        }
+        // A demo that does not move in a dimension neither breaks nor drives it.
+        let mut flat = b.clone();
+        for i in 0..flat.len() {
+            flat.x.values[i * 3 + 2] = 0.0;
+        }
+        let dmp = DmpParams::default().fit::<3>(&demos(vec![flat])).unwrap();
+        assert_eq!(dmp.shaped(), [true, true, false]);
+        assert!((0..dmp.basis_count()).all(|i| dmp.weights(i).iter().all(|w| w.is_finite())));
+    }
+
+    #[test]
+    fn bad_input_is_a_typed_error() {
+        let good = minimum_jerk_demo(&[0.0, 0.0], &[1.0, 1.0], 1.0, 50);
+        let e = DmpParams::default()
+            .fit::<3>(&demos(vec![good.clone()]))
+            .unwrap_err();
+        assert!(matches!(e, DmpError::Dimension { expected: 3, got: 2 }), "{e}");
+        assert!(e.to_string().contains("Dmp::<2>"), "{e}");
+        let short = minimum_jerk_demo(&[0.0, 0.0], &[1.0, 1.0], 1.0, 2);
+        let e = DmpParams::default()
+            .fit::<2>(&demos(vec![good.clone(), short]))
+            .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DmpError::TooFewSamples {
+                    demo: 1,
+                    got: 2,
+                    min: 3
+                }
+            ),
+            "{e}"
+        );
+        let mut nan = good.clone();
+        nan.x.values[21] = f64::NAN;
+        let e = DmpParams::default().fit::<2>(&demos(vec![nan])).unwrap_err();
+        assert!(matches!(e, DmpError::NonFinite { demo: 0, sample: 10 }), "{e}");
+        let mut back = good.clone();
+        back.t[5] = back.t[4];
+        let e = DmpParams::default().fit::<2>(&demos(vec![back])).unwrap_err();
+        assert!(matches!(e, DmpError::Time { demo: 0, sample: 5 }), "{e}");
+        let e = DmpParams::default()
+            .basis(0)
+            .fit::<2>(&demos(vec![good.clone()]))
+            .unwrap_err();
+        assert!(matches!(e, DmpError::NoBasis), "{e}");
+        let e = DmpParams::default()
+            .stiffness(-1.0)
+            .fit::<2>(&demos(vec![good.clone()]))
+            .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DmpError::Param {
+                    name: "stiffness",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let e = DmpParams::default()
+            .damping(Some(f64::NAN))
+            .fit::<2>(&demos(vec![good]))
+            .unwrap_err();
+        assert!(matches!(e, DmpError::Param { name: "damping", .. }), "{e}");
+        let none = Demos {
+            columns: vec!["x".into(), "y".into()],
+            demos: vec![],
+        };
+        assert!(matches!(
+            DmpParams::default().fit::<2>(&none),
+            Err(DmpError::NoDemos)
+        ));
+    }
+
+    #[test]
+    fn a_step_touches_no_heap() {
+        // `unsafe_code = "forbid"` rules out a counting allocator, so this is by
+        // construction: the state is Copy and holds exactly its numbers, no pointer.
+        fn copy<T: Copy>() {}
+        copy::<DmpState<7>>();
+        assert_eq!(std::mem::size_of::<DmpState<7>>(), (3 * 7 + 1) * 8);
+        let demo = minimum_jerk_demo(&[0.0; 7], &[0.3; 7], 1.0, 100);
+        let dmp = DmpParams::default().fit::<7>(&demos(vec![demo])).unwrap();
+        let (x0, g) = (dmp.learned_start(), dmp.learned_goal());
+        let mut s = dmp.start(x0);
+        for _ in 0..600 {
+            dmp.step(&mut s, &g, 1.0, 0.002);
+        }
+        assert_eq!(dmp.repeat_motions(x0, &g, 1.0, 0.002, 600), s);
+        assert!(s.z < 0.01 && (s.x - g).amax() < 1e-3, "{s:?}");
+        // Long runs restart every 1.5 natural durations: the phase stays above exp(−1.5 α_z).
+        let long = dmp.repeat_motions(x0, &g, 1.0, 0.002, 100_000);
+        assert!(long.z >= (-1.5 * dmp.params().alpha_z).exp() * 0.99, "{}", long.z);
+    }
+
+    #[test]
+    fn file_round_trip_and_refusals() {
+        let demo = curved([0.0, 0.0, 0.0], [0.3, 0.2, 0.1], [0.05, -0.05, 0.02], 0.8, 201);
+        let dmp = DmpParams::default()
+            .basis(12)
+            .fit::<3>(&demos(vec![demo]))
+            .unwrap();
+        let dir = std::env::temp_dir().join(format!("catchds-dmp-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("dmp.json");
+        dmp.save(&path).unwrap();
+        let back = Dmp::<3>::load(&path).unwrap();
+        assert_eq!(back, dmp);
+        let e = Dmp::<2>::load(&path).unwrap_err();
+        assert!(
+            matches!(&e, DmpError::Field { field, .. } if field == "dim"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+
+        let file = dmp.to_file();
+        let mut f = file.clone();
+        f.weights[3].pop();
+        let e = f.into_dmp::<3>("m.json").unwrap_err();
+        assert!(
+            matches!(&e, DmpError::Field { field, .. } if field == "weights[3]"),
+            "{e}"
+        );
+        let mut f = file.clone();
+        f.weights.pop();
+        assert!(f.into_dmp::<3>("m.json").is_err());
+        let mut f = file.clone();
+        f.goal[1] = f64::INFINITY;
+        let e = f.into_dmp::<3>("m.json").unwrap_err();
+        assert!(
+            matches!(&e, DmpError::Field { field, .. } if field == "goal[1]"),
+            "{e}"
+        );
+        let mut f = file.clone();
+        f.tau = 0.0;
+        assert!(f.into_dmp::<3>("m.json").is_err());
+        let mut f = file;
+        f.format_version = 9;
+        assert!(matches!(
+            f.into_dmp::<3>("m.json"),
+            Err(DmpError::Version { got: 9, .. })
+        ));
+        let e = DmpFile::parse("{\"format_version\": 1}", "m.json").unwrap_err();
+        assert!(matches!(e, DmpError::Json { .. }), "{e}");
+    }
+}
