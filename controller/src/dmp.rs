@@ -59,6 +59,8 @@ use std::path::Path;
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
+use crate::model::ModelError;
+
 use crate::data::{Demo, Demos, Table};
 use crate::timing::TimedModel;
 
@@ -136,41 +138,9 @@ pub enum DmpError {
         /// What is wrong.
         what: String,
     },
-    /// The file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// File.
-        path: String,
-        /// Cause.
-        #[source]
-        source: std::io::Error,
-    },
-    /// Not JSON, or not the expected fields.
-    #[error("{path}: not a catchds DMP file: {reason}")]
-    Json {
-        /// File.
-        path: String,
-        /// What the parser said (with line and column).
-        reason: String,
-    },
-    /// Written by another layout version.
-    #[error("{path}: format_version {got}, this build reads {FORMAT_VERSION}; learn the DMP again")]
-    Version {
-        /// File.
-        path: String,
-        /// Found.
-        got: u32,
-    },
-    /// A field of the file is invalid or inconsistent with the others.
-    #[error("{path}: field `{field}`: {reason}")]
-    Field {
-        /// File.
-        path: String,
-        /// Field (with index, e.g. `weights[3]`).
-        field: String,
-        /// What is wrong.
-        reason: String,
-    },
+    /// A model file could not be read, written or accepted (shared with the DS files).
+    #[error(transparent)]
+    File(#[from] crate::model::ModelError),
 }
 
 /// How a DMP is learned. Build with the setters, then [`DmpParams::fit`].
@@ -603,17 +573,17 @@ impl<const D: usize> Dmp<D> {
     /// Writes the model to `path` as JSON.
     pub fn save(&self, path: &Path) -> Result<(), DmpError> {
         let p = path.display().to_string();
-        let text = serde_json::to_string_pretty(&self.to_file()).map_err(|e| DmpError::Json {
+        let text = serde_json::to_string_pretty(&self.to_file()).map_err(|e| ModelError::Json {
             path: p.clone(),
             reason: e.to_string(),
         })?;
-        std::fs::write(path, text).map_err(|source| DmpError::Io { path: p, source })
+        std::fs::write(path, text).map_err(|source| ModelError::Io { path: p, source }.into())
     }
 
     /// Reads and checks a model written by [`Dmp::save`].
     pub fn load(path: &Path) -> Result<Self, DmpError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| DmpError::Io {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
             path: p.clone(),
             source,
         })?;
@@ -672,25 +642,32 @@ pub struct DmpFile {
 impl DmpFile {
     /// Parses the JSON text of a file; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, DmpError> {
-        serde_json::from_str(text).map_err(|e| DmpError::Json {
-            path: origin.to_string(),
-            reason: e.to_string(),
+        serde_json::from_str(text).map_err(|e| {
+            ModelError::Json {
+                path: origin.to_string(),
+                reason: e.to_string(),
+            }
+            .into()
         })
     }
 
     /// Checks every field (version, kind, shapes against `D`, finite values, parameters)
     /// and builds the model; `origin` names the file in errors.
     pub fn into_dmp<const D: usize>(self, origin: &str) -> Result<Dmp<D>, DmpError> {
-        let field = |field: String, reason: String| DmpError::Field {
-            path: origin.to_string(),
-            field,
-            reason,
+        let field = |field: String, reason: String| -> DmpError {
+            ModelError::Field {
+                path: origin.to_string(),
+                field,
+                reason,
+            }
+            .into()
         };
         if self.format_version != FORMAT_VERSION {
-            return Err(DmpError::Version {
+            return Err(ModelError::Version {
                 path: origin.to_string(),
                 got: self.format_version,
-            });
+            }
+            .into());
         }
         if self.kind != KIND_DMP {
             return Err(field(
@@ -1064,7 +1041,7 @@ mod tests {
         assert_eq!(back, dmp);
         let e = Dmp::<2>::load(&path).unwrap_err();
         assert!(
-            matches!(&e, DmpError::Field { field, .. } if field == "dim"),
+            matches!(&e, DmpError::File(ModelError::Field { field, .. }) if field == "dim"),
             "{e}"
         );
         std::fs::remove_dir_all(&dir).unwrap();
@@ -1074,7 +1051,7 @@ mod tests {
         f.weights[3].pop();
         let e = f.into_dmp::<3>("m.json").unwrap_err();
         assert!(
-            matches!(&e, DmpError::Field { field, .. } if field == "weights[3]"),
+            matches!(&e, DmpError::File(ModelError::Field { field, .. }) if field == "weights[3]"),
             "{e}"
         );
         let mut f = file.clone();
@@ -1084,7 +1061,7 @@ mod tests {
         f.goal[1] = f64::INFINITY;
         let e = f.into_dmp::<3>("m.json").unwrap_err();
         assert!(
-            matches!(&e, DmpError::Field { field, .. } if field == "goal[1]"),
+            matches!(&e, DmpError::File(ModelError::Field { field, .. }) if field == "goal[1]"),
             "{e}"
         );
         let mut f = file.clone();
@@ -1094,9 +1071,9 @@ mod tests {
         f.format_version = 9;
         assert!(matches!(
             f.into_dmp::<3>("m.json"),
-            Err(DmpError::Version { got: 9, .. })
+            Err(DmpError::File(ModelError::Version { got: 9, .. }))
         ));
         let e = DmpFile::parse("{\"format_version\": 1}", "m.json").unwrap_err();
-        assert!(matches!(e, DmpError::Json { .. }), "{e}");
+        assert!(matches!(e, DmpError::File(ModelError::Json { .. })), "{e}");
     }
 }
