@@ -6,7 +6,7 @@
 //! How it is fitted (and how that differs from the original SEDS):
 //! 1. EM fits a K-component mixture to the joint samples [ξ; ξ̇], exactly as SEDS
 //!    initialises; its ξ-marginal gives the initial gating hₖ(ξ).
-//! 2. With hₖ fixed, the mean squared velocity error
+//! 2. With the gating hₖ fixed, the mean squared velocity error
 //!    J(A) = (1/N) Σᵢ ‖Σₖ hₖ(ξᵢ) Aₖ (ξᵢ − ξ*) − ξ̇ᵢ‖² is a convex quadratic in A = [A₁ … A_K],
 //!    and the constraint set {Aₖ : (Aₖ + Aₖᵀ)/2 ≼ −ε I} is convex. We minimise J over that
 //!    set by accelerated projected gradient (FISTA, Beck & Teboulle 2009, with adaptive
@@ -16,13 +16,13 @@
 //!    Original SEDS instead optimises priors, means and covariances jointly with a
 //!    non-convex SQP; fixing the gating makes the problem convex, so the optimum found is
 //!    the global one for that gating (the approach of LPV-DS, Figueroa & Billard 2018).
-//! 2b. Gating refinement (`refine_iters` rounds, default 40): with A fixed, a few gradient
+//! 3. Gating refinement (`refine_iters` rounds, default 40): with A fixed, a few gradient
 //!    steps with backtracking on J over the gating's priors, means and precision factors
 //!    (in per-axis scaled coordinates, log-diagonal so they stay invertible), then a new
 //!    warm-started convex A-solve. Each round can only lower J; it stops when a round gains
 //!    less than 0.01 %. This moves toward what SEDS optimises (all mixture parameters)
 //!    while every iterate stays certified: the constraint is on A alone.
-//! 3. The result is written back as a joint mixture whose GMR is exactly f: means
+//! 4. The result is written back as a joint mixture whose GMR is exactly f: means
 //!    [μₖ; Aₖ(μₖ − ξ*)], covariances [[Σₖ, Σₖ Aₖᵀ], [Aₖ Σₖ, Aₖ Σₖ Aₖᵀ + σ²I]] with σ² the
 //!    residual variance, so the model file is the GMM of DESIGN.md and the certificate can
 //!    be re-checked on load.
