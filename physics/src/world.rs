@@ -1,0 +1,746 @@
+//! The Rapier world (issue 5, deliverable 1): the iCub right arm as a 7-joint multibody with
+//! position motors, the palm, static torso colliders, the ground and the ball, stepped at
+//! 1 kHz.
+//!
+//! # Frame and geometry
+//! The world frame is the iCub root frame (origin on the torso-pitch axis, x backward, y to
+//! the robot's right, z up; metres). The ground is the plane z = `ground_z_m` (default
+//! −0.6 m). Each arm joint's body carries the DH frame after its link (the iKin chain of
+//! [`catchds_schemas::robot`], torso links fixed at their blocking values, so the torso is
+//! the multibody's fixed root). The wrist-yaw body's frame *is* the palm frame (x along the
+//! fingers, z out of the palm), so [`World::palm_pose`] reads a simulated body, not FK.
+//!
+//! # Arm: multibody, not impulse joints
+//! Reduced coordinates give exact joint angles (no drift, no joint error to correct), the
+//! motor and the limit act on the generalized coordinate itself, and the chain is solved as
+//! one articulated body, which stays stable with a 7-link chain at 1 kHz where impulse
+//! joints need many iterations. Each link gets explicit mass and inertia (colliders have
+//! density 0), never tiny values: zero-length DH links (shoulder pitch/roll, wrist pitch)
+//! weigh 0.1–0.3 kg with ≥ 1e-4 kg·m² inertia, which keeps the joint-space mass matrix well
+//! conditioned (issue 5 saw NaN/panics from tiny links).
+//!
+//! # Motors
+//! See [`crate::MotorConfig`]: implicit PD on each joint's angle (acceleration form,
+//! ω = 200 rad/s, ζ = 1.5 by default) plus a small integral term against gravity, torque
+//! bounded per joint (40/40/20/20/5/5/5 N·m), and a target that ramps towards the clamped
+//! command at ≤ 4 rad/s with the ramp speed as velocity feed-forward. The joint limits are
+//! also set as Rapier limits, as a hard stop.
+//!
+//! # Colliders
+//! Capsules between successive joint origins (upper arm r = 35 mm, elbow/forearm r = 30 mm;
+//! links shorter than 5 mm get none; shoulder: a 45 mm sphere; the hand link gets the palm
+//! box instead, since a capsule from the wrist to the palm centre would bulge 25 mm out of
+//! the palm face), a palm box 80 × 60 × 20 mm
+//! whose outer face is the palm plane z = 0 of the palm frame; static torso (chest box,
+//! head sphere, pelvis/legs box); a thick ground slab. Robot colliders touch only the ball
+//! (no self-collision, no arm–torso contact: the commands come from IK that keeps the arm
+//! clear); the ball touches the robot and the ground.
+//!
+//! # Hand (gap)
+//! There are no finger bodies yet: the 9 hand joints are simulated kinematically (each moves
+//! towards its clamped command at the hand's preset speed, 80°/s, pinky 100°/s) and only the
+//! palm collides. Catching needs finger links; that is the next step of issue 5.
+//!
+//! # Ball
+//! A dynamic sphere with CCD. Quadratic drag −½ ρ C_d A |v| v is applied as an external
+//! force before every 1 ms step. Rapier integrates with symplectic Euler, whose velocity
+//! lives half a step ahead of the position; [`World::set_ball`] and [`World::ball_state`]
+//! convert between that and the velocity at the position's instant (see
+//! `velocity_lead_steps`), which makes drag-free flight exact up to f32 rounding.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+use catchds_controller::kinematics::PalmPose;
+use catchds_schemas::robot::{
+    ARM_DOF, ArmVersion, BOARD_DOF, HAND_DOF, HandDescription, JointLimit, RIGHT_ARM_BOARD_ORDER,
+    RobotDescription, TORSO_DOF,
+};
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::dynamics::{
+    CCDSolver, GenericJointBuilder, ImpulseJointSet, IntegrationParameters, IslandManager, JointAxesMask,
+    JointAxis, MultibodyJointHandle, MultibodyJointSet, RigidBodyBuilder, RigidBodyHandle, RigidBodySet,
+    SoftBodySet,
+};
+use rapier3d::geometry::{
+    BroadPhaseBvh, ColliderBuilder, ColliderSet, Group, InteractionGroups, InteractionTestMode, NarrowPhase,
+};
+use rapier3d::math::{Pose, Rotation, Vector};
+use rapier3d::parry::mass_properties::MassProperties;
+use rapier3d::pipeline::PhysicsPipeline;
+
+use crate::ball::{BallState, drag_acceleration};
+use crate::config::{ConfigError, WorldConfig};
+
+/// Physics time step [s] (1 kHz).
+pub const PHYSICS_DT_S: f64 = 0.001;
+/// Physics steps per 20 ms control period.
+pub const STEPS_PER_CONTROL: usize = 20;
+/// Control period [s] (50 Hz).
+pub const CONTROL_DT_S: f64 = PHYSICS_DT_S * STEPS_PER_CONTROL as f64;
+
+/// How far (in steps) Rapier's stored ball velocity must lead the velocity at the position's
+/// instant under constant acceleration a: v_stored = v − a·dt·lead with lead = 1/(2n), n the
+/// solver iterations. Rapier runs n substeps of dt/n, each symplectic Euler (v += a·dt/n,
+/// then x += v·dt/n), which is exact for constant a when v is stored half a *substep* ahead.
+/// Measured: with lead ½ (one substep assumed) the drag-free flight was off by 3.7 mm after
+/// 1 s, exactly 3/8·g·dt·t for n = 4; with 1/(2n) it is at f32 rounding.
+fn velocity_lead_steps(solver_iterations: usize) -> f64 {
+    0.5 / solver_iterations as f64
+}
+
+/// Why a command or a step was refused.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum PhysicsError {
+    /// A command value is NaN or infinite; the previous command stays in force.
+    #[error(
+        "command for joint {name} (board index {index}) is {value}: send finite radians; the last good command stays in force"
+    )]
+    NonFiniteCommand {
+        /// Board index of the joint (0–15).
+        index: usize,
+        /// Joint name.
+        name: &'static str,
+        /// Value found.
+        value: f64,
+    },
+    /// A ball state with NaN or infinite numbers.
+    #[error("ball {what} is not finite: give finite metres and metres per second")]
+    NonFiniteBall {
+        /// `position` or `velocity`.
+        what: &'static str,
+    },
+    /// The simulation produced a non-finite state or Rapier panicked. The world is frozen
+    /// from then on; rebuild it.
+    #[error("physics fault at t = {time_s} s: {reason}; rebuild the world (World::new)")]
+    Fault {
+        /// Simulated time when it happened [s].
+        time_s: f64,
+        /// What went wrong.
+        reason: String,
+    },
+    /// The configuration is invalid.
+    #[error("invalid world configuration: {0}")]
+    Config(#[from] ConfigError),
+}
+
+/// Joint state of the 16 board joints (7 arm + 9 hand), board order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointReading {
+    /// Angles [rad].
+    pub q_rad: [f64; BOARD_DOF],
+    /// Angular velocities [rad/s].
+    pub qd_rad_s: [f64; BOARD_DOF],
+}
+
+// Collision groups: robot, ball, environment.
+const G_ROBOT: Group = Group::GROUP_1;
+const G_BALL: Group = Group::GROUP_2;
+const G_ENV: Group = Group::GROUP_3;
+
+fn groups(member: Group, filter: Group) -> InteractionGroups {
+    InteractionGroups::new(member, filter, InteractionTestMode::And)
+}
+
+/// Per arm link: mass [kg], capsule radius [m] (links of ≥ 5 mm get a capsule).
+const LINK_MASS_KG: [f64; ARM_DOF] = [0.3, 0.3, 1.0, 0.2, 0.6, 0.1, 0.25];
+const LINK_RADIUS_M: [f64; ARM_DOF] = [0.045, 0.04, 0.035, 0.03, 0.03, 0.025, 0.025];
+/// Palm box half-extents [m] in the palm frame (x along the fingers, z out of the palm).
+const PALM_HALF_M: [f64; 3] = [0.04, 0.03, 0.01];
+
+/// The simulated world. Build with [`World::new`], drive with [`World::step_control`].
+///
+/// ```
+/// use catchds_physics::{World, WorldConfig};
+/// let mut world = World::new(WorldConfig::default()).unwrap();
+/// let hold = world.joint_state().q_rad;
+/// world.step_control(&hold).unwrap();
+/// assert!((world.time_s() - 0.02).abs() < 1e-12);
+/// let q = world.joint_state().q_rad;
+/// assert!((q[3] - hold[3]).abs() < 0.01); // the elbow holds its angle under gravity
+/// ```
+pub struct World {
+    config: WorldConfig,
+    gravity: Vector,
+    params: IntegrationParameters,
+    pipeline: PhysicsPipeline,
+    islands: IslandManager,
+    broad_phase: BroadPhaseBvh,
+    narrow_phase: NarrowPhase,
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    soft_bodies: SoftBodySet,
+    ccd: CCDSolver,
+    arm_joints: [MultibodyJointHandle; ARM_DOF],
+    palm_body: RigidBodyHandle,
+    ball: RigidBodyHandle,
+    /// DH offsets of the arm links: the multibody coordinate is q + offset.
+    offsets: [f64; ARM_DOF],
+    limits: [JointLimit; BOARD_DOF],
+    hand_speed_rad_s: [f64; HAND_DOF],
+    command: [f64; BOARD_DOF],
+    ramp: [f64; ARM_DOF],
+    /// Integral terms of the arm motors [rad].
+    bias: [f64; ARM_DOF],
+    hand_q: [f64; HAND_DOF],
+    hand_qd: [f64; HAND_DOF],
+    drag_k: f64,
+    steps: u64,
+    fault: Option<PhysicsError>,
+}
+
+fn to_vec(v: &Vector3<f64>) -> Vector {
+    Vector::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+fn from_vec(v: Vector) -> Vector3<f64> {
+    Vector3::new(v.x as f64, v.y as f64, v.z as f64)
+}
+
+fn to_pose(iso: &Isometry3<f64>) -> Pose {
+    let q = iso.rotation.quaternion();
+    let rot = Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize();
+    Pose::from_parts(to_vec(&iso.translation.vector), rot)
+}
+
+/// Standard DH link H = Rz(θ) · Tz(d) · Tx(a) · Rx(α), split as Rz(θ) · M.
+fn dh_constant(a: f64, d: f64, alpha: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(a, 0.0, d),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha),
+    )
+}
+
+fn rz(theta: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::identity(),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta),
+    )
+}
+
+impl World {
+    /// Builds the world for the iCub v2 arm, arm at the rest posture
+    /// (−30°, 30°, 0, 45°, 0, 0, 0), hand open, ball parked on the ground 1 m in front, then
+    /// holds that posture for `settle_s` (motors switched on before the clock starts) and
+    /// sets the clock to 0.
+    pub fn new(config: WorldConfig) -> Result<Self, PhysicsError> {
+        config.validate()?;
+        let robot = RobotDescription::icub(ArmVersion::V2);
+        let kin = catchds_controller::kinematics::ArmKinematics::icub(ArmVersion::V2);
+        let rest = kin.rest();
+        let arm = &robot.arm;
+        let limits = robot.board_limits();
+
+        let mut bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let mut multibody_joints = MultibodyJointSet::new();
+
+        // Frame before chain link k (k = 0..=10), torso at its blocking values, arm at rest.
+        let b = &arm.base;
+        let base_rot = Matrix3::new(
+            b[0][0], b[0][1], b[0][2], b[1][0], b[1][1], b[1][2], b[2][0], b[2][1], b[2][2],
+        );
+        let base = Isometry3::from_parts(
+            Translation3::new(b[0][3], b[1][3], b[2][3]),
+            UnitQuaternion::from_matrix(&base_rot),
+        );
+        let consts: Vec<Isometry3<f64>> = arm
+            .links
+            .iter()
+            .map(|l| dh_constant(l.a_m, l.d_m, l.alpha_rad))
+            .collect();
+        let mut frames = vec![base];
+        for (k, link) in arm.links.iter().enumerate() {
+            let theta = rest[k] + link.offset_rad;
+            let next = frames[k] * rz(theta) * consts[k];
+            frames.push(next);
+        }
+
+        // Torso: the multibody's fixed root at the frame after the torso links.
+        let root = bodies.insert(RigidBodyBuilder::fixed().pose(to_pose(&frames[TORSO_DOF])));
+        let robot_groups = groups(G_ROBOT, G_BALL);
+        let static_box = |hx: f32, hy: f32, hz: f32, x: f32, y: f32, z: f32| {
+            ColliderBuilder::cuboid(hx, hy, hz)
+                .translation(Vector::new(x, y, z))
+                .collision_groups(robot_groups)
+                .density(0.0)
+        };
+        // Chest (shoulders at y = ±0.11, z ≈ 0.175), head, pelvis and legs.
+        colliders.insert(static_box(0.06, 0.07, 0.12, -0.02, 0.0, 0.14));
+        colliders.insert(
+            ColliderBuilder::ball(0.07)
+                .translation(Vector::new(-0.02, 0.0, 0.36))
+                .collision_groups(robot_groups),
+        );
+        let legs_half_z = ((-config.ground_z_m - 0.02) * 0.5).max(0.01) as f32;
+        colliders.insert(static_box(
+            0.05,
+            0.08,
+            legs_half_z,
+            -0.01,
+            0.0,
+            -0.02 - legs_half_z,
+        ));
+
+        // The arm links.
+        let axis_to_z = Rotation::from_rotation_y(-std::f32::consts::FRAC_PI_2); // maps x → z
+        let mut parent = root;
+        let mut arm_joints = Vec::with_capacity(ARM_DOF);
+        let mut offsets = [0.0; ARM_DOF];
+        let mut palm_body = root;
+        for i in 0..ARM_DOF {
+            let k = TORSO_DOF + i;
+            let link = &arm.links[k];
+            offsets[i] = link.offset_rad;
+            // Joint origin in this body's frame: M⁻¹ · 0.
+            let m_inv = consts[k].inverse();
+            let joint_origin = m_inv.translation.vector;
+            let len = joint_origin.norm();
+            let com = joint_origin * 0.5;
+            let mass = LINK_MASS_KG[i];
+            let r = LINK_RADIUS_M[i];
+            // Solid rod of length len and radius r, isotropic bound: sane and never tiny.
+            let inertia = (mass * (0.4 * r * r + len * len / 12.0)).max(1e-4);
+            let body = bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .pose(to_pose(&frames[k + 1]))
+                    .can_sleep(false)
+                    .additional_mass_properties(MassProperties::new(
+                        to_vec(&com),
+                        mass as f32,
+                        Vector::splat(inertia as f32),
+                    )),
+            );
+            if len >= 0.005 && i + 1 < ARM_DOF {
+                colliders.insert_with_parent(
+                    ColliderBuilder::capsule_from_endpoints(to_vec(&joint_origin), Vector::ZERO, r as f32)
+                        .density(0.0)
+                        .collision_groups(robot_groups),
+                    body,
+                    &mut bodies,
+                );
+            } else if i == 0 {
+                colliders.insert_with_parent(
+                    ColliderBuilder::ball(r as f32)
+                        .density(0.0)
+                        .collision_groups(robot_groups),
+                    body,
+                    &mut bodies,
+                );
+            }
+            let lim = limits[i];
+            let frame2 = to_pose(&m_inv) * Pose::from_rotation(axis_to_z);
+            let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                .local_frame1(Pose::from_rotation(axis_to_z))
+                .local_frame2(frame2)
+                .limits(
+                    JointAxis::AngX,
+                    [
+                        (lim.min_rad + link.offset_rad) as f32,
+                        (lim.max_rad + link.offset_rad) as f32,
+                    ],
+                )
+                .set_motor(
+                    JointAxis::AngX,
+                    (rest[k] + link.offset_rad) as f32,
+                    0.0,
+                    config.motor.stiffness as f32,
+                    config.motor.damping as f32,
+                )
+                .motor_max_force(JointAxis::AngX, config.motor.max_torque_nm[i] as f32)
+                .contacts_enabled(false)
+                .build();
+            let handle = multibody_joints
+                .insert(parent, body, joint, true)
+                .ok_or_else(|| PhysicsError::Fault {
+                    time_s: 0.0,
+                    reason: format!("Rapier refused the multibody joint of link {i}"),
+                })?;
+            arm_joints.push(handle);
+            parent = body;
+            palm_body = body;
+        }
+        let arm_joints: [MultibodyJointHandle; ARM_DOF] =
+            arm_joints.try_into().map_err(|_| PhysicsError::Fault {
+                time_s: 0.0,
+                reason: "arm joint count".into(),
+            })?;
+        // Palm box, outer face on the palm plane z = 0.
+        colliders.insert_with_parent(
+            ColliderBuilder::cuboid(
+                PALM_HALF_M[0] as f32,
+                PALM_HALF_M[1] as f32,
+                PALM_HALF_M[2] as f32,
+            )
+            .translation(Vector::new(0.0, 0.0, -PALM_HALF_M[2] as f32))
+            .density(0.0)
+            .friction(1.0)
+            .collision_groups(robot_groups),
+            palm_body,
+            &mut bodies,
+        );
+
+        // Multibody coordinates start at 0 (θ = 0); move them to the rest posture. The first
+        // forward kinematics makes the multibody see its root as fixed (0 dofs, not 6).
+        let mut link_dofs = [(0usize, 0usize); ARM_DOF];
+        for (i, h) in arm_joints.iter().enumerate() {
+            let (mb, id) = multibody_joints.get(*h).ok_or_else(|| PhysicsError::Fault {
+                time_s: 0.0,
+                reason: format!("arm joint {i} is not in a multibody"),
+            })?;
+            link_dofs[i] = (id, mb.ndofs());
+        }
+        if let Some((mb, _)) = multibody_joints.get_mut(arm_joints[0]) {
+            mb.forward_kinematics(&bodies, true);
+            let mut disp = vec![0.0f32; mb.ndofs()];
+            for (i, (id, _)) in link_dofs.iter().enumerate() {
+                if let Some(link) = mb.link(*id) {
+                    disp[link.assembly_id()] = (rest[TORSO_DOF + i] + offsets[i]) as f32;
+                }
+            }
+            mb.apply_displacements(&disp);
+            mb.forward_kinematics(&bodies, false);
+            mb.update_rigid_bodies(&mut bodies, true);
+        }
+
+        // Ground: a slab whose top face is z = ground_z_m.
+        colliders.insert(
+            ColliderBuilder::cuboid(20.0, 20.0, 0.5)
+                .translation(Vector::new(0.0, 0.0, config.ground_z_m as f32 - 0.5))
+                .friction(0.8)
+                .restitution(0.6)
+                .collision_groups(groups(G_ENV, G_BALL)),
+        );
+
+        // Ball.
+        let bc = &config.ball;
+        let ball = bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .translation(Vector::new(-1.0, 0.0, (config.ground_z_m + bc.radius_m) as f32))
+                .ccd_enabled(true)
+                .can_sleep(false),
+        );
+        colliders.insert_with_parent(
+            ColliderBuilder::ball(bc.radius_m as f32)
+                .mass(bc.mass_kg as f32)
+                .restitution(bc.restitution as f32)
+                .friction(bc.friction as f32)
+                .collision_groups(groups(G_BALL, G_ROBOT | G_ENV)),
+            ball,
+            &mut bodies,
+        );
+
+        let params = IntegrationParameters {
+            dt: PHYSICS_DT_S as f32,
+            num_solver_iterations: config.solver_iterations,
+            ..IntegrationParameters::default()
+        };
+        let hand = HandDescription::icub();
+        let mut command = [0.0; BOARD_DOF];
+        let mut ramp = [0.0; ARM_DOF];
+        for i in 0..ARM_DOF {
+            command[i] = rest[TORSO_DOF + i];
+            ramp[i] = command[i];
+        }
+        let hand_q: [f64; HAND_DOF] = std::array::from_fn(|j| limits[ARM_DOF + j].clamp(hand.open_rad[j]));
+        command[ARM_DOF..].copy_from_slice(&hand_q);
+        let mut world = Self {
+            gravity: Vector::new(0.0, 0.0, -config.gravity_m_s2 as f32),
+            drag_k: config.ball.drag_per_mass(),
+            config,
+            params,
+            pipeline: PhysicsPipeline::new(),
+            islands: IslandManager::new(),
+            broad_phase: BroadPhaseBvh::new(),
+            narrow_phase: NarrowPhase::new(),
+            bodies,
+            colliders,
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints,
+            soft_bodies: SoftBodySet::new(),
+            ccd: CCDSolver::new(),
+            arm_joints,
+            palm_body,
+            ball,
+            offsets,
+            limits,
+            hand_speed_rad_s: hand.speed_rad_s,
+            command,
+            ramp,
+            bias: [0.0; ARM_DOF],
+            hand_q,
+            hand_qd: [0.0; HAND_DOF],
+            steps: 0,
+            fault: None,
+        };
+        // Motors on, holding the rest posture until the integral terms carry the gravity
+        // load; the clock starts after that.
+        let settle_steps = (world.config.settle_s / PHYSICS_DT_S).round() as usize;
+        world.advance(settle_steps)?;
+        world.steps = 0;
+        Ok(world)
+    }
+
+    /// The configuration the world was built from.
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    /// Simulated time since construction [s].
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * PHYSICS_DT_S
+    }
+
+    /// The command in force (clamped into the joint limits), board order [rad].
+    pub fn command(&self) -> &[f64; BOARD_DOF] {
+        &self.command
+    }
+
+    /// Checks `command` (16 board joints, rad) and, if every value is finite, clamps it into
+    /// the joint limits and makes it the command in force. A non-finite value refuses the
+    /// whole command and leaves the previous one in force.
+    pub fn set_command(&mut self, command: &[f64; BOARD_DOF]) -> Result<(), PhysicsError> {
+        if let Some((index, &value)) = command.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(PhysicsError::NonFiniteCommand {
+                index,
+                name: RIGHT_ARM_BOARD_ORDER[index],
+                value,
+            });
+        }
+        for (i, (c, lim)) in command.iter().zip(&self.limits).enumerate() {
+            self.command[i] = lim.clamp(*c);
+        }
+        Ok(())
+    }
+
+    /// Advances one 20 ms control period (20 steps of 1 ms) towards `command`.
+    ///
+    /// A refused command (non-finite value) returns `Err(NonFiniteCommand)` *after* the
+    /// period has been simulated with the last good command: time always advances, as on the
+    /// robot. After a [`PhysicsError::Fault`] the world is frozen and every call returns it.
+    pub fn step_control(&mut self, command: &[f64; BOARD_DOF]) -> Result<(), PhysicsError> {
+        let accepted = self.set_command(command);
+        self.advance(STEPS_PER_CONTROL)?;
+        accepted
+    }
+
+    /// Advances `steps` physics steps of 1 ms with the command in force.
+    pub fn advance(&mut self, steps: usize) -> Result<(), PhysicsError> {
+        if let Some(f) = &self.fault {
+            return Err(f.clone());
+        }
+        for _ in 0..steps {
+            let stepped = catch_unwind(AssertUnwindSafe(|| self.step_once()));
+            let reason = match stepped {
+                Ok(()) => self.non_finite_state(),
+                Err(panic) => Some(format!(
+                    "Rapier panicked: {}",
+                    panic
+                        .downcast_ref::<&str>()
+                        .map(|s| s.to_string())
+                        .or_else(|| panic.downcast_ref::<String>().cloned())
+                        .unwrap_or_else(|| "(no message)".into())
+                )),
+            };
+            if let Some(reason) = reason {
+                let fault = PhysicsError::Fault {
+                    time_s: self.time_s(),
+                    reason,
+                };
+                self.fault = Some(fault.clone());
+                return Err(fault);
+            }
+        }
+        Ok(())
+    }
+
+    fn non_finite_state(&self) -> Option<String> {
+        // Rapier 0.36 contains non-finite state itself: the body is rolled back, zeroed and
+        // disabled ("quarantined"). For us that is a fault all the same.
+        let quarantine = self.pipeline.quarantine();
+        if !quarantine.is_empty() {
+            let names: Vec<String> = quarantine
+                .bodies()
+                .iter()
+                .map(|h| {
+                    if *h == self.ball {
+                        "the ball".to_string()
+                    } else {
+                        format!("body {h:?}")
+                    }
+                })
+                .collect();
+            return Some(format!(
+                "Rapier quarantined {} (non-finite pose or velocity) and {} collider(s)",
+                if names.is_empty() {
+                    "no body".to_string()
+                } else {
+                    names.join(", ")
+                },
+                quarantine.colliders().len()
+            ));
+        }
+        let js = self.joint_state();
+        if js.q_rad.iter().chain(&js.qd_rad_s).any(|v| !v.is_finite()) {
+            return Some("a joint angle or velocity became non-finite".into());
+        }
+        let b = &self.bodies[self.ball];
+        if !b.translation().is_finite() || !b.linvel().is_finite() {
+            return Some("the ball's state became non-finite".into());
+        }
+        None
+    }
+
+    fn step_once(&mut self) {
+        let dt = PHYSICS_DT_S;
+        let m = &self.config.motor;
+        for i in 0..ARM_DOF {
+            let max_step = m.max_speed_rad_s[i] * dt;
+            let delta = (self.command[i] - self.ramp[i]).clamp(-max_step, max_step);
+            self.ramp[i] += delta;
+            let q = self.arm_angle(i);
+            if q.is_finite() {
+                let b = self.bias[i] + m.integral_gain * (self.ramp[i] - q) * dt;
+                self.bias[i] = b.clamp(-m.integral_limit_rad, m.integral_limit_rad);
+            }
+            let target = (self.ramp[i] + self.bias[i] + self.offsets[i]) as f32;
+            let target_vel = (delta / dt) as f32;
+            if let Some((mb, id)) = self.multibody_joints.get_mut_internal(self.arm_joints[i])
+                && let Some(link) = mb.link_mut(id)
+            {
+                link.joint.data.set_motor(
+                    JointAxis::AngX,
+                    target,
+                    target_vel,
+                    m.stiffness as f32,
+                    m.damping as f32,
+                );
+            }
+        }
+        for j in 0..HAND_DOF {
+            let max_step = self.hand_speed_rad_s[j] * dt;
+            let delta = (self.command[ARM_DOF + j] - self.hand_q[j]).clamp(-max_step, max_step);
+            self.hand_q[j] += delta;
+            self.hand_qd[j] = delta / dt;
+        }
+        let ball = &mut self.bodies[self.ball];
+        ball.reset_forces(false);
+        if self.drag_k > 0.0 {
+            let v = from_vec(ball.linvel());
+            let f = drag_acceleration(self.drag_k, &v) * self.config.ball.mass_kg;
+            ball.add_force(to_vec(&f), true);
+        }
+        self.pipeline.step(
+            self.gravity,
+            &self.params,
+            &mut self.islands,
+            &mut self.broad_phase,
+            &mut self.narrow_phase,
+            &mut self.bodies,
+            &mut self.colliders,
+            &mut self.impulse_joints,
+            &mut self.multibody_joints,
+            &mut self.soft_bodies,
+            &mut self.ccd,
+            &(),
+            &(),
+        );
+        self.steps += 1;
+    }
+
+    fn arm_angle(&self, i: usize) -> f64 {
+        match self.multibody_joints.get(self.arm_joints[i]) {
+            Some((mb, id)) => mb
+                .link(id)
+                .map_or(f64::NAN, |l| l.joint.coords()[3] as f64 - self.offsets[i]),
+            None => f64::NAN,
+        }
+    }
+
+    /// Joint angles and velocities of the 16 board joints, read back from the simulated
+    /// multibody (arm) and the kinematic hand model (hand; see the module doc).
+    pub fn joint_state(&self) -> JointReading {
+        let mut q = [0.0; BOARD_DOF];
+        let mut qd = [0.0; BOARD_DOF];
+        for i in 0..ARM_DOF {
+            if let Some((mb, id)) = self.multibody_joints.get(self.arm_joints[i])
+                && let Some(link) = mb.link(id)
+            {
+                q[i] = link.joint.coords()[3] as f64 - self.offsets[i];
+                qd[i] = mb.joint_velocity(link)[0] as f64;
+            } else {
+                q[i] = f64::NAN;
+                qd[i] = f64::NAN;
+            }
+        }
+        q[ARM_DOF..].copy_from_slice(&self.hand_q);
+        qd[ARM_DOF..].copy_from_slice(&self.hand_qd);
+        JointReading {
+            q_rad: q,
+            qd_rad_s: qd,
+        }
+    }
+
+    /// The palm frame (root frame) read from the simulated wrist-yaw body.
+    pub fn palm_pose(&self) -> PalmPose {
+        let pose = self.bodies[self.palm_body].position();
+        let r = rapier3d::math::Matrix::from_quat(pose.rotation);
+        let c = r.to_cols_array();
+        PalmPose {
+            position_m: from_vec(pose.translation),
+            rotation: Matrix3::from_column_slice(&c.map(f64::from)),
+        }
+    }
+
+    fn acceleration_at(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        from_vec(self.gravity) + drag_acceleration(self.drag_k, v)
+    }
+
+    /// Puts the ball at `position_m` with velocity `velocity_m_s` (root frame), no spin.
+    pub fn set_ball(
+        &mut self,
+        position_m: Vector3<f64>,
+        velocity_m_s: Vector3<f64>,
+    ) -> Result<(), PhysicsError> {
+        if !position_m.iter().all(|v| v.is_finite()) {
+            return Err(PhysicsError::NonFiniteBall { what: "position" });
+        }
+        if !velocity_m_s.iter().all(|v| v.is_finite()) {
+            return Err(PhysicsError::NonFiniteBall { what: "velocity" });
+        }
+        let lead = self.acceleration_at(&velocity_m_s)
+            * (velocity_lead_steps(self.config.solver_iterations) * PHYSICS_DT_S);
+        let ball = &mut self.bodies[self.ball];
+        ball.set_translation(to_vec(&position_m), true);
+        ball.set_linvel(to_vec(&(velocity_m_s - lead)), true);
+        ball.set_angvel(Vector::ZERO, true);
+        Ok(())
+    }
+
+    /// The ball's position and velocity (root frame), the velocity taken at the position's
+    /// instant (see the module doc).
+    pub fn ball_state(&self) -> BallState {
+        let ball = &self.bodies[self.ball];
+        let stored = from_vec(ball.linvel());
+        let lead = self.acceleration_at(&stored)
+            * (velocity_lead_steps(self.config.solver_iterations) * PHYSICS_DT_S);
+        BallState {
+            position_m: from_vec(ball.translation()),
+            velocity_m_s: stored + lead,
+        }
+    }
+
+    /// Number of rigid bodies (arm links, torso root, ball).
+    pub fn body_count(&self) -> usize {
+        self.bodies.len()
+    }
+
+    /// Number of contact pairs with at least one active contact after the last step.
+    pub fn active_contacts(&self) -> usize {
+        self.narrow_phase
+            .contact_pairs()
+            .filter(|p| p.has_any_active_contact())
+            .count()
+    }
+}
