@@ -20,7 +20,7 @@ use serde::Serialize;
 pub const SUPPORTED_DIMS: [usize; 6] = [1, 2, 3, 6, 7, 10];
 /// Timed runs; the median is reported.
 pub const REPETITIONS: usize = 7;
-/// Integration step of the timed runs [s].
+/// Integration step of the timed runs \[s\].
 const DT_S: f64 = 0.002;
 
 /// `catchds bench dmp`.
@@ -45,9 +45,9 @@ struct BenchDmpOut {
     dims: usize,
     basis: usize,
     steps: usize,
-    /// Median over the repetitions of one step [µs].
+    /// Median over the repetitions of one step \[µs\].
     step_us: f64,
-    /// Fastest repetition [µs].
+    /// Fastest repetition \[µs\].
     step_us_min: f64,
     repetitions: usize,
     dt_s: f64,

@@ -77,14 +77,14 @@ pub struct Wish {
     pub from_s: f64,
     /// Target ξᵍ.
     pub goal: Xi,
-    /// Wanted total duration from onset T [s].
+    /// Wanted total duration from onset T \[s\].
     pub wanted_s: f64,
 }
 
 /// One simulated motion.
 #[derive(Debug, Clone, Default)]
 pub struct Run {
-    /// Control instants [s].
+    /// Control instants \[s\].
     pub t: Vec<f64>,
     /// ξ at each instant.
     pub xi: Vec<Xi>,
@@ -145,11 +145,11 @@ pub fn simulate<M: TimedModel<7>>(
 /// The figures of one row of Fig. 3.
 #[derive(Debug, Clone, Serialize)]
 pub struct Row {
-    /// ‖x − xᵍ‖ of the position part at the wanted arrival time [m].
+    /// ‖x − xᵍ‖ of the position part at the wanted arrival time \[m\].
     pub final_error_m: f64,
-    /// |arrival time − wanted time| [s] (arrival: first ‖ξ − ξᵍ‖ < ε).
+    /// |arrival time − wanted time| \[s\] (arrival: first ‖ξ − ξᵍ‖ < ε).
     pub arrival_error_s: f64,
-    /// Arrival time [s] (null if the run ended first).
+    /// Arrival time \[s\] (null if the run ended first).
     pub arrival_s: Option<f64>,
     /// Largest ‖ẍ‖ of the position part, by second differences at the control rate [m/s²].
     pub peak_accel: f64,
@@ -275,7 +275,7 @@ pub struct Fig3 {
     /// Natural arrival times (no timing) of the DS and the DMP under the same jumps.
     pub natural_arrival_s: [f64; 2],
     /// For a fixed target: Hausdorff distance between the timed and the λ ≡ 1 position
-    /// paths (every Δt' sub-step, as polylines) of the DS, and of the DMP [m].
+    /// paths (every Δt' sub-step, as polylines) of the DS, and of the DMP \[m\].
     pub path_hausdorff_m: [f64; 2],
 }
 

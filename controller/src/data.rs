@@ -142,7 +142,7 @@ fn parse_row(path: &Path, line_no: usize, line: &str, d: usize) -> Result<Vec<f6
 /// One demonstration: times and states (row-major `t.len() × dim`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Demo {
-    /// Sample times [s], strictly increasing.
+    /// Sample times \[s\], strictly increasing.
     pub t: Vec<f64>,
     /// States, one row per sample.
     pub x: Table,
@@ -157,14 +157,14 @@ impl Demo {
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
-    /// Duration from the first to the last sample [s].
+    /// Duration from the first to the last sample \[s\].
     pub fn duration(&self) -> f64 {
         match (self.t.first(), self.t.last()) {
             (Some(a), Some(b)) => b - a,
             _ => 0.0,
         }
     }
-    /// Mean sample period [s].
+    /// Mean sample period \[s\].
     pub fn mean_dt(&self) -> f64 {
         self.duration() / (self.len().max(2) - 1) as f64
     }

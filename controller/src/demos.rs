@@ -34,7 +34,7 @@ use crate::rng::Rng;
 /// Column names of catching demonstrations.
 pub const COLUMNS: [&str; 7] = ["x", "y", "z", "ox", "oy", "oz", "rho"];
 
-/// Sampling period of generated demonstrations [s].
+/// Sampling period of generated demonstrations \[s\].
 pub const DT_S: f64 = 0.01;
 
 /// Why demonstrations could not be generated.

@@ -462,7 +462,7 @@ impl<const D: usize> Dmp<D> {
     pub fn tau(&self) -> f64 {
         self.tau
     }
-    /// The duration 1/τ of a motion at λ = 1 [s]: the mean demonstration duration.
+    /// The duration 1/τ of a motion at λ = 1 \[s\]: the mean demonstration duration.
     pub fn natural_duration(&self) -> f64 {
         1.0 / self.tau
     }

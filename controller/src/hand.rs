@@ -77,17 +77,17 @@ impl Hand {
             .expect("the built-in iCub hand passes validation (unit-tested)")
     }
 
-    /// q₁, the open hand [rad] (after clamping).
+    /// q₁, the open hand \[rad\] (after clamping).
     pub fn open(&self) -> &[f64; HAND_DOF] {
         &self.open
     }
 
-    /// q₀, the closed hand [rad] (after clamping).
+    /// q₀, the closed hand \[rad\] (after clamping).
     pub fn closed(&self) -> &[f64; HAND_DOF] {
         &self.closed
     }
 
-    /// Eq. 11: the 9 hand joints [rad] for grasp `rho` (clamped into [0, 1]).
+    /// Eq. 11: the 9 hand joints \[rad\] for grasp `rho` (clamped into [0, 1]).
     pub fn joints(&self, rho: f64) -> Result<[f64; HAND_DOF], HandError> {
         if !rho.is_finite() {
             return Err(HandError::NonFinite(rho));

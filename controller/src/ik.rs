@@ -38,8 +38,8 @@
 //! palm pose is closest to the target. Restarts matter when starting far away, e.g. from the
 //! rest posture, where joint limits can trap DLS in a local minimum; their iterations are
 //! counted in [`IkSolution::iterations`] and their number in [`IkSolution::restarts`]. The
-//! best configuration of all attempts is returned with its residual (position error [m],
-//! direction error [rad]) and `reachable` set when it is within the reach tolerance; an
+//! best configuration of all attempts is returned with its residual (position error \[m\],
+//! direction error \[rad\]) and `reachable` set when it is within the reach tolerance; an
 //! out-of-reach target therefore yields the closest pose found, flagged unreachable, after a
 //! bounded number of iterations, and never NaN.
 //!
@@ -109,25 +109,25 @@ pub struct IkConfig {
     pub restart_pool: usize,
     /// Seed of the restart pool (default: `1`).
     pub restart_seed: u64,
-    /// An attempt stops when the position error is below this [m] (default: `1e-4`) …
+    /// An attempt stops when the position error is below this \[m\] (default: `1e-4`) …
     pub position_tolerance_m: f64,
-    /// … and the direction error below this [rad] (default: `2e-3`).
+    /// … and the direction error below this \[rad\] (default: `2e-3`).
     pub direction_tolerance_rad: f64,
-    /// A solution is `reachable` within this position error [m] (default: `1e-3`) …
+    /// A solution is `reachable` within this position error \[m\] (default: `1e-3`) …
     pub reach_position_m: f64,
-    /// … and this direction error [rad] (default: 2° = `0.0349`).
+    /// … and this direction error \[rad\] (default: 2° = `0.0349`).
     pub reach_direction_rad: f64,
     /// Length ℓ weighing direction rows against position rows [m/rad] (default: `0.1`).
     pub direction_weight_m: f64,
-    /// Damping floor λ_min, weighted-task units [m] (default: `1e-3`).
+    /// Damping floor λ_min, weighted-task units \[m\] (default: `1e-3`).
     pub min_damping: f64,
-    /// Largest damping λ_max near a singularity [m] (default: `0.02`).
+    /// Largest damping λ_max near a singularity \[m\] (default: `0.02`).
     pub max_damping: f64,
-    /// σ_min below which the damping grows, ε [m] (default: `0.01`).
+    /// σ_min below which the damping grows, ε \[m\] (default: `0.01`).
     pub singular_threshold: f64,
-    /// Position error fed to one step at most [m] (default: `0.1`).
+    /// Position error fed to one step at most \[m\] (default: `0.1`).
     pub max_position_step_m: f64,
-    /// Direction error fed to one step at most [rad] (default: `0.6`).
+    /// Direction error fed to one step at most \[rad\] (default: `0.6`).
     pub max_direction_step_rad: f64,
     /// An attempt stops when its error has not decreased for this many steps (default: `6`).
     pub stall_iterations: usize,
@@ -295,7 +295,7 @@ impl IkTarget {
         }
     }
 
-    /// Wanted palm position [m], root frame.
+    /// Wanted palm position \[m\], root frame.
     pub fn position_m(&self) -> &Vector3<f64> {
         &self.position_m
     }
@@ -334,9 +334,9 @@ pub struct IkSolution {
     /// Joint configuration (10 chain joints), inside the limits, blocked torso links at
     /// their blocking values.
     pub q: JointVector,
-    /// Residual palm position error ‖x* − x(q)‖ [m].
+    /// Residual palm position error ‖x* − x(q)‖ \[m\].
     pub position_error_m: f64,
-    /// Residual angle between the wanted and the reached palm direction [rad].
+    /// Residual angle between the wanted and the reached palm direction \[rad\].
     pub direction_error_rad: f64,
     /// DLS iterations over all attempts (each one FK + Jacobian + one step).
     pub iterations: usize,
@@ -431,7 +431,7 @@ impl IkSolver {
         Ok(self.solve(&target, &q0))
     }
 
-    /// Residual position [m] and direction [rad] error of `q` for `target`.
+    /// Residual position \[m\] and direction \[rad\] error of `q` for `target`.
     pub fn residual(&self, target: &IkTarget, q: &JointVector) -> (f64, f64) {
         let pose = self.kin.fk(q);
         let (_, _, perr, derr) = errors(&pose, target);

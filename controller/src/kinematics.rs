@@ -55,7 +55,7 @@ use crate::rng::Rng;
 /// Number of chain joints: 3 torso + 7 arm.
 pub const DOF: usize = CHAIN_DOF;
 
-/// A configuration of the 10 chain joints [rad]: torso (pitch, roll, yaw for v1/v2), then
+/// A configuration of the 10 chain joints \[rad\]: torso (pitch, roll, yaw for v1/v2), then
 /// the 7 arm joints in board order.
 pub type JointVector = SVector<f64, DOF>;
 
@@ -67,7 +67,7 @@ pub type Jacobian = SMatrix<f64, 6, DOF>;
 /// The palm frame in the root frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PalmPose {
-    /// Palm centre [m], root frame.
+    /// Palm centre \[m\], root frame.
     pub position_m: Vector3<f64>,
     /// Palm frame axes as columns (x along the fingers, z out of the palm), root frame.
     pub rotation: Matrix3<f64>,
@@ -222,12 +222,12 @@ impl ArmKinematics {
         }
     }
 
-    /// Lower joint limits [rad].
+    /// Lower joint limits \[rad\].
     pub fn lower(&self) -> &JointVector {
         &self.lower
     }
 
-    /// Upper joint limits [rad].
+    /// Upper joint limits \[rad\].
     pub fn upper(&self) -> &JointVector {
         &self.upper
     }

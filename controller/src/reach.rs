@@ -11,7 +11,7 @@
 //! ([`ReachConfig::voxel_m`], 2 cm). An exact Euclidean distance transform of the occupancy
 //! (Felzenszwalb & Huttenlocher 2012, three 1-D passes) gives a signed distance at every
 //! voxel centre, positive inside the workspace, interpolated trilinearly at a query point:
-//! that is the **margin** [m] (negative outside: how far the point is from reach). The
+//! that is the **margin** \[m\] (negative outside: how far the point is from reach). The
 //! samples are kept, sorted by voxel, with their palm directions and joint values: a wanted
 //! palm direction is checked against the sampled directions of the 27 voxels around the
 //! point, giving the **direction gap** (angle to the closest sampled direction), and the
@@ -53,12 +53,12 @@ use crate::rng::Rng;
 pub struct ReachConfig {
     /// Random configurations mapped through FK (default: `200_000`).
     pub samples: usize,
-    /// Voxel edge [m] (default: `0.02`).
+    /// Voxel edge \[m\] (default: `0.02`).
     pub voxel_m: f64,
     /// Seed of the sampling (default: `1`).
     pub seed: u64,
     /// A wanted palm direction within this angle of a sampled one counts as reachable
-    /// [rad] (default: `0.35`, 20°).
+    /// \[rad\] (default: `0.35`, 20°).
     pub direction_tolerance_rad: f64,
 }
 
@@ -93,10 +93,10 @@ pub enum ReachError {
 pub struct Reach {
     /// Margin ≥ 0 and, if a direction was asked, direction gap within the tolerance.
     pub reachable: bool,
-    /// Signed distance to the workspace boundary [m]: positive inside.
+    /// Signed distance to the workspace boundary \[m\]: positive inside.
     pub margin_m: f64,
     /// Angle between the wanted palm direction and the closest sampled one near the point
-    /// [rad]; `None` if no direction was asked; π if no sample is near the point.
+    /// \[rad\]; `None` if no direction was asked; π if no sample is near the point.
     pub direction_gap_rad: Option<f64>,
 }
 
@@ -104,10 +104,10 @@ pub struct Reach {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReachModel {
     cfg: ReachConfig,
-    /// Centre of voxel (0, 0, 0) [m].
+    /// Centre of voxel (0, 0, 0) \[m\].
     origin: Vector3<f64>,
     dims: [usize; 3],
-    /// Signed distance at voxel centres [m].
+    /// Signed distance at voxel centres \[m\].
     sdf: Vec<f32>,
     /// CSR index: samples of voxel c are `cell_start[c]..cell_start[c + 1]`.
     cell_start: Vec<u32>,
@@ -222,7 +222,7 @@ impl ReachModel {
         (cells, occupied)
     }
 
-    /// Whether the palm can be at `p` [m] (root frame), facing `palm_direction` (unit) if
+    /// Whether the palm can be at `p` \[m\] (root frame), facing `palm_direction` (unit) if
     /// given, and with what margin.
     pub fn query(&self, p: &Vector3<f64>, palm_direction: Option<&Vector3<f64>>) -> Reach {
         let margin_m = self.margin(p);
@@ -245,7 +245,7 @@ impl ReachModel {
             .map(|(s, _)| JointVector::from_fn(|i, _| f64::from(self.qs[s][i])))
     }
 
-    /// Signed distance of `p` to the workspace boundary [m], positive inside.
+    /// Signed distance of `p` to the workspace boundary \[m\], positive inside.
     pub fn margin(&self, p: &Vector3<f64>) -> f64 {
         if !p.iter().all(|v| v.is_finite()) {
             return f64::NEG_INFINITY;

@@ -150,7 +150,7 @@ pub struct TrainReport {
     pub iterations: usize,
     /// Contraction margin ε used (0 for `gmr`).
     pub min_rate: f64,
-    /// Wall time of the fit [s].
+    /// Wall time of the fit \[s\].
     pub fit_s: f64,
 }
 

@@ -80,7 +80,7 @@ pub enum TimingLaw {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TimingParams {
-    /// Control period Δt [s] (default: 0.02, the paper's 50 Hz).
+    /// Control period Δt \[s\] (default: 0.02, the paper's 50 Hz).
     pub dt: f64,
     /// Sub-steps L of the forward integration, Δt' = Δt / L (default: 10).
     pub substeps: usize,
@@ -96,7 +96,7 @@ pub struct TimingParams {
     pub lambda_max: f64,
     /// Initial λ (default: 1.0).
     pub lambda0: f64,
-    /// Longest forward integration [s] (default: 3.0, i.e. 1500 evaluations at Δt' = 2 ms).
+    /// Longest forward integration \[s\] (default: 3.0, i.e. 1500 evaluations at Δt' = 2 ms).
     pub horizon_s: f64,
     /// The update law (default: [`TimingLaw::Paper`]).
     pub law: TimingLaw,
@@ -179,7 +179,7 @@ impl TimingParams {
 /// What one control step decided.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimingTick {
-    /// Predicted total duration from onset T̂ᵢ at the λ in force before the update [s].
+    /// Predicted total duration from onset T̂ᵢ at the λ in force before the update \[s\].
     pub predicted_s: f64,
     /// λ after the update (the one to move with).
     pub lambda: f64,

@@ -8,10 +8,10 @@
 
 use nalgebra::Vector3;
 
-/// The ball's state: position [m] and velocity [m/s], root frame.
+/// The ball's state: position \[m\] and velocity [m/s], root frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BallState {
-    /// Centre of the ball [m], root frame.
+    /// Centre of the ball \[m\], root frame.
     pub position_m: Vector3<f64>,
     /// Velocity [m/s], root frame.
     pub velocity_m_s: Vector3<f64>,

@@ -16,9 +16,9 @@ use crate::world::{PhysicsError, STEPS_PER_CONTROL, World};
 pub struct BenchReport {
     /// Control periods simulated.
     pub periods: usize,
-    /// Median wall time per 1 ms physics step [µs] (per period, divided by 20).
+    /// Median wall time per 1 ms physics step \[µs\] (per period, divided by 20).
     pub step_us_median: f64,
-    /// 99th percentile of the same [µs].
+    /// 99th percentile of the same \[µs\].
     pub step_us_p99: f64,
     /// Simulated time / wall time.
     pub realtime_factor: f64,

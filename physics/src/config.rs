@@ -40,9 +40,9 @@ pub enum ConfigError {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BallConfig {
-    /// Radius [m] (default: `0.033`).
+    /// Radius \[m\] (default: `0.033`).
     pub radius_m: f64,
-    /// Mass [kg] (default: `0.058`).
+    /// Mass \[kg\] (default: `0.058`).
     pub mass_kg: f64,
     /// Restitution coefficient, 0 = no bounce, 1 = elastic (default: `0.7`).
     pub restitution: f64,
@@ -103,7 +103,7 @@ pub struct MotorConfig {
     pub damping: f64,
     /// Integral gain k_i [1/s]; 0 turns the integral term off (default: `5.0`).
     pub integral_gain: f64,
-    /// Bound of the integral term |b| [rad] (anti-windup) (default: `0.2`).
+    /// Bound of the integral term |b| \[rad\] (anti-windup) (default: `0.2`).
     pub integral_limit_rad: f64,
     /// Torque bound per joint [N·m] (default: `[40, 40, 20, 20, 5, 5, 5]`, shoulder to wrist).
     pub max_torque_nm: [f64; ARM_DOF],
@@ -132,7 +132,7 @@ pub struct WorldConfig {
     pub ball: BallConfig,
     /// The arm motors (default: see [`MotorConfig`]).
     pub motor: MotorConfig,
-    /// Height of the ground plane in the root frame [m] (default: `-0.6`: the root frame's
+    /// Height of the ground plane in the root frame \[m\] (default: `-0.6`: the root frame's
     /// origin is on the torso-pitch axis, about 0.6 m above the soles of a standing iCub).
     pub ground_z_m: f64,
     /// Gravity along −z [m/s²] (default: `9.81`).
@@ -143,7 +143,7 @@ pub struct WorldConfig {
     /// 1.8× the time of 2 per step (see [`crate::bench_steps`]).
     pub solver_iterations: usize,
     /// Time the arm holds its rest posture inside [`crate::World::new`] before the clock
-    /// starts, so the motors' integral terms already carry the gravity load [s]
+    /// starts, so the motors' integral terms already carry the gravity load \[s\]
     /// (default: `0.5`).
     pub settle_s: f64,
 }

@@ -7,7 +7,7 @@
 //!   [`World::ball_state`].
 //! - [`config`]: the TOML-loadable configuration with its documented defaults.
 //! - [`ball`]: the flight law ẍ = g − k |ẋ| ẋ and an RK4 reference integrator.
-//! - [`bench`]: [`bench_steps`], µs per 1 ms step.
+//! - [`mod@bench`]: [`bench_steps`], µs per 1 ms step.
 //!
 //! # Determinism
 //! A world is a pure function of its configuration and its inputs (commands, `set_ball`):

@@ -71,11 +71,11 @@ use rapier3d::pipeline::PhysicsPipeline;
 use crate::ball::{BallState, drag_acceleration};
 use crate::config::{ConfigError, WorldConfig};
 
-/// Physics time step [s] (1 kHz).
+/// Physics time step \[s\] (1 kHz).
 pub const PHYSICS_DT_S: f64 = 0.001;
 /// Physics steps per 20 ms control period.
 pub const STEPS_PER_CONTROL: usize = 20;
-/// Control period [s] (50 Hz).
+/// Control period \[s\] (50 Hz).
 pub const CONTROL_DT_S: f64 = PHYSICS_DT_S * STEPS_PER_CONTROL as f64;
 
 /// How far (in steps) Rapier's stored ball velocity must lead the velocity at the position's
@@ -113,7 +113,7 @@ pub enum PhysicsError {
     /// from then on; rebuild it.
     #[error("physics fault at t = {time_s} s: {reason}; rebuild the world (World::new)")]
     Fault {
-        /// Simulated time when it happened [s].
+        /// Simulated time when it happened \[s\].
         time_s: f64,
         /// What went wrong.
         reason: String,
@@ -126,7 +126,7 @@ pub enum PhysicsError {
 /// Joint state of the 16 board joints (7 arm + 9 hand), board order.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointReading {
-    /// Angles [rad].
+    /// Angles \[rad\].
     pub q_rad: [f64; BOARD_DOF],
     /// Angular velocities [rad/s].
     pub qd_rad_s: [f64; BOARD_DOF],
@@ -141,10 +141,10 @@ fn groups(member: Group, filter: Group) -> InteractionGroups {
     InteractionGroups::new(member, filter, InteractionTestMode::And)
 }
 
-/// Per arm link: mass [kg], capsule radius [m] (links of ≥ 5 mm get a capsule).
+/// Per arm link: mass \[kg\], capsule radius \[m\] (links of ≥ 5 mm get a capsule).
 const LINK_MASS_KG: [f64; ARM_DOF] = [0.3, 0.3, 1.0, 0.2, 0.6, 0.1, 0.25];
 const LINK_RADIUS_M: [f64; ARM_DOF] = [0.045, 0.04, 0.035, 0.03, 0.03, 0.025, 0.025];
-/// Palm box half-extents [m] in the palm frame (x along the fingers, z out of the palm).
+/// Palm box half-extents \[m\] in the palm frame (x along the fingers, z out of the palm).
 const PALM_HALF_M: [f64; 3] = [0.04, 0.03, 0.01];
 
 /// The simulated world. Build with [`World::new`], drive with [`World::step_control`].
@@ -181,7 +181,7 @@ pub struct World {
     hand_speed_rad_s: [f64; HAND_DOF],
     command: [f64; BOARD_DOF],
     ramp: [f64; ARM_DOF],
-    /// Integral terms of the arm motors [rad].
+    /// Integral terms of the arm motors \[rad\].
     bias: [f64; ARM_DOF],
     hand_q: [f64; HAND_DOF],
     hand_qd: [f64; HAND_DOF],
@@ -487,12 +487,12 @@ impl World {
         &self.config
     }
 
-    /// Simulated time since construction [s].
+    /// Simulated time since construction \[s\].
     pub fn time_s(&self) -> f64 {
         self.steps as f64 * PHYSICS_DT_S
     }
 
-    /// The command in force (clamped into the joint limits), board order [rad].
+    /// The command in force (clamped into the joint limits), board order \[rad\].
     pub fn command(&self) -> &[f64; BOARD_DOF] {
         &self.command
     }

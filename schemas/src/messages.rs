@@ -19,9 +19,9 @@ pub const XI_DIM: usize = 7;
 pub struct JointState {
     /// Protocol version ([`PROTOCOL_VERSION`]).
     pub version: u16,
-    /// Time of the measurement [s].
+    /// Time of the measurement \[s\].
     pub stamp_s: f64,
-    /// Joint positions [rad], 16, control-board order.
+    /// Joint positions \[rad\], 16, control-board order.
     pub q: Vec<f64>,
     /// Joint velocities [rad/s], 16, control-board order.
     pub qdot: Vec<f64>,
@@ -59,11 +59,11 @@ impl Message for JointState {
 pub struct JointCommand {
     /// Protocol version ([`PROTOCOL_VERSION`]).
     pub version: u16,
-    /// Time the command was computed [s].
+    /// Time the command was computed \[s\].
     pub stamp_s: f64,
     /// Sequence number, increasing by one per command from one publisher.
     pub seq: u64,
-    /// Joint position targets [rad], 16, control-board order.
+    /// Joint position targets \[rad\], 16, control-board order.
     pub q: Vec<f64>,
 }
 
@@ -98,9 +98,9 @@ impl Message for JointCommand {
 pub struct BallObservation {
     /// Protocol version ([`PROTOCOL_VERSION`]).
     pub version: u16,
-    /// Time the position was measured (not when it was published) [s].
+    /// Time the position was measured (not when it was published) \[s\].
     pub stamp_s: f64,
-    /// Ball centre in the root frame [m].
+    /// Ball centre in the root frame \[m\].
     pub position_m: [f64; 3],
 }
 
@@ -150,15 +150,15 @@ pub enum Phase {
 pub struct CatchPlan {
     /// Protocol version ([`PROTOCOL_VERSION`]).
     pub version: u16,
-    /// Controller time of this plan [s].
+    /// Controller time of this plan \[s\].
     pub stamp_s: f64,
     /// Whether the predicted path crosses the reachable workspace in time.
     pub catchable: bool,
-    /// Target ξᵍ = [x; o; ρ]: catch position [m], palm direction (unit), grasp (0 = closed).
+    /// Target ξᵍ = [x; o; ρ]: catch position \[m\], palm direction (unit), grasp (0 = closed).
     pub target: [f64; XI_DIM],
-    /// Wanted total duration T from motion onset [s].
+    /// Wanted total duration T from motion onset \[s\].
     pub duration_s: f64,
-    /// Predicted total duration T̂ at the current λ [s].
+    /// Predicted total duration T̂ at the current λ \[s\].
     pub predicted_s: f64,
     /// Current velocity multiplier λ.
     pub lambda: f64,
@@ -245,7 +245,7 @@ pub struct ResetReply {
     pub scenario: String,
     /// Seed it was loaded with.
     pub seed: u64,
-    /// Simulated time at the start of the episode [s].
+    /// Simulated time at the start of the episode \[s\].
     pub stamp_s: f64,
 }
 
@@ -279,13 +279,13 @@ pub struct EpisodeEvent {
     pub version: u16,
     /// Episode number (see [`ResetReply::episode`]).
     pub episode: u64,
-    /// Simulated time of the event [s].
+    /// Simulated time of the event \[s\].
     pub stamp_s: f64,
     /// How the episode ended.
     pub outcome: Outcome,
-    /// Time from the episode start to the first ball–hand contact [s], if there was one.
+    /// Time from the episode start to the first ball–hand contact \[s\], if there was one.
     pub contact_time_s: Option<f64>,
-    /// Ball position at the first ball–hand contact [m], if there was one.
+    /// Ball position at the first ball–hand contact \[m\], if there was one.
     pub catch_position_m: Option<[f64; 3]>,
     /// Ball speed at the first ball–hand contact [m/s], if there was one.
     pub ball_speed_at_contact_mps: Option<f64>,

@@ -103,13 +103,13 @@ impl FromStr for ArmVersion {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DhLink {
-    /// Link length a [m].
+    /// Link length a \[m\].
     pub a_m: f64,
-    /// Link offset d [m].
+    /// Link offset d \[m\].
     pub d_m: f64,
-    /// Link twist α [rad].
+    /// Link twist α \[rad\].
     pub alpha_rad: f64,
-    /// Joint offset added to q [rad].
+    /// Joint offset added to q \[rad\].
     pub offset_rad: f64,
 }
 
@@ -129,9 +129,9 @@ impl DhLink {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointLimit {
-    /// Lower bound [rad].
+    /// Lower bound \[rad\].
     pub min_rad: f64,
-    /// Upper bound [rad].
+    /// Upper bound \[rad\].
     pub max_rad: f64,
 }
 
@@ -154,7 +154,7 @@ impl JointLimit {
         q_rad.max(self.min_rad).min(self.max_rad)
     }
 
-    /// Width of the range [rad].
+    /// Width of the range \[rad\].
     pub fn span_rad(&self) -> f64 {
         self.max_rad - self.min_rad
     }
@@ -166,7 +166,7 @@ impl JointLimit {
 pub struct TorsoLock {
     /// Per torso link (chain order), whether it is blocked (default: `[true, true, true]`).
     pub blocked: [bool; TORSO_DOF],
-    /// The value a blocked link is held at [rad] (default: `[0.0, 0.0, 0.0]`).
+    /// The value a blocked link is held at \[rad\] (default: `[0.0, 0.0, 0.0]`).
     pub blocked_at_rad: [f64; TORSO_DOF],
 }
 
@@ -452,14 +452,14 @@ impl ArmDescription {
 pub struct HandDescription {
     /// Names, board joints 7–15 (default: [`HAND_JOINT_NAMES`]).
     pub joint_names: [String; HAND_DOF],
-    /// Limits [rad] (default: min 10 10 0 0 0 0 0 0 0°, max 60 90 90 180 90 180 90 180 270°).
+    /// Limits \[rad\] (default: min 10 10 0 0 0 0 0 0 0°, max 60 90 90 180 90 180 90 180 270°).
     pub limits: [JointLimit; HAND_DOF],
-    /// Fully open hand q₁ [rad] (default: `open` of hand_sequences.ini,
+    /// Fully open hand q₁ \[rad\] (default: `open` of hand_sequences.ini,
     /// 20 10 10 10 10 10 10 10 10°).
     pub open_rad: [f64; HAND_DOF],
-    /// Closed hand q₀ on the real robot [rad] (default: 0 90 50 50 50 60 50 70 150°).
+    /// Closed hand q₀ on the real robot \[rad\] (default: 0 90 50 50 50 60 50 70 150°).
     pub close_real_rad: [f64; HAND_DOF],
-    /// Closed hand q₀ in the simulator [rad] (default: 0 90 50 40 60 60 60 60 100°).
+    /// Closed hand q₀ in the simulator \[rad\] (default: 0 90 50 40 60 60 60 60 100°).
     pub close_sim_rad: [f64; HAND_DOF],
     /// Hand joint speed used by the presets [rad/s] (default: 80°/s, pinky 100°/s).
     pub speed_rad_s: [f64; HAND_DOF],
