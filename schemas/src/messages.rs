@@ -312,3 +312,152 @@ impl Message for EpisodeEvent {
         Ok(())
     }
 }
+
+/// Longest lockstep step accepted in one [`StepRequest`]: 500 control periods (10 s).
+pub const MAX_STEP_PERIODS: u32 = 500;
+
+/// `catchds/{robot}/sim/step` request (lockstep clock only): advance the simulation by
+/// `periods` control periods of 20 ms with the command in force.
+///
+/// In lockstep nothing moves between two steps, so a client that wants the physics to use
+/// a command it has just published sets `after_command_stamp_s` to that command's stamp:
+/// the service then waits (up to its command wait, 1 s by default) until a command stamped
+/// at or after it has arrived before it steps. Pub/sub and queries travel on different
+/// keys, so without it a command and the following step could be seen in either order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StepRequest {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Control periods to advance, 1..=[`MAX_STEP_PERIODS`].
+    pub periods: u32,
+    /// Step only once a command stamped at or after this time has arrived \[s\].
+    pub after_command_stamp_s: Option<f64>,
+}
+
+impl StepRequest {
+    /// A request for `periods` control periods, not waiting for any command.
+    pub fn new(periods: u32) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            periods,
+            after_command_stamp_s: None,
+        }
+    }
+
+    /// The same request, waiting for a command stamped at or after `stamp_s`.
+    pub fn after_command(mut self, stamp_s: f64) -> Self {
+        self.after_command_stamp_s = Some(stamp_s);
+        self
+    }
+}
+
+impl Message for StepRequest {
+    const NAME: &'static str = "StepRequest";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        if self.periods == 0 || self.periods > MAX_STEP_PERIODS {
+            return Err(CodecError::Invalid {
+                message: Self::NAME,
+                field: "periods",
+                reason: format!(
+                    "{} control periods: ask for 1..={MAX_STEP_PERIODS} per step",
+                    self.periods
+                ),
+            });
+        }
+        if let Some(t) = self.after_command_stamp_s {
+            finite(Self::NAME, "after_command_stamp_s", t)?;
+        }
+        Ok(())
+    }
+}
+
+/// `catchds/{robot}/sim/step` reply: where the simulation is after the step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StepReply {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Episode being simulated (see [`ResetReply::episode`]).
+    pub episode: u64,
+    /// Simulated time after the step \[s\].
+    pub stamp_s: f64,
+    /// How the episode ended, once it has (the simulation keeps stepping after that).
+    pub outcome: Option<Outcome>,
+    /// Commands refused since the service started (malformed, non-finite, wrong length).
+    pub commands_refused: u64,
+    /// True if the step waited the full command wait without seeing the requested command
+    /// and stepped with the command in force.
+    pub command_late: bool,
+}
+
+impl Message for StepReply {
+    const NAME: &'static str = "StepReply";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        finite(Self::NAME, "stamp_s", self.stamp_s)
+    }
+}
+
+/// What kind of request a service refused (the `kind` of a [`ServiceError`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorKind {
+    /// The payload did not decode (bad MessagePack, version, field, length or number).
+    BadRequest,
+    /// The scenario name or file is not known to the service.
+    UnknownScenario,
+    /// The request does not apply in the service's mode (e.g. a step on a realtime clock).
+    WrongMode,
+    /// The simulation faulted; the service rebuilds it on the next reset.
+    Fault,
+    /// The service is shutting down or busy with another request of the same kind.
+    Unavailable,
+}
+
+/// The error reply of any catchds queryable (sent with Zenoh's `reply_err`): a typed kind
+/// and a message that says what was wrong and what to send instead.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServiceError {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// What kind of error.
+    pub kind: ErrorKind,
+    /// In words.
+    pub message: String,
+}
+
+impl ServiceError {
+    /// An error of `kind` saying `message`.
+    pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            kind,
+            message: message.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for ServiceError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}: {}", self.kind, self.message)
+    }
+}
+
+impl std::error::Error for ServiceError {}
+
+impl Message for ServiceError {
+    const NAME: &'static str = "ServiceError";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        Ok(())
+    }
+}

@@ -63,6 +63,25 @@ fn episode_event() -> EpisodeEvent {
     }
 }
 
+fn step_request() -> StepRequest {
+    StepRequest::new(5).after_command(0.25)
+}
+
+fn step_reply() -> StepReply {
+    StepReply {
+        version: PROTOCOL_VERSION,
+        episode: 3,
+        stamp_s: 0.5,
+        outcome: None,
+        commands_refused: 2,
+        command_late: false,
+    }
+}
+
+fn service_error() -> ServiceError {
+    ServiceError::new(ErrorKind::UnknownScenario, "no")
+}
+
 #[test]
 #[ignore = "prints the current encodings, for writing golden vectors after a protocol change"]
 fn print_golden() {
@@ -79,6 +98,9 @@ fn print_golden() {
     println!("catch_plan {}", hex(&codec::encode(&catch_plan())));
     println!("reset_reply {}", hex(&codec::encode(&reset_reply())));
     println!("episode_event {}", hex(&codec::encode(&episode_event())));
+    println!("step_request {}", hex(&codec::encode(&step_request())));
+    println!("step_reply {}", hex(&codec::encode(&step_reply())));
+    println!("service_error {}", hex(&codec::encode(&service_error())));
 }
 /// A golden vector: the message's bytes as of PROTOCOL_VERSION 1.
 fn golden<M: Message + PartialEq + std::fmt::Debug>(m: &M, expected_hex: &str) {
@@ -148,6 +170,48 @@ fn golden_episode_event() {
         &episode_event(),
         "88a776657273696f6e01a7657069736f646503a77374616d705f73cb4004000000000000a76f7574636f6d65a6636175676874ae636f6e746163745f74696d655f73cb3ff4000000000000b063617463685f706f736974696f6e5f6d93cbbfd0000000000000cb3fc0000000000000cb0000000000000000b962616c6c5f73706565645f61745f636f6e746163745f6d7073cb4012000000000000a6726561736f6eaf62616c6c2068656c6420302e352073",
     );
+}
+
+#[test]
+fn golden_step_request() {
+    // 0x83: version 01; a7 "periods" 05; b5 "after_command_stamp_s" cb <f64 0.25>.
+    golden(
+        &step_request(),
+        "83a776657273696f6e01a7706572696f647305b561667465725f636f6d6d616e645f7374616d705f73cb3fd0000000000000",
+    );
+}
+
+#[test]
+fn golden_step_reply() {
+    // 0x86: ...; a7 "outcome" c0 (nil); b0 "commands_refused" 02; ac "command_late" c2 (false).
+    golden(
+        &step_reply(),
+        "86a776657273696f6e01a7657069736f646503a77374616d705f73cb3fe0000000000000a76f7574636f6d65c0b0636f6d6d616e64735f7265667573656402ac636f6d6d616e645f6c617465c2",
+    );
+}
+
+#[test]
+fn golden_service_error() {
+    // 0x83: version 01; a4 "kind" b0 "unknown_scenario"; a7 "message" a2 "no".
+    golden(
+        &service_error(),
+        "83a776657273696f6e01a46b696e64b0756e6b6e6f776e5f7363656e6172696fa76d657373616765a26e6f",
+    );
+}
+
+#[test]
+fn step_requests_out_of_range_are_refused() {
+    for periods in [0u32, MAX_STEP_PERIODS + 1] {
+        let bytes = codec::encode(&StepRequest::new(periods));
+        match codec::decode::<StepRequest>(&bytes) {
+            Err(CodecError::Invalid { field, .. }) => assert_eq!(field, "periods"),
+            other => panic!("periods {periods}: expected Invalid, got {other:?}"),
+        }
+    }
+    let nan = StepRequest::new(1).after_command(f64::NAN);
+    assert!(codec::decode::<StepRequest>(&codec::encode(&nan)).is_err());
+    let ok: StepRequest = codec::decode(&codec::encode(&StepRequest::new(MAX_STEP_PERIODS))).unwrap();
+    assert_eq!(ok.periods, MAX_STEP_PERIODS);
 }
 
 fn malformed_field<M: Message + std::fmt::Debug>(bytes: &[u8]) -> String {
