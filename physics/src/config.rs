@@ -124,6 +124,42 @@ impl Default for MotorConfig {
     }
 }
 
+/// The hand's contact surfaces: the palm box and the finger links (see [`crate::hand`]).
+///
+/// Palm and fingers use restitution 0 combined by `Min` (whatever the ball's restitution, a
+/// ball hitting the hand does not bounce off it: the contact is plastic, like a ball landing
+/// in a gloved hand) and their friction combined by `Max` (the grippy hand wins over the
+/// ball's own coefficient), so μ = `friction` for every ball–hand contact. These rules are
+/// what [`crate::EpisodeConfig::grasp_max_normal_dot`] is derived from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HandConfig {
+    /// Build the 10 finger segments (kinematic capsules driven by the 9 hand joints); `false`
+    /// leaves only the palm box, e.g. to measure what the fingers cost (default: `true`).
+    pub fingers: bool,
+    /// Coulomb friction of the palm and finger surfaces, combined with the ball's by `Max`
+    /// (default: `1.0`).
+    pub friction: f64,
+    /// Restitution of the palm and finger surfaces, combined with the ball's by `Min`
+    /// (default: `0.0`: a ball hitting the hand does not bounce).
+    pub restitution: f64,
+    /// The finger segments are simulated only while the ball is within this distance of
+    /// the palm origin (or grasped); farther away they sleep, costing nothing, and cannot
+    /// be touched. 0 keeps them always awake \[m\] (default: `0.4`).
+    pub finger_wake_distance_m: f64,
+}
+
+impl Default for HandConfig {
+    fn default() -> Self {
+        Self {
+            fingers: true,
+            friction: 1.0,
+            restitution: 0.0,
+            finger_wake_distance_m: 0.4,
+        }
+    }
+}
+
 /// Everything a [`crate::World`] is built from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -132,15 +168,19 @@ pub struct WorldConfig {
     pub ball: BallConfig,
     /// The arm motors (default: see [`MotorConfig`]).
     pub motor: MotorConfig,
+    /// The hand's fingers and contact material (default: see [`HandConfig`]).
+    pub hand: HandConfig,
     /// Height of the ground plane in the root frame \[m\] (default: `-0.6`: the root frame's
     /// origin is on the torso-pitch axis, about 0.6 m above the soles of a standing iCub).
     pub ground_z_m: f64,
     /// Gravity along −z [m/s²] (default: `9.81`).
     pub gravity_m_s2: f64,
-    /// Rapier solver iterations (substeps) per 1 ms step (default: `2`). Measured: 1, 2 and 4
+    /// Rapier solver iterations (substeps) per 1 ms step (default: `1`). Measured: 1, 2 and 4
     /// give the same arm step response (within 1° after 0.10 s); drag-free flight error over
-    /// 1 s is 0.08 mm with 1–2 and 0.45 mm with 4 (f32 rounding per substep); 4 costs about
-    /// 1.8× the time of 2 per step (see [`crate::bench_steps`]).
+    /// 1 s is 0.08 mm with 1–2 and 0.45 mm with 4 (f32 rounding per substep); every test
+    /// (catching, CCD over 1,000 throws, long random runs) passes with 1. Rapier rebuilds the
+    /// arm's mass matrix every substep, so 2 costs about 1.6× the time of 1 per step and 4
+    /// about 3× (see [`crate::bench_breakdown`]).
     pub solver_iterations: usize,
     /// Time the arm holds its rest posture inside [`crate::World::new`] before the clock
     /// starts, so the motors' integral terms already carry the gravity load \[s\]
@@ -153,9 +193,10 @@ impl Default for WorldConfig {
         Self {
             ball: BallConfig::default(),
             motor: MotorConfig::default(),
+            hand: HandConfig::default(),
             ground_z_m: -0.6,
             gravity_m_s2: 9.81,
-            solver_iterations: 2,
+            solver_iterations: 1,
             settle_s: 0.5,
         }
     }
@@ -202,6 +243,12 @@ impl WorldConfig {
             positive(|| format!("motor.max_torque_nm[{i}]"), m.max_torque_nm[i])?;
             positive(|| format!("motor.max_speed_rad_s[{i}]"), m.max_speed_rad_s[i])?;
         }
+        non_negative(|| "hand.friction".into(), self.hand.friction)?;
+        non_negative(|| "hand.restitution".into(), self.hand.restitution)?;
+        non_negative(
+            || "hand.finger_wake_distance_m".into(),
+            self.hand.finger_wake_distance_m,
+        )?;
         if !self.ground_z_m.is_finite() {
             return Err(ConfigError::NonFinite {
                 field: "ground_z_m".into(),

@@ -1,6 +1,6 @@
 //! The Rapier world (issue 5, deliverable 1): the iCub right arm as a 7-joint multibody with
-//! position motors, the palm, static torso colliders, the ground and the ball, stepped at
-//! 1 kHz.
+//! position motors, the palm and ten finger segments driven by the 9 hand joints, static
+//! torso colliders, the ground and the ball, stepped at 1 kHz.
 //!
 //! # Frame and geometry
 //! The world frame is the iCub root frame (origin on the torso-pitch axis, x backward, y to
@@ -30,16 +30,36 @@
 //! Capsules between successive joint origins (upper arm r = 35 mm, elbow/forearm r = 30 mm;
 //! links shorter than 5 mm get none; shoulder: a 45 mm sphere; the hand link gets the palm
 //! box instead, since a capsule from the wrist to the palm centre would bulge 25 mm out of
-//! the palm face), a palm box 80 × 60 × 20 mm
+//! the palm face), a palm box 70 × 60 × 20 mm ([`crate::hand`])
 //! whose outer face is the palm plane z = 0 of the palm frame; static torso (chest box,
 //! head sphere, pelvis/legs box); a thick ground slab. Robot colliders touch only the ball
 //! (no self-collision, no arm–torso contact: the commands come from IK that keeps the arm
-//! clear); the ball touches the robot and the ground.
+//! clear); the ball touches the robot and the ground. Palm and fingers have restitution 0
+//! (combined by `Min`) and friction 1 (combined by `Max`), see [`crate::HandConfig`].
 //!
-//! # Hand (gap)
-//! There are no finger bodies yet: the 9 hand joints are simulated kinematically (each moves
-//! towards its clamped command at the hand's preset speed, 80°/s, pinky 100°/s) and only the
-//! palm collides. Catching needs finger links; that is the next step of issue 5.
+//! # Hand: kinematic finger segments
+//! The 9 hand joints are simulated as the iCub's position-controlled hand: each moves
+//! towards its clamped command at the hand's preset speed (80°/s, pinky 100°/s). The ten
+//! finger segments of [`crate::hand`] (capsules, geometry there) are *kinematic,
+//! position-based* rigid bodies: before every 1 ms step their poses are computed from the
+//! palm body's pose and the hand angles, and set with `set_next_kinematic_position`, so
+//! Rapier moves them during the step with the matching velocity and they push the ball, but
+//! nothing pushes them (a squeezed ball yields, the fingers do not). They are not multibody
+//! links on purpose: issue 5 saw Rapier's multibody motor constraint produce NaN or panic
+//! with tiny, light finger links, and kinematic segments cannot. The palm pose used is the
+//! one at the start of the step extrapolated by the palm body's velocity over the step
+//! (x + v·dt, exp(ω·dt)·R), so the fingers follow the palm to O(a·dt²) (measured ≤ 0.3 mm
+//! with the arm swinging through a moving command, `tests/hand.rs`) instead of lagging it
+//! by a full step (v·dt, ~1 mm at 1 m/s); the hand angles are those reached at the end of
+//! the step.
+//! Finger colliders collide with the ball only (no pairs with the palm, each other, the arm
+//! or the scene), so they add no contact pairs while the ball is away. Still, ten moving
+//! kinematic bodies cost Rapier about 4 µs per step (pose-to-velocity conversion, bounding
+//! volume updates; measured with [`crate::bench_breakdown`]), a third of the arm's cost. So
+//! they *sleep* (disabled: out of the broad phase and the solver) while the ball is farther
+//! than [`crate::HandConfig::finger_wake_distance_m`] (0.4 m) from the palm origin and not
+//! grasped, and wake, placed at the current hand pose, as soon as it comes closer: at 8 m/s
+//! that is 50 steps before the ball can reach them.
 //!
 //! # Ball
 //! A dynamic sphere with CCD. Quadratic drag −½ ρ C_d A |v| v is applied as an external
@@ -57,12 +77,13 @@ use catchds_schemas::robot::{
 };
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::dynamics::{
-    CCDSolver, GenericJointBuilder, ImpulseJointSet, IntegrationParameters, IslandManager, JointAxesMask,
-    JointAxis, MultibodyJointHandle, MultibodyJointSet, RigidBodyBuilder, RigidBodyHandle, RigidBodySet,
-    SoftBodySet,
+    CCDSolver, CoefficientCombineRule, GenericJointBuilder, ImpulseJointHandle, ImpulseJointSet,
+    IntegrationParameters, IslandManager, JointAxesMask, JointAxis, MultibodyJointHandle, MultibodyJointSet,
+    RigidBodyBuilder, RigidBodyHandle, RigidBodySet, SoftBodySet,
 };
 use rapier3d::geometry::{
-    BroadPhaseBvh, ColliderBuilder, ColliderSet, Group, InteractionGroups, InteractionTestMode, NarrowPhase,
+    BroadPhaseBvh, ColliderBuilder, ColliderHandle, ColliderSet, Group, InteractionGroups,
+    InteractionTestMode, NarrowPhase,
 };
 use rapier3d::math::{Pose, Rotation, Vector};
 use rapier3d::parry::mass_properties::MassProperties;
@@ -70,6 +91,7 @@ use rapier3d::pipeline::PhysicsPipeline;
 
 use crate::ball::{BallState, drag_acceleration};
 use crate::config::{ConfigError, WorldConfig};
+use crate::hand;
 
 /// Physics time step \[s\] (1 kHz).
 pub const PHYSICS_DT_S: f64 = 0.001;
@@ -121,6 +143,9 @@ pub enum PhysicsError {
     /// The configuration is invalid.
     #[error("invalid world configuration: {0}")]
     Config(#[from] ConfigError),
+    /// The scenario is invalid.
+    #[error("invalid scenario: {0}")]
+    Scenario(#[from] crate::scenario::ScenarioError),
 }
 
 /// Joint state of the 16 board joints (7 arm + 9 hand), board order.
@@ -132,20 +157,74 @@ pub struct JointReading {
     pub qd_rad_s: [f64; BOARD_DOF],
 }
 
-// Collision groups: robot, ball, environment.
+// Collision groups: robot (arm, palm, torso), ball, environment (ground, scene), fingers.
 const G_ROBOT: Group = Group::GROUP_1;
 const G_BALL: Group = Group::GROUP_2;
 const G_ENV: Group = Group::GROUP_3;
+const G_HAND: Group = Group::GROUP_4;
 
-fn groups(member: Group, filter: Group) -> InteractionGroups {
+const fn groups(member: Group, filter: Group) -> InteractionGroups {
     InteractionGroups::new(member, filter, InteractionTestMode::And)
 }
+
+/// The ball touches the robot, the fingers and the environment.
+const BALL_GROUPS: InteractionGroups = groups(G_BALL, G_ROBOT.union(G_ENV).union(G_HAND));
+/// A grasped ball (held by a joint) touches only the environment.
+const GRASPED_BALL_GROUPS: InteractionGroups = groups(G_BALL, G_ENV);
 
 /// Per arm link: mass \[kg\], capsule radius \[m\] (links of ≥ 5 mm get a capsule).
 const LINK_MASS_KG: [f64; ARM_DOF] = [0.3, 0.3, 1.0, 0.2, 0.6, 0.1, 0.25];
 const LINK_RADIUS_M: [f64; ARM_DOF] = [0.045, 0.04, 0.035, 0.03, 0.03, 0.025, 0.025];
-/// Palm box half-extents \[m\] in the palm frame (x along the fingers, z out of the palm).
-const PALM_HALF_M: [f64; 3] = [0.04, 0.03, 0.01];
+
+/// Rapier's length unit \[m\]: the scale of the things that touch (a 66 mm ball, 16 mm
+/// fingers), not Rapier's default of 1 m. It scales the contact tolerances: 0.5 mm allowed
+/// penetration (default 5 mm, more than half a finger's radius), 2 mm speculative contact
+/// margin (default 20 mm), 0.3 m/s penetration-correction speed, 40 m/s speed cap.
+const LENGTH_UNIT: f32 = 0.1;
+
+/// Largest gap between two surfaces that counts as touching \[m\]. Rapier also hands its
+/// solver *speculative* contacts between surfaces that are still apart (up to the 2 mm
+/// prediction margin); those are not touches. Contact recycling (reusing a pair's contacts
+/// while it moves less than a threshold, which leaves their distances stale) is off, so the
+/// distances are the current step's.
+pub const TOUCH_DISTANCE_M: f64 = 0.001;
+
+fn touching(m: &rapier3d::geometry::ContactManifold) -> bool {
+    m.data
+        .solver_contacts
+        .iter()
+        .any(|c| (c.dist as f64) <= TOUCH_DISTANCE_M)
+}
+
+/// Which part of the hand touches the ball.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HandPart {
+    /// The palm box.
+    Palm,
+    /// Finger segment `k` (index into [`crate::hand::SEGMENT_NAMES`]).
+    Finger(usize),
+}
+
+/// One ball–hand contact manifold read from Rapier's narrow phase after the last step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandContact {
+    /// What the ball touches.
+    pub part: HandPart,
+    /// Unit contact normal pointing from the hand into the ball (the direction the hand
+    /// pushes the ball), root frame.
+    pub normal: Vector3<f64>,
+    /// Smallest gap between the surfaces over the manifold's contacts \[m\] (negative:
+    /// penetration).
+    pub gap_m: f64,
+}
+
+impl HandContact {
+    /// Whether the surfaces touch (gap ≤ [`TOUCH_DISTANCE_M`]), as opposed to a
+    /// speculative contact between surfaces still apart.
+    pub fn touching(&self) -> bool {
+        self.gap_m <= TOUCH_DISTANCE_M
+    }
+}
 
 /// The simulated world. Build with [`World::new`], drive with [`World::step_control`].
 ///
@@ -174,7 +253,16 @@ pub struct World {
     ccd: CCDSolver,
     arm_joints: [MultibodyJointHandle; ARM_DOF],
     palm_body: RigidBodyHandle,
+    palm_collider: ColliderHandle,
+    /// Finger segment bodies and colliders (empty if `hand.fingers` is off).
+    finger_bodies: Vec<RigidBodyHandle>,
+    finger_colliders: Vec<ColliderHandle>,
+    fingers_awake: bool,
     ball: RigidBodyHandle,
+    ball_collider: ColliderHandle,
+    ground_collider: ColliderHandle,
+    /// Fixed joint holding a grasped ball on the palm body.
+    grasp: Option<ImpulseJointHandle>,
     /// DH offsets of the arm links: the multibody coordinate is q + offset.
     offsets: [f64; ARM_DOF],
     limits: [JointLimit; BOARD_DOF],
@@ -196,6 +284,16 @@ fn to_vec(v: &Vector3<f64>) -> Vector {
 
 fn from_vec(v: Vector) -> Vector3<f64> {
     Vector3::new(v.x as f64, v.y as f64, v.z as f64)
+}
+
+fn from_pose(pose: &Pose) -> Isometry3<f64> {
+    let r = pose.rotation;
+    Isometry3::from_parts(
+        Translation3::from(from_vec(pose.translation)),
+        UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+            r.w as f64, r.x as f64, r.y as f64, r.z as f64,
+        )),
+    )
 }
 
 fn to_pose(iso: &Isometry3<f64>) -> Pose {
@@ -367,15 +465,21 @@ impl World {
                 reason: "arm joint count".into(),
             })?;
         // Palm box, outer face on the palm plane z = 0.
-        colliders.insert_with_parent(
-            ColliderBuilder::cuboid(
-                PALM_HALF_M[0] as f32,
-                PALM_HALF_M[1] as f32,
-                PALM_HALF_M[2] as f32,
-            )
-            .translation(Vector::new(0.0, 0.0, -PALM_HALF_M[2] as f32))
-            .density(0.0)
-            .friction(1.0)
+        let hc = &config.hand;
+        let hand_material = |b: ColliderBuilder| {
+            b.density(0.0)
+                .friction(hc.friction as f32)
+                .friction_combine_rule(CoefficientCombineRule::Max)
+                .restitution(hc.restitution as f32)
+                .restitution_combine_rule(CoefficientCombineRule::Min)
+        };
+        let palm_collider = colliders.insert_with_parent(
+            hand_material(ColliderBuilder::cuboid(
+                hand::PALM_HALF_M[0] as f32,
+                hand::PALM_HALF_M[1] as f32,
+                hand::PALM_HALF_M[2] as f32,
+            ))
+            .translation(to_vec(&Vector3::from(hand::PALM_CENTRE_M)))
             .collision_groups(robot_groups),
             palm_body,
             &mut bodies,
@@ -404,8 +508,37 @@ impl World {
             mb.update_rigid_bodies(&mut bodies, true);
         }
 
+        // Finger segments: kinematic bodies at the palm pose composed with the segment poses.
+        let hand = HandDescription::icub();
+        let hand_q: [f64; HAND_DOF] = std::array::from_fn(|j| limits[ARM_DOF + j].clamp(hand.open_rad[j]));
+        let mut finger_bodies = Vec::new();
+        let mut finger_colliders = Vec::new();
+        if hc.fingers {
+            let palm = from_pose(bodies[palm_body].position());
+            let segs = hand::segment_poses(&hand_q);
+            for k in 0..hand::SEGMENTS {
+                let body = bodies.insert(
+                    RigidBodyBuilder::kinematic_position_based()
+                        .pose(to_pose(&(palm * segs[k])))
+                        .can_sleep(false),
+                );
+                let c = colliders.insert_with_parent(
+                    hand_material(ColliderBuilder::capsule_from_endpoints(
+                        Vector::ZERO,
+                        Vector::new(hand::SEGMENT_LENGTH_M[k] as f32, 0.0, 0.0),
+                        hand::SEGMENT_RADIUS_M[k] as f32,
+                    ))
+                    .collision_groups(groups(G_HAND, G_BALL)),
+                    body,
+                    &mut bodies,
+                );
+                finger_bodies.push(body);
+                finger_colliders.push(c);
+            }
+        }
+
         // Ground: a slab whose top face is z = ground_z_m.
-        colliders.insert(
+        let ground_collider = colliders.insert(
             ColliderBuilder::cuboid(20.0, 20.0, 0.5)
                 .translation(Vector::new(0.0, 0.0, config.ground_z_m as f32 - 0.5))
                 .friction(0.8)
@@ -421,12 +554,12 @@ impl World {
                 .ccd_enabled(true)
                 .can_sleep(false),
         );
-        colliders.insert_with_parent(
+        let ball_collider = colliders.insert_with_parent(
             ColliderBuilder::ball(bc.radius_m as f32)
                 .mass(bc.mass_kg as f32)
                 .restitution(bc.restitution as f32)
                 .friction(bc.friction as f32)
-                .collision_groups(groups(G_BALL, G_ROBOT | G_ENV)),
+                .collision_groups(BALL_GROUPS),
             ball,
             &mut bodies,
         );
@@ -434,16 +567,16 @@ impl World {
         let params = IntegrationParameters {
             dt: PHYSICS_DT_S as f32,
             num_solver_iterations: config.solver_iterations,
+            length_unit: LENGTH_UNIT,
+            contact_recycling: false,
             ..IntegrationParameters::default()
         };
-        let hand = HandDescription::icub();
         let mut command = [0.0; BOARD_DOF];
         let mut ramp = [0.0; ARM_DOF];
         for i in 0..ARM_DOF {
             command[i] = rest[TORSO_DOF + i];
             ramp[i] = command[i];
         }
-        let hand_q: [f64; HAND_DOF] = std::array::from_fn(|j| limits[ARM_DOF + j].clamp(hand.open_rad[j]));
         command[ARM_DOF..].copy_from_slice(&hand_q);
         let mut world = Self {
             gravity: Vector::new(0.0, 0.0, -config.gravity_m_s2 as f32),
@@ -462,7 +595,14 @@ impl World {
             ccd: CCDSolver::new(),
             arm_joints,
             palm_body,
+            palm_collider,
+            finger_bodies,
+            finger_colliders,
+            fingers_awake: true,
             ball,
+            ball_collider,
+            ground_collider,
+            grasp: None,
             offsets,
             limits,
             hand_speed_rad_s: hand.speed_rad_s,
@@ -490,6 +630,11 @@ impl World {
     /// Simulated time since construction \[s\].
     pub fn time_s(&self) -> f64 {
         self.steps as f64 * PHYSICS_DT_S
+    }
+
+    /// Physics steps (1 ms) simulated since construction.
+    pub fn steps(&self) -> u64 {
+        self.steps
     }
 
     /// The command in force (clamped into the joint limits), board order \[rad\].
@@ -624,6 +769,37 @@ impl World {
             self.hand_q[j] += delta;
             self.hand_qd[j] = delta / dt;
         }
+        if !self.finger_bodies.is_empty() {
+            let palm = &self.bodies[self.palm_body];
+            let now = from_pose(palm.position());
+            let wake = self.config.hand.finger_wake_distance_m;
+            let ball_gap = (from_vec(self.bodies[self.ball].translation()) - now.translation.vector).norm();
+            let awake = wake <= 0.0 || self.grasp.is_some() || ball_gap < wake;
+            // Palm pose at the end of this step, extrapolated by its velocity (module doc).
+            // Rapier's linvel is the centre of mass's; the palm origin moves with this.
+            let v = from_vec(palm.velocity_at_point(palm.translation()));
+            let w = from_vec(palm.angvel());
+            let next = Isometry3::from_parts(
+                Translation3::from(now.translation.vector + v * dt),
+                UnitQuaternion::from_scaled_axis(w * dt) * now.rotation,
+            );
+            let segs = hand::segment_poses(&self.hand_q);
+            if awake != self.fingers_awake {
+                for (k, h) in self.finger_bodies.iter().enumerate() {
+                    let body = &mut self.bodies[*h];
+                    body.set_enabled(awake);
+                    if awake {
+                        body.set_position(to_pose(&(now * segs[k])), true);
+                    }
+                }
+                self.fingers_awake = awake;
+            }
+            if awake {
+                for (k, h) in self.finger_bodies.iter().enumerate() {
+                    self.bodies[*h].set_next_kinematic_position(to_pose(&(next * segs[k])));
+                }
+            }
+        }
         let ball = &mut self.bodies[self.ball];
         ball.reset_forces(false);
         if self.drag_k > 0.0 {
@@ -693,11 +869,19 @@ impl World {
         }
     }
 
+    /// Velocity \[m/s\] of the hand-fixed point at `point_m` (root frame), from the palm
+    /// body's linear and angular velocity.
+    pub fn palm_point_velocity(&self, point_m: &Vector3<f64>) -> Vector3<f64> {
+        from_vec(self.bodies[self.palm_body].velocity_at_point(to_vec(point_m)))
+    }
+
     fn acceleration_at(&self, v: &Vector3<f64>) -> Vector3<f64> {
         from_vec(self.gravity) + drag_acceleration(self.drag_k, v)
     }
 
-    /// Puts the ball at `position_m` with velocity `velocity_m_s` (root frame), no spin.
+    /// Puts the ball at `position_m` with velocity `velocity_m_s` (root frame), no spin. A
+    /// grasped ball is let go first ([`World::release_ball`]): the grasp joint would drag the
+    /// hand after it.
     pub fn set_ball(
         &mut self,
         position_m: Vector3<f64>,
@@ -709,6 +893,7 @@ impl World {
         if !velocity_m_s.iter().all(|v| v.is_finite()) {
             return Err(PhysicsError::NonFiniteBall { what: "velocity" });
         }
+        self.release_ball();
         let lead = self.acceleration_at(&velocity_m_s)
             * (velocity_lead_steps(self.config.solver_iterations) * PHYSICS_DT_S);
         let ball = &mut self.bodies[self.ball];
@@ -731,9 +916,209 @@ impl World {
         }
     }
 
-    /// Number of rigid bodies (arm links, torso root, ball).
+    /// Number of rigid bodies (torso root, arm links, finger segments, ball, scene bodies).
     pub fn body_count(&self) -> usize {
         self.bodies.len()
+    }
+
+    /// The hand joint angles of the kinematic hand model \[rad\] (board joints 7–15).
+    pub fn hand_q(&self) -> &[f64; HAND_DOF] {
+        &self.hand_q
+    }
+
+    /// End points of the finger segments' capsule axes (root frame, [`hand::SEGMENT_NAMES`]
+    /// order), read from the simulated kinematic bodies while they are awake, computed from
+    /// the palm pose and the hand angles while they sleep; empty without fingers.
+    pub fn finger_segments(&self) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+        let palm = from_pose(self.bodies[self.palm_body].position());
+        let segs = hand::segment_poses(&self.hand_q);
+        self.finger_bodies
+            .iter()
+            .enumerate()
+            .map(|(k, h)| {
+                let pose = if self.fingers_awake {
+                    from_pose(self.bodies[*h].position())
+                } else {
+                    palm * segs[k]
+                };
+                let a = pose.translation.vector;
+                let b = pose.transform_point(&nalgebra::Point3::new(hand::SEGMENT_LENGTH_M[k], 0.0, 0.0));
+                (a, b.coords)
+            })
+            .collect()
+    }
+
+    /// Whether the finger segments are being simulated (see
+    /// [`crate::HandConfig::finger_wake_distance_m`]).
+    pub fn fingers_awake(&self) -> bool {
+        self.fingers_awake
+    }
+
+    /// Appends every ball–hand contact manifold the solver used in the last step to `out`
+    /// (palm first, then the finger segments in order), speculative ones included: those
+    /// with [`HandContact::gap_m`] ≤ [`TOUCH_DISTANCE_M`] touch
+    /// ([`HandContact::touching`]). Empty while the ball is held by the grasp joint
+    /// (ball–hand contacts are off then, see [`World::grasp_ball`]).
+    pub fn hand_contacts(&self, out: &mut Vec<HandContact>) {
+        let parts = std::iter::once((HandPart::Palm, self.palm_collider)).chain(
+            self.finger_colliders
+                .iter()
+                .enumerate()
+                .map(|(k, c)| (HandPart::Finger(k), *c)),
+        );
+        for (part, c) in parts {
+            let Some(pair) = self.narrow_phase.contact_pair(self.ball_collider, c) else {
+                continue;
+            };
+            // Rapier's manifold normal points from collider1 to collider2.
+            let sign = if pair.collider1 == self.ball_collider {
+                -1.0
+            } else {
+                1.0
+            };
+            for m in pair.manifolds() {
+                let Some(gap) = m
+                    .data
+                    .solver_contacts
+                    .iter()
+                    .map(|c| c.dist as f64)
+                    .reduce(f64::min)
+                else {
+                    continue;
+                };
+                let n = from_vec(m.data.normal) * sign;
+                if n.norm() > 0.5 {
+                    out.push(HandContact {
+                        part,
+                        normal: n.normalize(),
+                        gap_m: gap,
+                    });
+                }
+            }
+        }
+    }
+
+    /// Whether the ball touched the ground in the last step (a contact within
+    /// [`TOUCH_DISTANCE_M`]).
+    pub fn ball_touches_ground(&self) -> bool {
+        self.narrow_phase
+            .contact_pair(self.ball_collider, self.ground_collider)
+            .is_some_and(|p| p.manifolds().iter().any(touching))
+    }
+
+    /// Whether the ball is held by the grasp joint.
+    pub fn ball_grasped(&self) -> bool {
+        self.grasp.is_some()
+    }
+
+    /// Holds the ball in the hand: a fixed impulse joint between the palm body and the ball
+    /// at their current relative pose, and ball–hand contacts switched off (the joint is the
+    /// grasp; the kinematic fingers would otherwise keep squeezing the ball out). Only
+    /// [`crate::Sim`]'s catch detector calls this, from real palm-and-finger contacts on
+    /// opposite sides of the ball. No-op if already held.
+    pub fn grasp_ball(&mut self) {
+        if self.grasp.is_some() {
+            return;
+        }
+        let palm = from_pose(self.bodies[self.palm_body].position());
+        let ball = from_pose(self.bodies[self.ball].position());
+        let joint = rapier3d::dynamics::FixedJointBuilder::new()
+            .local_frame1(to_pose(&(palm.inverse() * ball)))
+            .local_frame2(Pose::IDENTITY)
+            .contacts_enabled(false)
+            .build();
+        self.grasp = Some(self.impulse_joints.insert(self.palm_body, self.ball, joint, true));
+        self.colliders[self.ball_collider].set_collision_groups(GRASPED_BALL_GROUPS);
+    }
+
+    /// Lets a grasped ball go: removes the grasp joint and switches ball–hand contacts back
+    /// on. No-op if the ball is not held.
+    pub fn release_ball(&mut self) {
+        if let Some(h) = self.grasp.take() {
+            self.impulse_joints.remove(h, true);
+            self.colliders[self.ball_collider].set_collision_groups(BALL_GROUPS);
+        }
+    }
+
+    /// Disables (or re-enables) the ball body: a disabled ball neither moves nor collides
+    /// (for benchmarks that measure the arm alone).
+    pub(crate) fn set_ball_enabled(&mut self, enabled: bool) {
+        self.bodies[self.ball].set_enabled(enabled);
+    }
+
+    /// Adds a static box of half-extents `half_m` at `pose` (root frame) that the ball
+    /// touches (scene geometry: slopes, rails, obstacles).
+    pub(crate) fn add_fixed_cuboid(
+        &mut self,
+        pose: &Isometry3<f64>,
+        half_m: &Vector3<f64>,
+        friction: f64,
+        restitution: f64,
+    ) -> ColliderHandle {
+        self.colliders.insert(
+            ColliderBuilder::cuboid(half_m.x as f32, half_m.y as f32, half_m.z as f32)
+                .position(to_pose(pose))
+                .friction(friction as f32)
+                .restitution(restitution as f32)
+                .collision_groups(groups(G_ENV, G_BALL)),
+        )
+    }
+
+    /// Adds a static cylinder (axis along the pose's local y) that the ball touches.
+    pub(crate) fn add_fixed_cylinder(
+        &mut self,
+        pose: &Isometry3<f64>,
+        half_height_m: f64,
+        radius_m: f64,
+        friction: f64,
+        restitution: f64,
+    ) -> ColliderHandle {
+        self.colliders.insert(
+            ColliderBuilder::cylinder(half_height_m as f32, radius_m as f32)
+                .position(to_pose(pose))
+                .friction(friction as f32)
+                .restitution(restitution as f32)
+                .collision_groups(groups(G_ENV, G_BALL)),
+        )
+    }
+
+    /// Adds a kinematic body without collider at `position_m` (a rope anchor).
+    pub(crate) fn add_anchor(&mut self, position_m: &Vector3<f64>) -> RigidBodyHandle {
+        self.bodies.insert(
+            RigidBodyBuilder::kinematic_position_based()
+                .translation(to_vec(position_m))
+                .can_sleep(false),
+        )
+    }
+
+    /// Where the anchor `h` is to be at the end of the next step.
+    pub(crate) fn move_anchor(&mut self, h: RigidBodyHandle, position_m: &Vector3<f64>) {
+        self.bodies[h].set_next_kinematic_translation(to_vec(position_m));
+    }
+
+    /// Position of a body \[m\], root frame.
+    pub(crate) fn body_position(&self, h: RigidBodyHandle) -> Vector3<f64> {
+        from_vec(self.bodies[h].translation())
+    }
+
+    /// Ties the ball's centre to `anchor` with a rope of `length_m` (a Rapier rope joint:
+    /// at most `length_m` apart, slack allowed).
+    pub(crate) fn attach_rope(&mut self, anchor: RigidBodyHandle, length_m: f64) -> ImpulseJointHandle {
+        let rope = rapier3d::dynamics::RopeJointBuilder::new(length_m as f32)
+            .contacts_enabled(false)
+            .build();
+        self.impulse_joints.insert(anchor, self.ball, rope, true)
+    }
+
+    /// Removes an impulse joint (e.g. the rope when the ball is grasped).
+    pub(crate) fn remove_joint(&mut self, h: ImpulseJointHandle) {
+        self.impulse_joints.remove(h, true);
+    }
+
+    /// Number of collider pairs the narrow phase tracks (bounding boxes overlapping, touching
+    /// or not). Robot parts never pair with each other, so this counts pairs with the ball.
+    pub fn contact_pair_count(&self) -> usize {
+        self.narrow_phase.contact_pairs().count()
     }
 
     /// Number of contact pairs with at least one active contact after the last step.

@@ -1,5 +1,7 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 //! World behaviour through the public API: free flight, drag, tracking, holding, limits,
-//! determinism, refused commands, long randomised runs, palm pose against FK.
+//! determinism, refused commands, long randomised runs, palm pose against FK, the palm's
+//! material. (CCD over 1,000 throws: `ccd.rs`; fingers: `hand.rs`.)
 
 use catchds_controller::kinematics::{ArmKinematics, JointVector};
 use catchds_controller::rng::Rng;
@@ -325,35 +327,49 @@ fn twenty_seconds_of_random_targets_stay_finite_and_inside_the_limits() {
     );
 }
 
-#[test]
-fn a_fast_ball_thrown_at_the_palm_bounces_off_it() {
-    // 8 m/s straight at the palm along its normal: CCD must stop it at the palm face.
-    let mut w = World::new(WorldConfig::default()).unwrap();
+/// Throws a ball at 8 m/s straight at the palm along its normal and returns the closest
+/// signed distance of its centre to the palm plane and its speed along the normal 100 ms
+/// later.
+fn palm_hit(config: WorldConfig) -> (f64, f64) {
+    let mut w = World::new(config).unwrap();
     let hold = w.joint_state().q_rad;
     let palm = w.palm_pose();
     let n = palm.palm_direction();
     let from = palm.position_m + n * 0.5;
-    let mut cfg_g = vector![0.0, 0.0, 0.0];
-    cfg_g.z = -9.81;
+    let g = vector![0.0, 0.0, -9.81];
     let flight = 0.5 / 8.0;
-    let v = -n * 8.0 - cfg_g * (0.5 * flight);
+    let v = -n * 8.0 - g * (0.5 * flight);
     w.set_ball(from, v).unwrap();
     let mut min_side = f64::INFINITY;
-    for _ in 0..10 {
+    for _ in 0..5 {
         w.step_control(&hold).unwrap();
         let b = w.ball_state();
         let side = (b.position_m - w.palm_pose().position_m).dot(&w.palm_pose().palm_direction());
         min_side = min_side.min(side);
     }
-    let b = w.ball_state();
+    (min_side, w.ball_state().velocity_m_s.dot(&n))
+}
+
+#[test]
+fn a_fast_ball_thrown_at_the_palm_stops_at_its_face_without_bouncing() {
+    // Behaviour changed with the hand material (restitution 0 combined by Min): the ball
+    // used to bounce off the palm; now the palm takes its speed, as a catching hand should.
+    let (min_side, vn) = palm_hit(WorldConfig::default());
     println!(
-        "palm hit: closest signed distance of the ball centre {:.4} m",
-        min_side
+        "palm hit: closest signed distance of the ball centre {min_side:.4} m, then {vn:.3} m/s along the normal"
     );
     assert!(min_side > 0.0, "the ball went through the palm ({min_side} m)");
     assert!(
-        b.velocity_m_s.dot(&n) > 0.0,
-        "the ball should move away from the palm after the hit"
+        vn.abs() < 1.0,
+        "the ball should stay at the palm, moves at {vn} m/s"
+    );
+    // The same throw at a bouncy hand does bounce back: the material is what stops it.
+    let mut bouncy = WorldConfig::default();
+    bouncy.hand.restitution = 0.7;
+    let (_, vn) = palm_hit(bouncy);
+    assert!(
+        vn > 1.5,
+        "a hand of restitution 0.7 should send the ball back ({vn} m/s)"
     );
 }
 
@@ -397,53 +413,6 @@ fn the_hand_joints_move_towards_their_command_at_the_preset_speed() {
     }
     // The pinky (100°/s, 90° to go) is still moving at its preset speed.
     assert!((js.qd_rad_s[15] - hand.speed_rad_s[8]).abs() < 1e-9);
-}
-
-#[test]
-fn ccd_stops_fifty_seeded_8_m_s_throws_at_the_palm() {
-    // Scaled-down version of issue 5's 1,000 throws: aim points on the palm face, up to 20°
-    // off the normal, sampled every 1 ms; the ball's centre must never be found behind the
-    // palm plane inside the palm's footprint.
-    let mut rng = Rng::new(88);
-    let mut w = World::new(WorldConfig::default()).unwrap();
-    let hold = w.joint_state().q_rad;
-    let g = vector![0.0, 0.0, -9.81];
-    let mut bounced = 0;
-    for throw in 0..50 {
-        let palm = w.palm_pose();
-        let (x, y, n) = (
-            palm.finger_direction(),
-            palm.rotation.column(1).into_owned(),
-            palm.palm_direction(),
-        );
-        let aim = palm.position_m + x * rng.range(-0.028, 0.028) + y * rng.range(-0.02, 0.02);
-        let tilt = rng.range(0.0, 20.0 * DEG);
-        let phi = rng.range(0.0, std::f64::consts::TAU);
-        let dir = (-n * tilt.cos() + (x * phi.cos() + y * phi.sin()) * tilt.sin()).normalize();
-        let dist = 0.4;
-        let flight = dist / 8.0;
-        let from = aim - dir * dist - g * (0.5 * flight * flight);
-        w.set_ball(from, dir * 8.0).unwrap();
-        let mut min_side = f64::INFINITY;
-        for _ in 0..120 {
-            w.advance(1).unwrap();
-            let rel = w.ball_state().position_m - palm.position_m;
-            let (lx, ly, side) = (rel.dot(&x), rel.dot(&y), rel.dot(&n));
-            if lx.abs() < 0.04 && ly.abs() < 0.03 {
-                min_side = min_side.min(side);
-            }
-        }
-        assert!(
-            min_side > 0.0,
-            "throw {throw}: the ball centre went {min_side} m behind the palm"
-        );
-        if w.ball_state().velocity_m_s.dot(&n) > 0.0 {
-            bounced += 1;
-        }
-        w.set_command(&hold).unwrap();
-    }
-    println!("CCD: {bounced}/50 throws bounced back off the palm");
-    assert!(bounced >= 45, "only {bounced}/50 throws bounced back");
 }
 
 #[test]
