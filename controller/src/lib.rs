@@ -11,6 +11,9 @@
 //! Everything here is pure: no I/O besides explicit file loading, no clock, no global RNG.
 #![warn(missing_docs)]
 
+pub mod ball;
+pub mod catcher;
+pub mod catchpoint;
 pub mod data;
 pub mod demos;
 pub mod dmp;

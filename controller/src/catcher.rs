@@ -1,0 +1,745 @@
+//! The catcher: Algorithm 1 of Kim, Gribovskaya & Billard (2010) as a pure state machine
+//! ticked at 50 Hz (issue 6, deliverable 4).
+//!
+//! Every tick, from the ball observations and joint states it has been given:
+//! 1. **predict**: the [`BallFilter`] estimate (latency-compensated, extrapolated to now)
+//!    integrated forward by the learned ball model (Eq. 10) over the planning horizon;
+//! 2. **plan**: the [`CatchPlanner`] picks the catch point ξᵍ = [x; o; ρ = 0] and its time,
+//!    so T (the wanted duration from the motion's onset) is re-estimated every tick as the
+//!    prediction improves;
+//! 3. **move**: the timing controller (Eq. 5–6, [`TimingLaw::Scaled`] with the onset
+//!    feed-forward by default, catchds's extension; the paper's law is a setting away)
+//!    scales the SEDS DS ξ̇ = λ f(ξ − ξᵍ + ξ*) so that ξ reaches ξᵍ at T;
+//! 4. **IK**: damped least squares from the last solution to the DS's palm position and
+//!    direction;
+//! 5. **hand**: Eq. 11 maps ρ to the 9 finger joints;
+//! 6. the 16-joint command, clamped into the board limits; a non-finite value (which
+//!    nothing above should produce) keeps the last command instead.
+//!
+//! # Phases ([`Phase`])
+//! - `wait`: no recent ball. → `track` when the filter has
+//!   [`CatcherConfig::min_observations`] observations.
+//! - `track`: predicting and planning from rest. A catch → `reach` (motion onset: ξ starts
+//!   at the measured palm pose with ρ = 1). [`CatcherConfig::reject_ticks`] consecutive
+//!   "not catchable" verdicts → `return`, and the episode counts as a rejection (the paper:
+//!   "if the object is not catchable, the robot does not move").
+//! - `reach`: the timed DS toward ξᵍ. A tick whose plan fails (the ball lost for a moment,
+//!   or a bad prediction) keeps the last plan; [`CatcherConfig::abort_ticks`] failures in a
+//!   row → `return`. While reaching the hand is held cupped at [`CatcherConfig::cup_rho`]
+//!   (see below).
+//! - `close`: from [`CatcherConfig::close_lead_s`] before the planned catch, the hand
+//!   follows the learned ρ: the DS's ρ row is integrated on from the cup's ρ at the goal's
+//!   position and direction, at max(λ, 1) (at least the demonstrated closing speed).
+//! - `hold`: the catch pose and the closed hand, for [`CatcherConfig::hold_s`]; then
+//!   `return` unless the ball is still in the hand (its estimate within 10 cm of the palm).
+//! - `return`: joints move to the rest posture at [`CatcherConfig::return_speed_rad_s`],
+//!   hand open; → `wait` once the ball is gone for [`CatcherConfig::lost_s`].
+//!
+//! # Deviation from the paper
+//! The paper's DS state includes ρ and closes the hand as ξ converges. With the timing
+//! controller the hand would then be (nearly) closed when the ball arrives and would knock
+//! it away, and an open hand is too slow to close around a ball that bounces off the palm
+//! (the iCub's fingers move at about 80°/s), so the fingers are cupped from the motion's
+//! onset and follow the learned ρ from `close_lead_s` before the catch.
+//!
+//! # Allocation
+//! [`Catcher::tick`] allocates nothing: the path buffer, the planner's scratch and the
+//! filter's window are sized at construction.
+
+use catchds_schemas::PROTOCOL_VERSION;
+use catchds_schemas::messages::{BallObservation, CatchPlan, JointState, Phase, XI_DIM};
+use catchds_schemas::robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, RobotDescription, TORSO_DOF};
+use nalgebra::{SVector, Vector3};
+
+use crate::ball::{
+    BallDynamics, BallFilter, BallModel, FilterConfig, Observation, ObservationError, PathPoint,
+};
+use crate::catchpoint::{Catch, CatchConfig, CatchPlanner, NotCatchable};
+use crate::hand::{ClosedPreset, Hand};
+use crate::ik::{IkConfig, IkSolver, IkTarget};
+use crate::kinematics::{ArmKinematics, JointVector};
+use crate::reach::{ReachConfig, ReachModel};
+use crate::timing::{TimedDs, TimingController, TimingLaw, TimingParams};
+
+/// The catching state ξ = [x; o; ρ].
+pub type Xi = SVector<f64, XI_DIM>;
+
+/// Longest predicted path \[points\].
+pub const MAX_PATH: usize = 256;
+
+/// Settings of the catcher.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CatcherConfig {
+    /// Control period \[s\] (default: `0.02`, 50 Hz).
+    pub dt_s: f64,
+    /// Timing controller (default: the paper's gains with [`TimingLaw::Scaled`], onset
+    /// feed-forward, λ ∈ [0.1, 8], horizon 2 s).
+    pub timing: TimingParams,
+    /// Ball state filter (default: see [`FilterConfig`]).
+    pub filter: FilterConfig,
+    /// Catch-point selection (default: see [`CatchConfig`]).
+    pub catch: CatchConfig,
+    /// Observations before a prediction is trusted (default: `6`, 60 ms at 100 Hz).
+    pub min_observations: usize,
+    /// Predicted path step \[s\] (default: `0.01`).
+    pub path_dt_s: f64,
+    /// Consecutive "not catchable" verdicts in `track` before rejecting (default: `5`).
+    pub reject_ticks: usize,
+    /// Consecutive failed plans in `reach` before giving up (default: `15`, 0.3 s).
+    pub abort_ticks: usize,
+    /// The ball unseen this long ends tracking (`track` → `wait`, `return` → `wait`) \[s\]
+    /// (default: `0.5`).
+    pub lost_s: f64,
+    /// An estimate older than this is not used to re-plan; the last plan is kept \[s\]
+    /// (default: `0.15`).
+    pub stale_s: f64,
+    /// The hand starts to close this long before the planned catch \[s\] (default: `0.04`).
+    pub close_lead_s: f64,
+    /// Grasp ρ of the cupped hand held while reaching (1 open, 0 closed; default: `0.45`):
+    /// fingers half curled over the palm so the arriving ball meets palm and fingers.
+    pub cup_rho: f64,
+    /// Time in `hold` before checking whether the ball is still in the hand \[s\]
+    /// (default: `1.0`).
+    pub hold_s: f64,
+    /// Joint speed of the return to rest [rad/s] (default: `1.0`).
+    pub return_speed_rad_s: f64,
+}
+
+impl Default for CatcherConfig {
+    fn default() -> Self {
+        Self {
+            dt_s: 0.02,
+            timing: TimingParams {
+                law: TimingLaw::Scaled,
+                onset_feedforward: true,
+                horizon_s: 2.0,
+                ..TimingParams::default()
+            },
+            filter: FilterConfig::default(),
+            catch: CatchConfig::default(),
+            min_observations: 6,
+            path_dt_s: 0.01,
+            reject_ticks: 5,
+            abort_ticks: 15,
+            lost_s: 0.5,
+            stale_s: 0.15,
+            close_lead_s: 0.04,
+            cup_rho: 0.45,
+            hold_s: 1.0,
+            return_speed_rad_s: 1.0,
+        }
+    }
+}
+
+/// Why a catcher could not be built or an input was refused.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum CatcherError {
+    /// A setting is out of range.
+    #[error("CatcherConfig.{field} = {value}: {reason}")]
+    Config {
+        /// Field.
+        field: &'static str,
+        /// Value found.
+        value: f64,
+        /// What is allowed.
+        reason: &'static str,
+    },
+    /// The DS is not 7-dimensional.
+    #[error("the DS has dimension {0}; the catching state ξ = [x; o; ρ] has 7")]
+    DsDimension(usize),
+    /// A part could not be built.
+    #[error("building the catcher: {0}")]
+    Build(String),
+    /// A ball observation was refused (the plan is not disturbed).
+    #[error("ball observation refused: {0}")]
+    Observation(#[from] ObservationError),
+    /// A joint state was refused.
+    #[error("joint state refused: {0}")]
+    JointState(String),
+}
+
+/// The models a catcher runs.
+#[derive(Debug, Clone)]
+pub struct CatcherModels {
+    /// The SEDS DS of ξ = [x; o; ρ], as a timed model.
+    pub ds: TimedDs<XI_DIM>,
+    /// The learned ball model (Eq. 10).
+    pub ball: BallModel,
+}
+
+/// One tick's output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickOutput {
+    /// The 16-joint position command, board order, inside the limits \[rad\].
+    pub command: [f64; BOARD_DOF],
+    /// Phase after the tick.
+    pub phase: Phase,
+    /// Whether the latest plan found a catch.
+    pub catchable: bool,
+    /// Target ξᵍ of the latest plan (zeros before the first).
+    pub target: [f64; XI_DIM],
+    /// Wanted duration T from onset \[s\] (0 before reach).
+    pub duration_s: f64,
+    /// Predicted duration T̂ at the current λ \[s\] (0 before reach).
+    pub predicted_s: f64,
+    /// λ.
+    pub lambda: f64,
+    /// Planned catch time \[s\] (on the caller's clock), once a catch is planned.
+    pub planned_catch_s: Option<f64>,
+    /// Whether this episode was rejected as not catchable.
+    pub rejected: bool,
+}
+
+impl TickOutput {
+    /// The `catch/plan` message of this tick.
+    pub fn plan(&self, stamp_s: f64) -> CatchPlan {
+        CatchPlan {
+            version: PROTOCOL_VERSION,
+            stamp_s,
+            catchable: self.catchable,
+            target: self.target,
+            duration_s: self.duration_s,
+            predicted_s: self.predicted_s,
+            lambda: self.lambda,
+            phase: self.phase,
+        }
+    }
+}
+
+/// Algorithm 1 (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Catcher {
+    cfg: CatcherConfig,
+    ds: TimedDs<XI_DIM>,
+    ball: BallModel,
+    kin: ArmKinematics,
+    ik: IkSolver,
+    reach: ReachModel,
+    hand: Hand,
+    limits: [JointLimit; BOARD_DOF],
+    rest: JointVector,
+    timing: TimingController,
+    planner: CatchPlanner,
+    filter: BallFilter,
+    path: Box<[PathPoint; MAX_PATH]>,
+    path_len: usize,
+    // State.
+    phase: Phase,
+    measured_q: Option<JointVector>,
+    q_cmd: JointVector,
+    hand_cmd: [f64; 9],
+    command: [f64; BOARD_DOF],
+    xi: Xi,
+    goal: Xi,
+    onset_s: f64,
+    wanted_s: f64,
+    predicted_s: f64,
+    planned_catch_s: Option<f64>,
+    catchable: bool,
+    misses: usize,
+    phase_since_s: f64,
+    rho: f64,
+    rejected: bool,
+    observations_seen: u64,
+    now_s: f64,
+}
+
+fn check(field: &'static str, value: f64, ok: bool, reason: &'static str) -> Result<(), CatcherError> {
+    if ok && value.is_finite() {
+        Ok(())
+    } else {
+        Err(CatcherError::Config { field, value, reason })
+    }
+}
+
+impl CatcherConfig {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), CatcherError> {
+        check("dt_s", self.dt_s, self.dt_s > 0.0, "must be > 0 s")?;
+        check("path_dt_s", self.path_dt_s, self.path_dt_s > 0.0, "must be > 0 s")?;
+        let points = self.catch.max_catch_time_s / self.path_dt_s;
+        check(
+            "catch.max_catch_time_s / path_dt_s",
+            points,
+            points < (MAX_PATH - 1) as f64,
+            "the path would exceed MAX_PATH points: shorten the horizon or lengthen the step",
+        )?;
+        check(
+            "min_observations",
+            self.min_observations as f64,
+            self.min_observations >= 3,
+            "at least 3 observations are needed to fit a velocity",
+        )?;
+        check("lost_s", self.lost_s, self.lost_s > 0.0, "must be > 0 s")?;
+        check("stale_s", self.stale_s, self.stale_s > 0.0, "must be > 0 s")?;
+        check(
+            "close_lead_s",
+            self.close_lead_s,
+            self.close_lead_s >= 0.0,
+            "must be ≥ 0 s",
+        )?;
+        check("hold_s", self.hold_s, self.hold_s >= 0.0, "must be ≥ 0 s")?;
+        check(
+            "cup_rho",
+            self.cup_rho,
+            (0.0..=1.0).contains(&self.cup_rho),
+            "must be in [0, 1]",
+        )?;
+        check(
+            "return_speed_rad_s",
+            self.return_speed_rad_s,
+            self.return_speed_rad_s > 0.0,
+            "must be > 0",
+        )?;
+        self.timing
+            .validate()
+            .map_err(|e| CatcherError::Build(e.to_string()))?;
+        self.catch
+            .validate()
+            .map_err(|e| CatcherError::Build(e.to_string()))?;
+        Ok(())
+    }
+}
+
+/// The right arm's 16-joint command from a chain configuration and the hand joints.
+fn board_command(q: &JointVector, hand: &[f64; 9]) -> [f64; BOARD_DOF] {
+    let mut c = [0.0; BOARD_DOF];
+    for i in 0..ARM_DOF {
+        c[i] = q[TORSO_DOF + i];
+    }
+    c[ARM_DOF..].copy_from_slice(hand);
+    c
+}
+
+impl Catcher {
+    /// Builds a catcher for the iCub v2 right arm (reach model: 200k FK samples, ~65 ms).
+    pub fn new(models: CatcherModels, cfg: CatcherConfig) -> Result<Self, CatcherError> {
+        cfg.validate()?;
+        let kin = ArmKinematics::icub(ArmVersion::V2);
+        let reach = ReachModel::build(&kin, &ReachConfig::default())
+            .map_err(|e| CatcherError::Build(e.to_string()))?;
+        let ik = IkSolver::new(kin.clone(), IkConfig::default())
+            .map_err(|e| CatcherError::Build(e.to_string()))?;
+        let robot = RobotDescription::icub(ArmVersion::V2);
+        let limits = robot.board_limits();
+        let hand = Hand::icub(ClosedPreset::Real);
+        let rest = kin.rest();
+        let timing = TimingController::new(cfg.timing).map_err(|e| CatcherError::Build(e.to_string()))?;
+        let planner = CatchPlanner::new(cfg.catch).map_err(|e| CatcherError::Build(e.to_string()))?;
+        let filter = BallFilter::new(cfg.filter).map_err(|e| CatcherError::Build(e.to_string()))?;
+        let hand_cmd = *hand.open();
+        let command = board_command(&rest, &hand_cmd);
+        Ok(Self {
+            cfg,
+            ds: models.ds,
+            ball: models.ball,
+            kin,
+            ik,
+            reach,
+            hand,
+            limits,
+            rest,
+            timing,
+            planner,
+            filter,
+            path: Box::new([PathPoint::default(); MAX_PATH]),
+            path_len: 0,
+            phase: Phase::Wait,
+            measured_q: None,
+            q_cmd: rest,
+            hand_cmd,
+            command,
+            xi: Xi::zeros(),
+            goal: Xi::zeros(),
+            onset_s: 0.0,
+            wanted_s: 0.0,
+            predicted_s: 0.0,
+            planned_catch_s: None,
+            catchable: false,
+            misses: 0,
+            phase_since_s: 0.0,
+            rho: 1.0,
+            rejected: false,
+            observations_seen: 0,
+            now_s: f64::NEG_INFINITY,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &CatcherConfig {
+        &self.cfg
+    }
+
+    /// The reach model (shared with whoever judges catchability from outside).
+    pub fn reach(&self) -> &ReachModel {
+        &self.reach
+    }
+
+    /// The IK solver.
+    pub fn ik(&self) -> &IkSolver {
+        &self.ik
+    }
+
+    /// The rest posture (10 chain joints).
+    pub fn rest(&self) -> &JointVector {
+        &self.rest
+    }
+
+    /// The phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The last path predicted (empty before the first prediction).
+    pub fn predicted_path(&self) -> &[PathPoint] {
+        &self.path[..self.path_len]
+    }
+
+    /// Back to `wait` at rest with no ball history: a new episode.
+    pub fn reset(&mut self) {
+        self.filter.clear();
+        self.timing.reset();
+        self.phase = Phase::Wait;
+        self.measured_q = None;
+        self.q_cmd = self.rest;
+        self.hand_cmd = *self.hand.open();
+        self.command = board_command(&self.rest, &self.hand_cmd);
+        self.path_len = 0;
+        self.planned_catch_s = None;
+        self.catchable = false;
+        self.misses = 0;
+        self.wanted_s = 0.0;
+        self.predicted_s = 0.0;
+        self.goal = Xi::zeros();
+        self.rho = 1.0;
+        self.rejected = false;
+        self.observations_seen = 0;
+        self.now_s = f64::NEG_INFINITY;
+    }
+
+    /// Gives the catcher a ball observation. NaN, out-of-order and stale observations are
+    /// refused with a typed error and change nothing.
+    pub fn observe_ball(&mut self, obs: &BallObservation, now_s: f64) -> Result<(), CatcherError> {
+        let o = Observation {
+            t_s: obs.stamp_s,
+            position_m: Vector3::from(obs.position_m),
+        };
+        self.filter.push(o, now_s)?;
+        self.observations_seen += 1;
+        Ok(())
+    }
+
+    /// Gives the catcher the measured joint state (16 board joints).
+    pub fn observe_joints(&mut self, js: &JointState) -> Result<(), CatcherError> {
+        if js.q.len() != BOARD_DOF || js.q.iter().any(|v| !v.is_finite()) {
+            return Err(CatcherError::JointState(format!(
+                "{} positions, all finite, are needed; got {} (finite: {})",
+                BOARD_DOF,
+                js.q.len(),
+                js.q.iter().all(|v| v.is_finite())
+            )));
+        }
+        let mut q = self.rest;
+        for i in 0..ARM_DOF {
+            q[TORSO_DOF + i] = js.q[i];
+        }
+        self.measured_q = Some(q);
+        Ok(())
+    }
+
+    fn set_phase(&mut self, phase: Phase, now_s: f64) {
+        if self.phase != phase {
+            self.phase = phase;
+            self.phase_since_s = now_s;
+            self.misses = 0;
+        }
+    }
+
+    /// Predicts the ball path from the filtered estimate; false if there is none fresh.
+    fn predict(&mut self, now_s: f64) -> bool {
+        if self.filter.len() < self.cfg.min_observations {
+            return false;
+        }
+        let Some(last) = self.filter.last_observation_s() else {
+            return false;
+        };
+        if now_s - last > self.cfg.stale_s {
+            return false;
+        }
+        let Some(est) = self.filter.estimate(now_s, &self.ball) else {
+            return false;
+        };
+        let n = ((self.cfg.catch.max_catch_time_s / self.cfg.path_dt_s).ceil() as usize + 1).min(MAX_PATH);
+        match self
+            .ball
+            .predict_into(&est.state, self.cfg.path_dt_s, &mut self.path[..n])
+        {
+            Ok(()) => {
+                self.path_len = n;
+                true
+            }
+            Err(_) => false,
+        }
+    }
+
+    fn plan(&mut self, now_s: f64) -> Option<Result<Catch, NotCatchable>> {
+        if !self.predict(now_s) {
+            return None;
+        }
+        let q = self.measured_q.unwrap_or(self.q_cmd);
+        // Plan from where the hand is being driven (the command), which is where the
+        // DS state is; at rest both agree.
+        let q_from = if self.phase == Phase::Reach { self.q_cmd } else { q };
+        let hand = self.kin.fk(&q_from).position_m;
+        Some(self.planner.plan(
+            &self.path[..self.path_len],
+            now_s,
+            &hand,
+            &q_from,
+            &self.reach,
+            &self.ik,
+        ))
+    }
+
+    fn goal_of(c: &Catch) -> Xi {
+        let mut g = Xi::zeros();
+        g.fixed_rows_mut::<3>(0).copy_from(&c.position_m);
+        g.fixed_rows_mut::<3>(3).copy_from(&c.palm_direction);
+        g[6] = 0.0;
+        g
+    }
+
+    fn start_reach(&mut self, c: &Catch, now_s: f64) {
+        let q = self.measured_q.unwrap_or(self.q_cmd);
+        let pose = self.kin.fk(&q);
+        let mut xi = Xi::zeros();
+        xi.fixed_rows_mut::<3>(0).copy_from(&pose.position_m);
+        xi.fixed_rows_mut::<3>(3).copy_from(&pose.palm_direction());
+        xi[6] = 1.0;
+        self.xi = xi;
+        self.q_cmd = q;
+        self.onset_s = now_s;
+        self.timing.reset();
+        self.accept_plan(c, now_s);
+        self.set_phase(Phase::Reach, now_s);
+    }
+
+    fn accept_plan(&mut self, c: &Catch, now_s: f64) {
+        self.goal = Self::goal_of(c);
+        self.wanted_s = (c.t_catch_s - self.onset_s).max(self.cfg.dt_s);
+        self.planned_catch_s = Some(c.t_catch_s);
+        self.catchable = true;
+        let _ = now_s;
+    }
+
+    /// Moves ξ one period with the timing controller and maps it to joints.
+    fn step_ds(&mut self, now_s: f64) {
+        let elapsed = now_s - self.onset_s;
+        let wanted = self.wanted_s.max(elapsed + self.cfg.dt_s);
+        match self
+            .timing
+            .step(&self.ds, &mut self.xi, &self.goal, elapsed, wanted)
+        {
+            Ok(tick) => self.predicted_s = tick.predicted_s,
+            Err(_) => {
+                // Only non-finite goals or durations fail, which the planner never gives.
+            }
+        }
+        self.track_xi();
+    }
+
+    fn track_xi(&mut self) {
+        let p = [self.xi[0], self.xi[1], self.xi[2]];
+        let o = [self.xi[3], self.xi[4], self.xi[5]];
+        if let Ok(target) = IkTarget::normalised(p, o) {
+            let sol = self.ik.solve(&target, &self.q_cmd);
+            if sol.q.iter().all(|v| v.is_finite()) {
+                self.q_cmd = sol.q;
+            }
+        }
+    }
+
+    /// Integrates the learned ρ row at the goal pose: the closing motion of Eq. 11.
+    fn step_rho(&mut self) {
+        let mut xi = self.goal;
+        xi[6] = self.rho;
+        // At least the demonstrated speed: a λ < 1 slowed the reach to meet the ball, but the
+        // ball is here now.
+        let lambda = self.timing.lambda().max(1.0);
+        let h = self.cfg.timing.sub_dt();
+        for _ in 0..self.cfg.timing.substeps {
+            let v = self.ds.velocity(&xi, &self.goal);
+            xi[6] += v[6] * lambda * h;
+        }
+        self.rho = xi[6].clamp(0.0, 1.0);
+        if !self.rho.is_finite() {
+            self.rho = 0.0;
+        }
+    }
+
+    fn move_to_rest(&mut self) {
+        let max = self.cfg.return_speed_rad_s * self.cfg.dt_s;
+        for i in 0..self.q_cmd.len() {
+            let d = (self.rest[i] - self.q_cmd[i]).clamp(-max, max);
+            self.q_cmd[i] += d;
+        }
+        self.hand_cmd = *self.hand.open();
+        self.rho = 1.0;
+    }
+
+    fn ball_gone(&self, now_s: f64) -> bool {
+        self.filter
+            .last_observation_s()
+            .is_none_or(|t| now_s - t > self.cfg.lost_s)
+    }
+
+    /// One 50 Hz tick at time `now_s` (the clock of the observations' stamps).
+    pub fn tick(&mut self, now_s: f64) -> TickOutput {
+        let now_s = if now_s.is_finite() { now_s } else { self.now_s };
+        self.now_s = now_s;
+        match self.phase {
+            Phase::Wait => {
+                if self.filter.len() >= self.cfg.min_observations && !self.ball_gone(now_s) {
+                    self.set_phase(Phase::Track, now_s);
+                }
+                if self.phase == Phase::Track {
+                    self.tick_track(now_s);
+                }
+            }
+            Phase::Track => self.tick_track(now_s),
+            Phase::Reach => self.tick_reach(now_s),
+            Phase::Close => {
+                self.step_rho();
+                self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.closed());
+                if self.rho <= 0.02 || now_s - self.phase_since_s > 1.0 {
+                    self.set_phase(Phase::Hold, now_s);
+                }
+            }
+            Phase::Hold => {
+                self.hand_cmd = self
+                    .hand
+                    .joints(self.rho.min(0.02))
+                    .unwrap_or(*self.hand.closed());
+                if now_s - self.phase_since_s > self.cfg.hold_s && !self.ball_in_hand(now_s) {
+                    self.set_phase(Phase::Return, now_s);
+                }
+            }
+            Phase::Return => {
+                self.move_to_rest();
+                if self.ball_gone(now_s) && (self.q_cmd - self.rest).amax() < 1e-6 {
+                    self.set_phase(Phase::Wait, now_s);
+                    self.filter.clear();
+                }
+            }
+        }
+        self.emit()
+    }
+
+    fn ball_in_hand(&self, now_s: f64) -> bool {
+        if self.ball_gone(now_s) {
+            return false;
+        }
+        let palm = self.kin.fk(&self.q_cmd).position_m;
+        match self.filter.estimate(now_s, &self.ball) {
+            Some(e) => (e.state.position_m - palm).norm() < 0.1,
+            None => false,
+        }
+    }
+
+    fn tick_track(&mut self, now_s: f64) {
+        if self.ball_gone(now_s) {
+            self.set_phase(Phase::Wait, now_s);
+            self.filter.clear();
+            return;
+        }
+        match self.plan(now_s) {
+            Some(Ok(c)) => {
+                self.rho = self.cfg.cup_rho;
+                self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
+                self.start_reach(&c, now_s)
+            }
+            Some(Err(_)) => {
+                self.catchable = false;
+                self.misses += 1;
+                if self.misses >= self.cfg.reject_ticks {
+                    self.rejected = true;
+                    self.set_phase(Phase::Return, now_s);
+                }
+            }
+            None => {}
+        }
+    }
+
+    fn tick_reach(&mut self, now_s: f64) {
+        match self.plan(now_s) {
+            Some(Ok(c)) => {
+                self.accept_plan(&c, now_s);
+                self.misses = 0;
+            }
+            Some(Err(_)) | None => {
+                // Keep the last plan (ball lost for a moment, or a bad prediction).
+                self.misses += 1;
+                if self.misses >= self.cfg.abort_ticks {
+                    self.catchable = false;
+                    self.set_phase(Phase::Return, now_s);
+                    self.move_to_rest();
+                    return;
+                }
+            }
+        }
+        self.step_ds(now_s);
+        self.rho = self.cfg.cup_rho;
+        self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
+        let catch_at = self.planned_catch_s.unwrap_or(now_s);
+        if now_s + self.cfg.dt_s * 0.5 >= catch_at - self.cfg.close_lead_s {
+            self.set_phase(Phase::Close, now_s);
+        }
+    }
+
+    fn emit(&mut self) -> TickOutput {
+        let candidate = board_command(&self.q_cmd, &self.hand_cmd);
+        if candidate.iter().all(|v| v.is_finite()) {
+            for i in 0..BOARD_DOF {
+                self.command[i] = self.limits[i].clamp(candidate[i]);
+            }
+        }
+        let in_motion = matches!(self.phase, Phase::Reach | Phase::Close | Phase::Hold);
+        TickOutput {
+            command: self.command,
+            phase: self.phase,
+            catchable: self.catchable,
+            target: self.goal.into(),
+            duration_s: if in_motion { self.wanted_s } else { 0.0 },
+            predicted_s: if in_motion { self.predicted_s } else { 0.0 },
+            lambda: self.timing.lambda(),
+            planned_catch_s: self.planned_catch_s,
+            rejected: self.rejected,
+        }
+    }
+
+    /// Ball observations accepted since the last reset.
+    pub fn observations_seen(&self) -> u64 {
+        self.observations_seen
+    }
+
+    /// Where the DS state ξ is (meaningful in `reach`).
+    pub fn xi(&self) -> &Xi {
+        &self.xi
+    }
+
+    /// The model the DS is integrated with.
+    pub fn ds(&self) -> &TimedDs<XI_DIM> {
+        &self.ds
+    }
+
+    /// The learned ball model.
+    pub fn ball_model(&self) -> &BallModel {
+        &self.ball
+    }
+
+    /// FK of the commanded arm: where the palm is being driven.
+    pub fn commanded_palm(&self) -> Vector3<f64> {
+        self.kin.fk(&self.q_cmd).position_m
+    }
+}
