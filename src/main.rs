@@ -2,11 +2,19 @@
 
 mod bench;
 mod bench_dmp;
+mod catching;
+mod controller_service;
+mod demo;
+mod demo_plot;
+mod gym_cmd;
 mod kin;
+mod models;
 mod net;
+mod physics_cmd;
 mod plot;
 mod record;
 mod repro;
+mod router;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -25,6 +33,10 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The main job: the iCub catching balls in the paper's three scenes, over Zenoh.
+    Demo(demo::DemoArgs),
+    /// The controller service: Algorithm 1 behind the robot's Zenoh keys.
+    Controller(catching::ControllerArgs),
     /// Learn models from data.
     #[command(subcommand)]
     Train(TrainCommand),
@@ -40,20 +52,32 @@ enum Command {
     /// Reproduce the paper's experiments.
     #[command(subcommand)]
     Repro(ReproCommand),
+    /// The physics service: the Rapier world behind the robot's Zenoh keys.
+    Physics(physics_cmd::PhysicsArgs),
+    /// One simulated episode in-process, written as a CSV trace (for determinism checks).
+    Sim(physics_cmd::SimArgs),
+    /// A Zenoh router for deployments across machines.
+    Router(router::RouterArgs),
     /// List the catchds services alive on the Zenoh network.
     Status(net::StatusArgs),
+    /// The gymnasium env server: reset/step/spec queryables per env over Zenoh.
+    Gym(gym_cmd::GymArgs),
 }
 
 #[derive(Debug, Subcommand)]
 enum TrainCommand {
     /// Learn a dynamical system ξ̇ = f(ξ) from demonstrations (SEDS or plain GMR).
     Ds(train::TrainDsArgs),
+    /// Learn the ball's dynamics ẍ = f(ẋ) (Eq. 10) from recorded throws.
+    Ball(catching::TrainBallArgs),
 }
 
 #[derive(Debug, Subcommand)]
 enum RecordCommand {
     /// Human-like catching demonstrations of ξ = [x; o; ρ] (synthetic; see the README).
     Demos(record::RecordDemosArgs),
+    /// Ball throws observed in a physics scene, arm at rest (CSV throw,t,x,y,z).
+    Throws(catching::RecordThrowsArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -76,6 +100,10 @@ enum BenchCommand {
     Timing(repro::BenchTimingArgs),
     /// One DMP integration step (Eq. 7–9): µs per step.
     Dmp(bench_dmp::BenchDmpArgs),
+    /// The physics world's 1 ms step on a scene: real-time factor, µs per step.
+    Physics(physics_cmd::BenchPhysicsArgs),
+    /// Ball prediction 0.2/0.4/0.6 s ahead: the learned model against the parabola.
+    Ball(catching::BenchBallArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -97,7 +125,17 @@ fn main() -> std::process::ExitCode {
         Command::Record(RecordCommand::Demos(a)) => record::record_demos(a),
         Command::Repro(ReproCommand::Fig3(a)) => repro::run_fig3(a),
         Command::Repro(ReproCommand::TimingGrid(a)) => repro::run_timing_grid(a),
+        Command::Bench(BenchCommand::Physics(a)) => physics_cmd::bench_physics(a),
+        Command::Physics(a) => physics_cmd::physics(a),
+        Command::Demo(a) => demo::demo(a),
+        Command::Controller(a) => catching::controller(a),
+        Command::Train(TrainCommand::Ball(a)) => catching::train_ball(a),
+        Command::Record(RecordCommand::Throws(a)) => catching::record_throws(a),
+        Command::Bench(BenchCommand::Ball(a)) => catching::bench_ball(a),
+        Command::Sim(a) => physics_cmd::sim(a),
+        Command::Router(a) => router::router(a),
         Command::Status(a) => net::status(a),
+        Command::Gym(a) => gym_cmd::gym(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

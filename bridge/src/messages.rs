@@ -1,0 +1,636 @@
+//! The gym bridge's wire messages (`catchds/gym/{env}/{reset,step,spec}` and
+//! `catchds/gym/batch/step`): MessagePack with named fields through
+//! [`catchds_schemas::codec`], versioned with [`PROTOCOL_VERSION`], checked on decoding
+//! (lengths, finiteness, names) so that a bad request is a typed error, never a panic.
+//!
+//! | key | request | reply |
+//! |---|---|---|
+//! | `catchds/gym/{env}/reset` | [`GymReset`] | [`Transition`] (reward 0), or [`Released`] |
+//! | `catchds/gym/{env}/step` | [`GymStep`] | [`Transition`] |
+//! | `catchds/gym/{env}/spec` | empty payload | [`GymSpec`] |
+//! | `catchds/gym/batch/step` | [`BatchStep`] | [`BatchReply`] |
+//!
+//! Errors are Zenoh `reply_err`s carrying a [`catchds_schemas::ServiceError`].
+
+use catchds_schemas::PROTOCOL_VERSION;
+use catchds_schemas::codec::{CodecError, Message};
+use catchds_schemas::keys::EnvId;
+use catchds_schemas::messages::{Outcome, Phase};
+use serde::{Deserialize, Serialize};
+
+/// Most entries of any action vector (the `joint` and `residual` modes: 16).
+pub const MAX_ACTION_DIM: usize = 16;
+/// Most items in one [`BatchStep`].
+pub const MAX_BATCH: usize = 1024;
+/// Longest scenario name accepted in a reset.
+pub const MAX_SCENARIO_NAME: usize = catchds_schemas::messages::MAX_SCENARIO_NAME;
+
+/// How an action vector is turned into the 16 joint targets (see [`crate::action`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionMode {
+    /// 16 position targets normalised to \[-1, 1\] over the joint limits.
+    #[default]
+    Joint,
+    /// Palm position offset (3), palm direction (3), grasp ρ (1), solved by the IK.
+    Task,
+    /// 16 offsets added to the catcher's own command.
+    Residual,
+}
+
+impl ActionMode {
+    /// Every mode, in the order of [`GymSpec::actions`].
+    pub const ALL: [ActionMode; 3] = [ActionMode::Joint, ActionMode::Task, ActionMode::Residual];
+
+    /// The mode's name on the wire and in Python (`joint`, `task`, `residual`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Joint => "joint",
+            Self::Task => "task",
+            Self::Residual => "residual",
+        }
+    }
+
+    /// Entries of an action in this mode.
+    pub fn dim(self) -> usize {
+        match self {
+            Self::Joint | Self::Residual => MAX_ACTION_DIM,
+            Self::Task => 7,
+        }
+    }
+}
+
+fn invalid(message: &'static str, field: &'static str, reason: String) -> CodecError {
+    CodecError::Invalid {
+        message,
+        field,
+        reason,
+    }
+}
+
+fn check_scenario(message: &'static str, scenario: &Option<String>) -> Result<(), CodecError> {
+    let Some(s) = scenario else { return Ok(()) };
+    let ok = !s.is_empty()
+        && s.len() <= MAX_SCENARIO_NAME
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(invalid(
+            message,
+            "scenario",
+            format!(
+                "{s:?} is not a scenario name: use 1..={MAX_SCENARIO_NAME} characters from [A-Za-z0-9_-]"
+            ),
+        ))
+    }
+}
+
+fn check_action(message: &'static str, action: &[f64]) -> Result<(), CodecError> {
+    if action.len() > MAX_ACTION_DIM {
+        return Err(invalid(
+            message,
+            "action",
+            format!(
+                "{} entries; no action mode takes more than {MAX_ACTION_DIM}",
+                action.len()
+            ),
+        ));
+    }
+    match action.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(CodecError::NonFinite {
+            message,
+            field: format!("action[{i}]"),
+            value: action[i],
+        }),
+    }
+}
+
+/// What a reset asks for (the fields shared by [`GymReset`] and [`BatchItem::reset`]).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResetParams {
+    /// Seed of the episode; `None` takes the env's next seed (the last seed + 1, or one
+    /// derived from the server's `--seed` and the env index before any seeded reset).
+    pub seed: Option<u64>,
+    /// Scenario to load (`throw`, `slope`, `wire` or one the server was given); `None`
+    /// keeps the env's current one (the server's `--scenario` at first).
+    pub scenario: Option<String>,
+    /// Action mode of the episode's steps (default `joint`).
+    pub action_mode: ActionMode,
+    /// Tick the catcher every step and put its action in `info.expert_action` (always on
+    /// in `residual` mode, which needs it).
+    pub expert: bool,
+}
+
+/// `catchds/gym/{env}/reset`: claim the env for `client` and start an episode (or, with
+/// `release`, give the env back).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GymReset {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// The client's id (any number, the same for all its requests; the Python package draws
+    /// one per process). An env serves one client at a time.
+    pub client: u64,
+    /// What to start.
+    pub params: ResetParams,
+    /// End the episode and release the env instead of starting one; the reply is then a
+    /// [`Released`].
+    pub release: bool,
+}
+
+impl GymReset {
+    /// A reset of `client` with `params`.
+    pub fn new(client: u64, params: ResetParams) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            client,
+            params,
+            release: false,
+        }
+    }
+}
+
+impl Message for GymReset {
+    const NAME: &'static str = "GymReset";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        check_scenario(Self::NAME, &self.params.scenario)
+    }
+}
+
+/// `catchds/gym/{env}/step`: one 20 ms control period with `action`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GymStep {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// The client's id (see [`GymReset::client`]).
+    pub client: u64,
+    /// The action, in the mode of the last reset: `joint`/`residual` 16 entries, `task` 7;
+    /// every entry finite; entries outside \[-1, 1\] are clipped.
+    pub action: Vec<f64>,
+}
+
+impl GymStep {
+    /// A step of `client` with `action`.
+    pub fn new(client: u64, action: Vec<f64>) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            client,
+            action,
+        }
+    }
+}
+
+impl Message for GymStep {
+    const NAME: &'static str = "GymStep";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        check_action(Self::NAME, &self.action)
+    }
+}
+
+/// The `info` of a [`Transition`]: deterministic for a seed and an action sequence (no
+/// wall-clock figures here; those are in [`Transition::timing`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GymInfo {
+    /// Seed of the episode.
+    pub seed: u64,
+    /// Scenario of the episode.
+    pub scenario: String,
+    /// Control periods stepped in this episode.
+    pub steps: u64,
+    /// Episode time \[s\].
+    pub time_s: f64,
+    /// How the episode ended, once it has (`caught`/`missed`; `None` while running and on
+    /// truncation).
+    pub outcome: Option<Outcome>,
+    /// Why it ended, in words, once it has (also set on truncation).
+    pub reason: Option<String>,
+    /// True distance from the palm to the ball centre \[m\] (the shaping term's input).
+    pub distance_m: f64,
+    /// The reward's shaped approach term.
+    pub reward_approach: f64,
+    /// The reward's catch bonus term.
+    pub reward_catch: f64,
+    /// The reward's effort term (≤ 0).
+    pub reward_effort: f64,
+    /// Whether any action entry was outside \[-1, 1\] and was clipped.
+    pub action_clipped: bool,
+    /// With `expert`: the catcher's action for the next step in the episode's action mode
+    /// (in `residual` mode all zeros: the catcher's command is already applied).
+    pub expert_action: Option<Vec<f64>>,
+    /// With `expert`: the catcher's 16-joint command for the next step \[rad\].
+    pub expert_command: Option<Vec<f64>>,
+    /// With `expert`: the catcher's phase after its tick.
+    pub expert_phase: Option<Phase>,
+}
+
+/// Server-side wall-clock figures of one request (not part of `info`, so that `info` stays
+/// deterministic).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Timing {
+    /// Time spent in the physics (the 20 × 1 ms steps, or building the world on a reset)
+    /// \[µs\].
+    pub physics_us: f64,
+    /// Time spent on this env in total: physics, action mapping, expert, observation,
+    /// reward \[µs\].
+    pub env_us: f64,
+    /// Time from the query's arrival at the server to its reply, decode and encode
+    /// included; for a batch, the whole batch \[µs\].
+    pub server_us: f64,
+}
+
+/// The reply of a reset or step: gymnasium's `(obs, reward, terminated, truncated, info)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Transition {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Env id.
+    pub env: String,
+    /// Episode number of this env (counts up from 1 per server run; not in `info`, which
+    /// must be the same for the same seed).
+    pub episode: u64,
+    /// Observation, laid out as [`GymSpec::observation`] (38 entries, inside its bounds).
+    pub obs: Vec<f64>,
+    /// Reward of the step (0 on a reset).
+    pub reward: f64,
+    /// The episode ended: caught or missed.
+    pub terminated: bool,
+    /// The episode hit the time limit without an outcome.
+    pub truncated: bool,
+    /// What else happened.
+    pub info: GymInfo,
+    /// How long it took on the server.
+    pub timing: Timing,
+}
+
+impl Message for Transition {
+    const NAME: &'static str = "Transition";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        all_finite(Self::NAME, "obs", &self.obs)?;
+        if !self.reward.is_finite() {
+            return Err(CodecError::NonFinite {
+                message: Self::NAME,
+                field: "reward".into(),
+                value: self.reward,
+            });
+        }
+        Ok(())
+    }
+}
+
+fn all_finite(message: &'static str, field: &'static str, v: &[f64]) -> Result<(), CodecError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(CodecError::NonFinite {
+            message,
+            field: format!("{field}[{i}]"),
+            value: v[i],
+        }),
+    }
+}
+
+/// The reply to a [`GymReset`] with `release`: the env is free again.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Released {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Env id.
+    pub env: String,
+    /// Episodes the env has run.
+    pub episodes: u64,
+}
+
+impl Message for Released {
+    const NAME: &'static str = "Released";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        Ok(())
+    }
+}
+
+/// One env of a [`BatchStep`]: exactly one of `action` and `reset`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchItem {
+    /// Env id.
+    pub env: String,
+    /// Step with this action (see [`GymStep::action`]).
+    pub action: Option<Vec<f64>>,
+    /// Reset with these parameters instead of stepping (how a vector env autoresets).
+    pub reset: Option<ResetParams>,
+}
+
+/// `catchds/gym/batch/step`: steps (or resets) many envs in one query, spread over the
+/// server's worker threads. All items are checked first; if one is refused, none runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchStep {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// The client's id (see [`GymReset::client`]).
+    pub client: u64,
+    /// 1..=[`MAX_BATCH`] items, each env at most once.
+    pub items: Vec<BatchItem>,
+}
+
+impl Message for BatchStep {
+    const NAME: &'static str = "BatchStep";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        if self.items.is_empty() || self.items.len() > MAX_BATCH {
+            return Err(invalid(
+                Self::NAME,
+                "items",
+                format!("{} items: send 1..={MAX_BATCH}", self.items.len()),
+            ));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for item in &self.items {
+            if EnvId::new(&item.env).is_err() {
+                return Err(invalid(
+                    Self::NAME,
+                    "items.env",
+                    format!(
+                        "{:?} is not an env id: use [A-Za-z0-9_-], 1 to 64 characters",
+                        item.env
+                    ),
+                ));
+            }
+            if !seen.insert(item.env.as_str()) {
+                return Err(invalid(
+                    Self::NAME,
+                    "items.env",
+                    format!(
+                        "env {:?} appears twice: each env at most once per batch",
+                        item.env
+                    ),
+                ));
+            }
+            match (&item.action, &item.reset) {
+                (Some(a), None) => check_action(Self::NAME, a)?,
+                (None, Some(r)) => check_scenario(Self::NAME, &r.scenario)?,
+                _ => {
+                    return Err(invalid(
+                        Self::NAME,
+                        "items",
+                        format!("env {:?}: give exactly one of `action` and `reset`", item.env),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The reply of a [`BatchStep`]: one [`Transition`] per item, in the items' order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchReply {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// The transitions.
+    pub items: Vec<Transition>,
+    /// Wall time of the whole batch on the server, decode to encode \[µs\].
+    pub server_us: f64,
+    /// Worker threads the batch was spread over.
+    pub threads: u32,
+}
+
+impl Message for BatchReply {
+    const NAME: &'static str = "BatchReply";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        for t in &self.items {
+            t.validate()?;
+        }
+        Ok(())
+    }
+}
+
+/// A `Box` space: one name, bound pair per entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    /// Entry names (`q/r_shoulder_pitch`, `ball/x`, …).
+    pub names: Vec<String>,
+    /// Lower bounds.
+    pub low: Vec<f64>,
+    /// Upper bounds.
+    pub high: Vec<f64>,
+    /// numpy dtype of the Python space (`float32`).
+    pub dtype: String,
+    /// Units and meaning, in words.
+    pub doc: String,
+}
+
+/// The action space of one mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActionSpec {
+    /// The mode.
+    pub mode: ActionMode,
+    /// The space (always \[-1, 1\] per entry).
+    pub space: BoxSpec,
+}
+
+/// The reward's weights (see [`crate::spec`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardSpec {
+    /// Approach shaping per metre the palm–ball distance shrinks in a step.
+    pub approach_per_m: f64,
+    /// Bonus on the step the ball is caught.
+    pub catch_bonus: f64,
+    /// Effort cost per rad² of command change in a step (summed over the 16 joints).
+    pub effort_per_rad2: f64,
+    /// The formula, in words.
+    pub doc: String,
+}
+
+/// What the server knows about one env right now (in [`GymSpec::status`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvStatus {
+    /// Whether a client holds the env.
+    pub claimed: bool,
+    /// Seconds since the holder's last request (0 when free).
+    pub idle_s: f64,
+    /// Episodes started on this env.
+    pub episodes: u64,
+    /// Steps taken on this env.
+    pub steps: u64,
+    /// Times the env was taken back from an idle client.
+    pub reclaimed: u64,
+    /// Requests refused on this env (bad input, wrong client, not reset).
+    pub refused: u64,
+    /// Mean server time of a step on this env \[µs\] (`env_us` of [`Timing`]; 0 before
+    /// the first step).
+    pub step_us_mean: f64,
+    /// Mean physics time of a step on this env \[µs\].
+    pub physics_us_mean: f64,
+}
+
+/// `catchds/gym/{env}/spec` reply: the env's spaces, reward, limits and status.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GymSpec {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Env id.
+    pub env: String,
+    /// Every env id of this server.
+    pub envs: Vec<String>,
+    /// `embedded` or `keys`.
+    pub backend: String,
+    /// The `{robot}` key segment.
+    pub robot: String,
+    /// The scenario a reset without one loads.
+    pub scenario: String,
+    /// Scenarios a reset may name.
+    pub scenarios: Vec<String>,
+    /// One step \[s\] (0.02).
+    pub control_dt_s: f64,
+    /// Steps after which an episode is truncated (the time limit).
+    pub max_episode_steps: u64,
+    /// The observation space.
+    pub observation: BoxSpec,
+    /// One action space per mode ([`ActionMode::ALL`] order).
+    pub actions: Vec<ActionSpec>,
+    /// The reward.
+    pub reward: RewardSpec,
+    /// Whether the expert (the catcher) is available (`residual` mode and `expert` need it).
+    pub expert_available: bool,
+    /// An env whose client sent nothing for this long is released \[s\].
+    pub idle_timeout_s: f64,
+    /// The env's status.
+    pub status: EnvStatus,
+}
+
+impl Message for GymSpec {
+    const NAME: &'static str = "GymSpec";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use catchds_schemas::codec;
+
+    #[test]
+    fn requests_round_trip() {
+        let r = GymReset::new(
+            7,
+            ResetParams {
+                seed: Some(3),
+                scenario: Some("slope".into()),
+                action_mode: ActionMode::Task,
+                expert: true,
+            },
+        );
+        assert_eq!(codec::decode::<GymReset>(&codec::encode(&r)).unwrap(), r);
+        let s = GymStep::new(7, vec![0.5; 16]);
+        assert_eq!(codec::decode::<GymStep>(&codec::encode(&s)).unwrap(), s);
+    }
+
+    #[test]
+    fn non_finite_and_oversized_actions_are_typed_errors() {
+        let s = GymStep::new(1, vec![0.0, f64::NAN]);
+        match codec::decode::<GymStep>(&codec::encode(&s)) {
+            Err(CodecError::NonFinite { field, .. }) => assert_eq!(field, "action[1]"),
+            other => panic!("{other:?}"),
+        }
+        let s = GymStep::new(1, vec![0.0; 17]);
+        assert!(matches!(
+            codec::decode::<GymStep>(&codec::encode(&s)),
+            Err(CodecError::Invalid { field: "action", .. })
+        ));
+    }
+
+    #[test]
+    fn batches_refuse_duplicates_and_ambiguous_items() {
+        let item = |env: &str| BatchItem {
+            env: env.into(),
+            action: Some(vec![0.0; 16]),
+            reset: None,
+        };
+        let mut b = BatchStep {
+            version: PROTOCOL_VERSION,
+            client: 1,
+            items: vec![item("0"), item("1")],
+        };
+        assert!(codec::decode::<BatchStep>(&codec::encode(&b)).is_ok());
+        b.items.push(item("0"));
+        let e = codec::decode::<BatchStep>(&codec::encode(&b)).unwrap_err();
+        assert!(e.to_string().contains("twice"), "{e}");
+        b.items.pop();
+        b.items[1].reset = Some(ResetParams::default());
+        let e = codec::decode::<BatchStep>(&codec::encode(&b)).unwrap_err();
+        assert!(e.to_string().contains("exactly one"), "{e}");
+        b.items = vec![item("a/b")];
+        assert!(codec::decode::<BatchStep>(&codec::encode(&b)).is_err());
+    }
+
+    #[test]
+    fn a_negative_seed_is_malformed() {
+        // What a client sends when it puts -1 in the seed: a MessagePack negative integer.
+        let mut b = Vec::new();
+        map(&mut b, 4);
+        text(&mut b, "version");
+        b.push(PROTOCOL_VERSION as u8);
+        text(&mut b, "client");
+        b.push(1);
+        text(&mut b, "params");
+        map(&mut b, 4);
+        text(&mut b, "seed");
+        b.push(0xff); // negative fixint -1
+        text(&mut b, "scenario");
+        b.push(0xc0);
+        text(&mut b, "action_mode");
+        text(&mut b, "joint");
+        text(&mut b, "expert");
+        b.push(0xc2);
+        text(&mut b, "release");
+        b.push(0xc2);
+        match codec::decode::<GymReset>(&b) {
+            Err(CodecError::Malformed { field, .. }) => assert_eq!(field, "params.seed"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn map(out: &mut Vec<u8>, n: u8) {
+        out.push(0x80 | n);
+    }
+
+    fn text(out: &mut Vec<u8>, s: &str) {
+        out.push(0xa0 | s.len() as u8);
+        out.extend_from_slice(s.as_bytes());
+    }
+}

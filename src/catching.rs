@@ -1,0 +1,389 @@
+//! `catchds controller` (the controller service), `catchds record throws`,
+//! `catchds train ball` and `catchds bench ball`.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use anyhow::bail;
+use catchds_controller::ball::{BallEvalConfig, BallModel, BallModelConfig, Throw, Throws, evaluate};
+use catchds_controller::catcher::CatcherConfig;
+use catchds_physics::scenario::Scenario;
+use catchds_physics::sim::Sim;
+use catchds_schemas::keys::RobotName;
+use catchds_schemas::messages::BallObservation;
+use nalgebra::Vector3;
+
+use crate::controller_service::{self, ControllerConfig, ControllerStats};
+use crate::net::ZenohArgs;
+use crate::physics_cmd::{load_scenario, shutdown_signal};
+
+/// `catchds controller`: the catcher as a Zenoh service.
+#[derive(Debug, clap::Args)]
+pub struct ControllerArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// The `{robot}` key segment: `icubSim` (simulation) or `icub` (hardware).
+    #[arg(long, default_value = "icubSim")]
+    robot: String,
+    /// Model directory (`ds.json`, `ball.json`); missing models are trained from the
+    /// shipped data and written there.
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
+}
+
+/// Runs `catchds controller`.
+pub fn controller(args: ControllerArgs) -> anyhow::Result<()> {
+    let models = crate::models::load_or_train(&crate::models::dir(&args.models))?;
+    let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let session = args.zenoh.open().await?;
+        let stats = Arc::new(Mutex::new(ControllerStats::default()));
+        let cfg = ControllerConfig {
+            robot,
+            models,
+            catcher: CatcherConfig::default(),
+        };
+        controller_service::run(&session, cfg, stats.clone(), shutdown_signal()).await?;
+        let s = stats.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        let (p50, p99) = crate::demo::percentiles(&s.tick_us);
+        eprintln!(
+            "controller: {} ticks (p50 {p50:.0} µs, p99 {p99:.0} µs), {} episodes, {} observations and {} states refused",
+            s.ticks, s.episodes, s.observations_refused, s.states_refused
+        );
+        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(())
+    })
+}
+
+/// What one recorded throw gives: what the sensors saw, and the truth every 10 ms.
+pub struct Recorded {
+    /// Observed positions (noisy, delayed, only inside the measuring region).
+    pub observed: Throw,
+    /// True ball centre every 10 ms (control periods and their interpolated midpoints).
+    pub truth: Throw,
+}
+
+/// Records one throw of `scenario` with the arm holding its rest posture: observations
+/// of the free flight, until the ball first touches anything (robot, ground, scene), or the
+/// episode ends.
+pub fn record_throw(scenario: &Scenario, seed: u64, id: &str) -> anyhow::Result<Recorded> {
+    let mut sim = Sim::new(scenario, seed)?;
+    let hold = sim.hold_command();
+    let mut obs: Vec<BallObservation> = Vec::new();
+    let mut observed = Throw {
+        id: id.to_string(),
+        t_s: Vec::new(),
+        position_m: Vec::new(),
+    };
+    let mut truth = Throw {
+        id: id.to_string(),
+        t_s: Vec::new(),
+        position_m: Vec::new(),
+    };
+    let max_periods = (scenario.max_duration_s() / catchds_physics::CONTROL_DT_S).ceil() as usize;
+    let ground = scenario.world.ground_z_m + scenario.world.ball.radius_m + 0.01;
+    let mut cut = f64::INFINITY;
+    let law = catchds_physics::ball::rk4_flight;
+    let gravity = Vector3::new(0.0, 0.0, -scenario.world.gravity_m_s2);
+    let k = scenario.world.ball.drag_per_mass();
+    for _ in 0..max_periods {
+        // The truth at every period boundary, and halfway (10 ms, the observations' grid,
+        // where the evaluation's t₀ + H fall): the cubic Hermite interpolant of the true
+        // states at the two boundaries, exact to ~h⁴/384·x⁗ (≪ 1 µm). The evaluation
+        // interpolates linearly in between; over 20 ms that alone was off by |ẍ| h²/8, 0.5 mm
+        // (gravity) to 0.8 mm (a beach ball's gravity and drag), at every scored time.
+        let t_before = sim.time_s();
+        let before = sim.true_ball();
+        truth.t_s.push(t_before);
+        truth.position_m.push(before.position_m);
+        sim.step_control(&hold)?;
+        sim.drain_ball_observations(&mut obs);
+        // A contact (robot, ground, scene) shows as a velocity the flight law cannot
+        // explain; contacts last a millisecond, so the contact list after the period would
+        // miss most of them.
+        let after = sim.true_ball();
+        let free = law(before, &gravity, k, 0.001, catchds_physics::STEPS_PER_CONTROL);
+        if (after.velocity_m_s - free.velocity_m_s).norm() > 0.05 {
+            cut = cut.min(t_before);
+            break;
+        }
+        let h = sim.time_s() - t_before;
+        truth.t_s.push(t_before + 0.5 * h);
+        truth.position_m.push(
+            (before.position_m + after.position_m) * 0.5
+                + (before.velocity_m_s - after.velocity_m_s) * (h / 8.0),
+        );
+        if sim.outcome().is_some() || sim.true_ball().position_m.z < ground {
+            break;
+        }
+    }
+    sim.drain_ball_observations(&mut obs);
+    let cut = sim
+        .outcome()
+        .and_then(|e| e.contact_time_s)
+        .unwrap_or(f64::INFINITY)
+        .min(sim.outcome().map_or(f64::INFINITY, |e| e.time_s))
+        .min(cut);
+    for o in obs.iter().filter(|o| o.stamp_s < cut) {
+        observed.t_s.push(o.stamp_s);
+        observed.position_m.push(Vector3::from(o.position_m));
+    }
+    truth.t_s.retain(|t| *t < cut);
+    truth.position_m.truncate(truth.t_s.len());
+    Ok(Recorded { observed, truth })
+}
+
+/// `catchds record throws`.
+#[derive(Debug, clap::Args)]
+pub struct RecordThrowsArgs {
+    /// Scenario: a built-in name or a TOML file.
+    #[arg(long, default_value = "throw")]
+    scenario: String,
+    /// Number of throws (the paper uses 5–6).
+    #[arg(long, default_value_t = 6)]
+    count: usize,
+    /// Seed of the first throw (throw i uses seed + i).
+    #[arg(long, default_value_t = 2010)]
+    seed: u64,
+    /// CSV to write: `throw,t,x,y,z`, positions as observed.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+/// Records `count` throws that were observed at least 0.3 s (out-of-reach throws included).
+fn record_many(scenario: &Scenario, count: usize, seed: u64) -> anyhow::Result<(Throws, Throws)> {
+    let mut observed = Vec::new();
+    let mut truth = Vec::new();
+    let mut s = seed;
+    let mut tries = 0;
+    while observed.len() < count {
+        tries += 1;
+        if tries > count * 10 + 20 {
+            bail!(
+                "only {} of {count} throws of `{}` were observed for 0.3 s or more; check the scenario's measuring region",
+                observed.len(),
+                scenario.name
+            );
+        }
+        let r = record_throw(scenario, s, &format!("{}", observed.len() + 1))?;
+        s += 1;
+        let span = match (r.observed.t_s.first(), r.observed.t_s.last()) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        };
+        if span >= 0.3 {
+            observed.push(r.observed);
+            truth.push(r.truth);
+        }
+    }
+    Ok((Throws { throws: observed }, Throws { throws: truth }))
+}
+
+/// Runs `catchds record throws`.
+pub fn record_throws(args: RecordThrowsArgs) -> anyhow::Result<()> {
+    if args.count == 0 || args.count > 10_000 {
+        bail!("--count {}: give 1..=10000 throws", args.count);
+    }
+    let scenario = load_scenario(&args.scenario)?;
+    let (observed, _) = record_many(&scenario, args.count, args.seed)?;
+    observed.save(&args.out)?;
+    eprintln!(
+        "recorded {} throws of `{}` ({} observations) → {}",
+        observed.len(),
+        scenario.name,
+        observed.observations(),
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// `catchds train ball`.
+#[derive(Debug, clap::Args)]
+pub struct TrainBallArgs {
+    /// Throws CSV `throw,t,x,y,z` (from `catchds record throws`).
+    #[arg(long, value_name = "FILE")]
+    throws: PathBuf,
+    /// Components (default: chosen by BIC).
+    #[arg(long)]
+    k: Option<usize>,
+    /// Seed of the EM initialisation.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Model file to write.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+/// Runs `catchds train ball`.
+pub fn train_ball(args: TrainBallArgs) -> anyhow::Result<()> {
+    let throws = Throws::load(&args.throws)?;
+    let cfg = BallModelConfig {
+        k: args.k,
+        seed: args.seed,
+        ..BallModelConfig::default()
+    };
+    let model = BallModel::fit(&throws, &cfg)?;
+    model.save(&args.out)?;
+    match model.report() {
+        Some(r) => eprintln!(
+            "ball model: K = {}{} from {} throws ({} samples), log-likelihood {:.3}/sample → {}",
+            r.k,
+            if r.k_by_bic { " (BIC)" } else { "" },
+            r.throws,
+            r.samples,
+            r.loglik_per_sample,
+            args.out.display()
+        ),
+        None => eprintln!("ball model: K = {} → {}", model.k(), args.out.display()),
+    }
+    Ok(())
+}
+
+/// `--object radius=R,mass=M,drag=C`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectSpec {
+    radius_m: Option<f64>,
+    mass_kg: Option<f64>,
+    drag: Option<f64>,
+}
+
+impl std::str::FromStr for ObjectSpec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let mut o = ObjectSpec {
+            radius_m: None,
+            mass_kg: None,
+            drag: None,
+        };
+        for part in s.split(',').filter(|p| !p.trim().is_empty()) {
+            let (k, v) = part
+                .split_once('=')
+                .ok_or_else(|| format!("{part:?}: write key=value (radius=R,mass=M,drag=C)"))?;
+            let v: f64 = v
+                .trim()
+                .parse()
+                .ok()
+                .filter(|x: &f64| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| format!("{part:?}: the value must be a positive number"))?;
+            match k.trim() {
+                "radius" => o.radius_m = Some(v),
+                "mass" => o.mass_kg = Some(v),
+                "drag" => o.drag = Some(v),
+                other => return Err(format!("unknown object key {other:?}: use radius, mass, drag")),
+            }
+        }
+        Ok(o)
+    }
+}
+
+/// `catchds bench ball`.
+#[derive(Debug, clap::Args)]
+pub struct BenchBallArgs {
+    /// Scenario the throws come from.
+    #[arg(long, default_value = "throw")]
+    scenario: String,
+    /// The object: radius \[m\], mass \[kg\] and drag coefficient C_d (default: the scene's
+    /// ball), e.g. `radius=0.2,mass=0.1,drag=0.47` for a beach ball.
+    #[arg(long)]
+    object: Option<ObjectSpec>,
+    /// Training throws (the paper uses 5–6).
+    #[arg(long, default_value_t = 6)]
+    train: usize,
+    /// Held-out throws.
+    #[arg(long, default_value_t = 20)]
+    test: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 2010)]
+    seed: u64,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `catchds bench ball`.
+pub fn bench_ball(args: BenchBallArgs) -> anyhow::Result<()> {
+    let mut scenario = load_scenario(&args.scenario)?;
+    if let Some(o) = args.object {
+        let b = &mut scenario.world.ball;
+        if let Some(r) = o.radius_m {
+            b.radius_m = r;
+        }
+        if let Some(m) = o.mass_kg {
+            b.mass_kg = m;
+        }
+        if let Some(c) = o.drag {
+            b.drag_coefficient = c;
+        }
+    }
+    scenario.validate()?;
+    let pb = indicatif::ProgressBar::new_spinner();
+    pb.set_message(format!(
+        "recording {} + {} throws of `{}`",
+        args.train, args.test, scenario.name
+    ));
+    pb.enable_steady_tick(std::time::Duration::from_millis(120));
+    let (train, _) = record_many(&scenario, args.train, args.seed)?;
+    let (test, truth) = record_many(&scenario, args.test, args.seed + 100_000)?;
+    pb.finish_and_clear();
+    // The recorded stamps are measurement times; the predictor at t₀ has only what the
+    // sensor delivered by then, i.e. what was measured by t₀ − latency.
+    let eval_cfg = BallEvalConfig {
+        latency_s: scenario.sensors.latency_s,
+        ..BallEvalConfig::default()
+    };
+    let eval = evaluate(&train, &test, Some(&truth), &eval_cfg)?;
+    let b = scenario.world.ball;
+    let errs = |p: &catchds_controller::ball::PredictorEval| {
+        let mut m = serde_json::Map::new();
+        for h in &p.horizons {
+            m.insert(format!("err_m_{}", h.horizon_s), serde_json::json!(h.mean_m));
+            m.insert(format!("p95_m_{}", h.horizon_s), serde_json::json!(h.p95_m));
+        }
+        serde_json::Value::Object(m)
+    };
+    let v = serde_json::json!({
+        "object": {
+            "radius_m": b.radius_m,
+            "mass_kg": b.mass_kg,
+            "drag_coefficient": b.drag_coefficient,
+            "drag_per_mass_per_m": b.drag_per_mass(),
+        },
+        "learned": errs(&eval.learned),
+        "parabola": errs(&eval.parabola),
+        "model_k": eval.model_k,
+        "train_throws": train.len(),
+        "test_throws": eval.test_throws,
+    });
+    if args.json {
+        println!("{v}");
+    } else {
+        println!(
+            "object r = {} m, m = {} kg, C_d = {} (k = {:.4} /m); K = {}, {} training / {} held-out throws",
+            b.radius_m,
+            b.mass_kg,
+            b.drag_coefficient,
+            b.drag_per_mass(),
+            eval.model_k,
+            train.len(),
+            eval.test_throws
+        );
+        println!(
+            "{:>8} {:>14} {:>14} {:>8}",
+            "ahead", "learned [mm]", "parabola [mm]", "ratio"
+        );
+        for (l, p) in eval.learned.horizons.iter().zip(&eval.parabola.horizons) {
+            println!(
+                "{:>7.1}s {:>14.1} {:>14.1} {:>7.2}×",
+                l.horizon_s,
+                l.mean_m * 1e3,
+                p.mean_m * 1e3,
+                p.mean_m / l.mean_m
+            );
+        }
+    }
+    Ok(())
+}

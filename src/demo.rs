@@ -1,0 +1,739 @@
+//! `catchds demo`, the main job (issue 6, deliverable 6): the iCub catching balls in the
+//! paper's three scenes, over real Zenoh pub/sub.
+//!
+//! Without `--attach` the physics service (lockstep clock) and the controller service run
+//! as tasks of this process on one in-process Zenoh session with no listener and no
+//! scouting: nothing to start, nothing on the network. With `--attach` the same trials run
+//! against services found through the Zenoh configuration (`--connect`, `--zenoh-config`,
+//! `ZENOH_CONFIG`); the physics service must run with `--clock lockstep` unless `--realtime`
+//! is given here too.
+//!
+//! Each trial: `sim/reset` (scene, seed), then `sim/step` one control period at a time,
+//! each step waiting for the controller's command stamped at the previous step's time, until
+//! `sim/events` reports the end. The trial's metrics come from what crossed the network
+//! (the plans on `catch/plan`, the event), and its ground truth from an in-process replay
+//! of the same scene and seed with the arm at rest: a trial is **catchable** when the true
+//! ball path crosses the reachable workspace at a time the arm can make from rest (the same
+//! test the catcher applies to its prediction, [`CatchPlanner`], on the true path).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{Context as _, bail};
+use catchds_controller::ball::PathPoint;
+use catchds_controller::catcher::CatcherConfig;
+use catchds_controller::catchpoint::{CatchConfig, CatchPlanner};
+use catchds_controller::ik::{IkConfig, IkSolver};
+use catchds_controller::kinematics::ArmKinematics;
+use catchds_controller::reach::{ReachConfig, ReachModel};
+use catchds_physics::scenario::Scenario;
+use catchds_physics::service::{Clock, ServiceConfig};
+use catchds_physics::sim::Sim;
+use catchds_schemas::codec::{self, Message};
+use catchds_schemas::keys::{self, RobotName, ServiceName};
+use catchds_schemas::messages::{
+    CatchPlan, EpisodeEvent, JointState, Outcome, Phase, ResetReply, ResetRequest, ServiceError, StepReply,
+    StepRequest,
+};
+use catchds_schemas::robot::ArmVersion;
+use serde::Serialize;
+use zenoh::Session;
+
+use crate::controller_service::{self, ControllerConfig, ControllerStats};
+use crate::net::ZenohArgs;
+
+/// `catchds demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// Scene: throw, slope, wire, or all.
+    #[arg(long, default_value = "all")]
+    scenario: String,
+    /// Seeded trials per scene.
+    #[arg(long, default_value_t = 20)]
+    trials: usize,
+    /// Seed of the first trial (trial i uses seed + i).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Directory for per-trial CSV, summary JSON and PNG plots.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Run against services already running elsewhere (found through the Zenoh flags).
+    #[arg(long)]
+    attach: bool,
+    /// Pace the trials at the wall clock (the physics runs its realtime clock).
+    #[arg(long)]
+    realtime: bool,
+    /// Model directory (trained from the shipped data if missing).
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
+    /// The `{robot}` key segment.
+    #[arg(long, default_value = "icubSim")]
+    robot: String,
+}
+
+/// One trial's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct Trial {
+    /// Scene.
+    pub scenario: String,
+    /// Seed.
+    pub seed: u64,
+    /// Ground truth: the true path was catchable from rest.
+    pub catchable: bool,
+    /// The controller moved to catch (entered `reach`).
+    pub attempted: bool,
+    /// Outcome reported by the physics.
+    pub outcome: Outcome,
+    /// Why, from the physics.
+    pub reason: String,
+    /// First ball–hand contact − planned catch time \[s\].
+    pub timing_error_s: Option<f64>,
+    /// Distance from the first contact's ball position to the planned catch point \[m\].
+    pub position_error_m: Option<f64>,
+    /// Planned catch time (onset + T) \[s\].
+    pub planned_catch_s: Option<f64>,
+    /// First ball–hand contact \[s\].
+    pub contact_s: Option<f64>,
+    /// Episode length \[s\].
+    pub end_s: f64,
+}
+
+/// A scene's summary (the JSON of `--json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct SceneSummary {
+    /// Trials run.
+    pub trials: usize,
+    /// Catchable by the ground truth.
+    pub catchable: usize,
+    /// Caught (any trial).
+    pub caught: usize,
+    /// Caught among the catchable / catchable.
+    pub success_rate: f64,
+    /// Not catchable and not attempted.
+    pub rejected_correctly: usize,
+    /// `rejected_correctly` / not catchable.
+    pub rejection_rate: f64,
+    /// |timing error| p50 over caught-or-touched attempts \[ms\].
+    pub timing_error_ms_p50: f64,
+    /// |timing error| p95 \[ms\].
+    pub timing_error_ms_p95: f64,
+    /// Catch position error p50 \[mm\].
+    pub position_error_mm_p50: f64,
+    /// Controller tick p50 \[µs\] (in-process only; NaN with `--attach`).
+    pub tick_us_p50: f64,
+    /// Controller tick p99 \[µs\].
+    pub tick_us_p99: f64,
+}
+
+/// (p50, p99) of `v` (NaN when empty).
+pub fn percentiles(v: &[f64]) -> (f64, f64) {
+    (quantile(v, 0.5), quantile(v, 0.99))
+}
+
+fn quantile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let idx = ((s.len() - 1) as f64 * q).round() as usize;
+    s[idx.min(s.len() - 1)]
+}
+
+/// Ground truth of one trial: the true ball path with the arm at rest, and whether it is
+/// catchable from rest.
+pub struct Truth {
+    /// Ball path every 20 ms until it reaches the ground, leaves or the episode ends.
+    pub path: Vec<PathPoint>,
+    /// Catchable from rest.
+    pub catchable: bool,
+}
+
+/// The right shoulder in the root frame \[m\] (ICUB.md) and a sphere around it that holds
+/// the arm at rest: a velocity jump of the ball inside it is a contact with the resting arm.
+const SHOULDER_M: nalgebra::Vector3<f64> = nalgebra::Vector3::new(-0.011, 0.110, 0.175);
+const ARM_SPAN_M: f64 = 0.5;
+
+/// Judges catchability on the true path.
+pub struct Judge {
+    kin: ArmKinematics,
+    reach: ReachModel,
+    ik: IkSolver,
+    cfg: CatchConfig,
+}
+
+impl Judge {
+    /// With the catcher's own catch settings.
+    pub fn new(cfg: CatchConfig) -> anyhow::Result<Self> {
+        let kin = ArmKinematics::icub(ArmVersion::V2);
+        let reach = ReachModel::build(&kin, &ReachConfig::default())?;
+        let ik = IkSolver::new(kin.clone(), IkConfig::default())?;
+        Ok(Self { kin, reach, ik, cfg })
+    }
+
+    /// Replays `scenario` with `seed` at rest and judges the true path.
+    pub fn truth(&self, scenario: &Scenario, seed: u64) -> anyhow::Result<Truth> {
+        let mut sim = Sim::new(scenario, seed)?;
+        let hold = sim.hold_command();
+        let periods = (scenario.max_duration_s() / catchds_physics::CONTROL_DT_S).ceil() as usize;
+        let ground = scenario.world.ground_z_m + scenario.world.ball.radius_m + 0.005;
+        let gravity = nalgebra::Vector3::new(0.0, 0.0, -scenario.world.gravity_m_s2);
+        let k = scenario.world.ball.drag_per_mass();
+        let mut path = Vec::with_capacity(periods + 1);
+        // The simulated path, until the ball first touches the robot at rest (which would
+        // not be where it is during a trial); from there on, free flight by the flight law.
+        // Scene contacts before that (slope, obstacles, wire) are part of the truth.
+        let mut free: Option<catchds_physics::BallState> = None;
+        let mut t = 0.0;
+        for _ in 0..periods {
+            let b = free.unwrap_or_else(|| sim.true_ball());
+            path.push(PathPoint {
+                t_s: t,
+                position_m: b.position_m,
+                velocity_m_s: b.velocity_m_s,
+            });
+            if b.position_m.z < ground || (free.is_none() && sim.outcome().is_some()) {
+                break;
+            }
+            let steps = catchds_physics::STEPS_PER_CONTROL;
+            match free {
+                Some(state) => {
+                    free = Some(catchds_physics::ball::rk4_flight(
+                        state, &gravity, k, 0.001, steps,
+                    ));
+                }
+                None => {
+                    let before = sim.true_ball();
+                    sim.step_control(&hold)?;
+                    let flight = catchds_physics::ball::rk4_flight(before, &gravity, k, 0.001, steps);
+                    let jump = (sim.true_ball().velocity_m_s - flight.velocity_m_s).norm() > 0.05;
+                    let near_arm = (before.position_m - SHOULDER_M).norm() < ARM_SPAN_M;
+                    if jump && near_arm && !sim.on_wire() {
+                        free = Some(flight);
+                    }
+                }
+            }
+            t += catchds_physics::CONTROL_DT_S;
+        }
+        let rest = self.kin.rest();
+        let hand = self.kin.fk(&rest).position_m;
+        // The whole episode is the horizon: the question is whether the path is catchable
+        // at all from rest, not within the catcher's planning window.
+        let mut cfg = self.cfg;
+        cfg.max_catch_time_s = scenario.max_duration_s() + 1.0;
+        let mut planner = CatchPlanner::new(cfg)?;
+        let catchable = planner
+            .plan(&path, 0.0, &hand, &rest, &self.reach, &self.ik)
+            .is_ok();
+        Ok(Truth { path, catchable })
+    }
+}
+
+fn embedded_config() -> anyhow::Result<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    for (k, v) in [
+        ("mode", "\"peer\""),
+        ("listen/endpoints", "[]"),
+        ("connect/endpoints", "[]"),
+        ("scouting/multicast/enabled", "false"),
+        ("scouting/gossip/enabled", "false"),
+    ] {
+        c.insert_json5(k, v)
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .with_context(|| format!("embedded zenoh config {k}"))?;
+    }
+    Ok(c)
+}
+
+async fn ask<M: Message>(
+    session: &Session,
+    key: &str,
+    payload: Vec<u8>,
+    timeout: Duration,
+) -> anyhow::Result<M> {
+    let replies = session
+        .get(key)
+        .payload(payload)
+        .timeout(timeout)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let reply = replies
+        .recv_async()
+        .await
+        .map_err(|_| anyhow::anyhow!("no answer on {key} within {} s", timeout.as_secs_f64()))?;
+    match reply.result() {
+        Ok(sample) => Ok(codec::decode(&sample.payload().to_bytes())?),
+        Err(err) => match codec::decode::<ServiceError>(&err.payload().to_bytes()) {
+            Ok(e) => Err(anyhow::Error::new(e).context(format!("{key} refused the request"))),
+            Err(_) => bail!("{key} answered an error: {:?}", err.payload().to_bytes()),
+        },
+    }
+}
+
+async fn wait_alive(
+    session: &Session,
+    robot: &RobotName,
+    service: &str,
+    timeout: Duration,
+) -> anyhow::Result<()> {
+    let key = keys::alive(robot, &ServiceName::new(service)?);
+    let deadline = tokio::time::Instant::now() + timeout;
+    while tokio::time::Instant::now() < deadline {
+        let replies = session
+            .liveliness()
+            .get(&key)
+            .timeout(Duration::from_millis(300))
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        if replies.recv_async().await.is_ok() {
+            return Ok(());
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    bail!(
+        "no {service} service answered on {key} within {} s: start `catchds {service}` (physics with --clock lockstep) or run without --attach",
+        timeout.as_secs_f64()
+    )
+}
+
+fn drain<M: Message>(
+    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+) -> Vec<M> {
+    let mut out = Vec::new();
+    while let Ok(Some(s)) = sub.try_recv() {
+        if let Ok(m) = codec::decode::<M>(&s.payload().to_bytes()) {
+            out.push(m);
+        }
+    }
+    out
+}
+
+/// What crossed the network during one trial.
+pub struct Seen {
+    /// The controller's plans.
+    pub plans: Vec<CatchPlan>,
+    /// The end-of-episode event.
+    pub event: Option<EpisodeEvent>,
+    /// The joint states.
+    pub states: Vec<JointState>,
+}
+
+fn trial_metrics(scenario: &str, seed: u64, truth: &Truth, seen: &Seen, end_s: f64) -> Trial {
+    // The plans of this episode: from its first stamp-0 plan on.
+    let start = seen.plans.iter().rposition(|p| p.stamp_s <= 1e-9).unwrap_or(0);
+    let plans = &seen.plans[start..];
+    let moving = |p: &CatchPlan| matches!(p.phase, Phase::Reach | Phase::Close | Phase::Hold);
+    let onset = plans.iter().find(|p| p.phase == Phase::Reach).map(|p| p.stamp_s);
+    let last_reach = plans.iter().rev().find(|p| p.phase == Phase::Reach);
+    let planned = onset.zip(last_reach).map(|(o, p)| o + p.duration_s);
+    let (outcome, reason, contact, at) = match &seen.event {
+        Some(e) => (e.outcome, e.reason.clone(), e.contact_time_s, e.catch_position_m),
+        None => (Outcome::Missed, "no event received".to_string(), None, None),
+    };
+    let timing_error_s = planned.zip(contact).map(|(p, c)| c - p);
+    let position_error_m = last_reach.zip(at).map(|(p, a)| {
+        let d = [a[0] - p.target[0], a[1] - p.target[1], a[2] - p.target[2]];
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+    });
+    Trial {
+        scenario: scenario.to_string(),
+        seed,
+        catchable: truth.catchable,
+        attempted: plans.iter().any(moving),
+        outcome,
+        reason,
+        timing_error_s,
+        position_error_m,
+        planned_catch_s: planned,
+        contact_s: contact,
+        end_s,
+    }
+}
+
+fn summarise(trials: &[Trial], tick_us: &[f64]) -> SceneSummary {
+    let catchable = trials.iter().filter(|t| t.catchable).count();
+    let caught = trials.iter().filter(|t| t.outcome == Outcome::Caught).count();
+    let caught_catchable = trials
+        .iter()
+        .filter(|t| t.catchable && t.outcome == Outcome::Caught)
+        .count();
+    let uncatchable = trials.len() - catchable;
+    let rejected = trials.iter().filter(|t| !t.catchable && !t.attempted).count();
+    let timing: Vec<f64> = trials
+        .iter()
+        .filter(|t| t.attempted)
+        .filter_map(|t| t.timing_error_s.map(|e| e.abs() * 1e3))
+        .collect();
+    let pos: Vec<f64> = trials
+        .iter()
+        .filter(|t| t.attempted)
+        .filter_map(|t| t.position_error_m.map(|e| e * 1e3))
+        .collect();
+    let (t50, t99) = percentiles(tick_us);
+    SceneSummary {
+        trials: trials.len(),
+        catchable,
+        caught,
+        success_rate: if catchable > 0 {
+            caught_catchable as f64 / catchable as f64
+        } else {
+            f64::NAN
+        },
+        rejected_correctly: rejected,
+        rejection_rate: if uncatchable > 0 {
+            rejected as f64 / uncatchable as f64
+        } else {
+            f64::NAN
+        },
+        timing_error_ms_p50: quantile(&timing, 0.5),
+        timing_error_ms_p95: quantile(&timing, 0.95),
+        position_error_mm_p50: quantile(&pos, 0.5),
+        tick_us_p50: t50,
+        tick_us_p99: t99,
+    }
+}
+
+fn scenes(spec: &str) -> anyhow::Result<Vec<Scenario>> {
+    if spec == "all" {
+        return Scenario::builtin_names()
+            .iter()
+            .map(|n| Scenario::builtin(n).map_err(anyhow::Error::from))
+            .collect();
+    }
+    spec.split(',')
+        .map(|s| crate::physics_cmd::load_scenario(s.trim()))
+        .collect()
+}
+
+type Fifo = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+struct Wire {
+    events: Fifo,
+    plans: Fifo,
+    states: Fifo,
+}
+
+/// Runs one trial over the keys; returns what was seen and the end time.
+async fn run_trial(
+    session: &Session,
+    robot: &RobotName,
+    wire: &Wire,
+    scenario: &Scenario,
+    seed: u64,
+    realtime: bool,
+) -> anyhow::Result<(Seen, f64)> {
+    let timeout = Duration::from_secs(10);
+    let _ = drain::<CatchPlan>(&wire.plans);
+    let _ = drain::<EpisodeEvent>(&wire.events);
+    let _ = drain::<JointState>(&wire.states);
+    let reset: ResetReply = ask(
+        session,
+        &keys::sim_reset(robot),
+        codec::encode(&ResetRequest::new(scenario.name.clone(), seed)),
+        timeout,
+    )
+    .await?;
+    let episode = reset.episode;
+    let limit = scenario.max_duration_s() + 1.0;
+    let mut t = reset.stamp_s;
+    let mut end = t;
+    let mut event = None;
+    if realtime {
+        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(limit + 2.0);
+        while event.is_none() && tokio::time::Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+            event = drain::<EpisodeEvent>(&wire.events)
+                .into_iter()
+                .find(|e| e.episode == episode);
+        }
+        end = event.as_ref().map_or(limit, |e| e.stamp_s);
+    } else {
+        while t < limit {
+            let reply: StepReply = ask(
+                session,
+                &keys::sim_step(robot),
+                codec::encode(&StepRequest::new(1).after_command(t)),
+                timeout,
+            )
+            .await?;
+            t = reply.stamp_s;
+            end = t;
+            if reply.outcome.is_some() {
+                break;
+            }
+        }
+        // The event was published before the step's reply; give it a moment on a network.
+        for _ in 0..50 {
+            event = drain::<EpisodeEvent>(&wire.events)
+                .into_iter()
+                .find(|e| e.episode == episode);
+            if event.is_some() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+    // Plans of the last tick may still be in flight.
+    tokio::time::sleep(Duration::from_millis(5)).await;
+    let plans = drain::<CatchPlan>(&wire.plans);
+    let states = drain::<JointState>(&wire.states);
+    Ok((Seen { plans, event, states }, end))
+}
+
+/// Runs `catchds demo`.
+pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
+    if args.trials == 0 || args.trials > 100_000 {
+        bail!("--trials {}: give 1..=100000", args.trials);
+    }
+    let scenes = scenes(&args.scenario)?;
+    let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
+    let catcher_cfg = CatcherConfig::default();
+    let judge = Judge::new(catcher_cfg.catch)?;
+    let models = if args.attach {
+        None
+    } else {
+        Some(crate::models::load_or_train(&crate::models::dir(&args.models))?)
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let stats = Arc::new(Mutex::new(ControllerStats::default()));
+    let (results, summaries) = rt.block_on(async {
+        let session = if args.attach {
+            args.zenoh.open().await?
+        } else {
+            zenoh::open(embedded_config()?)
+                .await
+                .map_err(|e| anyhow::anyhow!("{e}"))
+                .context("opening the in-process zenoh session")?
+        };
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let mut tasks = Vec::new();
+        if let Some(models) = models {
+            let mut pcfg = ServiceConfig::new(scenes[0].clone());
+            pcfg.robot = robot.clone();
+            pcfg.clock = if args.realtime {
+                Clock::Realtime
+            } else {
+                Clock::Lockstep
+            };
+            pcfg.extra_scenarios = scenes.clone();
+            pcfg.auto_reset_s = None;
+            pcfg.seed = args.seed;
+            let s = session.clone();
+            let mut rx = stop_rx.clone();
+            tasks.push(tokio::spawn(async move {
+                catchds_physics::service::run(&s, pcfg, async move {
+                    let _ = rx.wait_for(|v| *v).await;
+                })
+                .await
+                .map(|_| ())
+                .map_err(anyhow::Error::from)
+            }));
+            let ccfg = ControllerConfig {
+                robot: robot.clone(),
+                models,
+                catcher: catcher_cfg,
+            };
+            let s = session.clone();
+            let st = stats.clone();
+            let mut rx = stop_rx.clone();
+            tasks.push(tokio::spawn(async move {
+                controller_service::run(&s, ccfg, st, async move {
+                    let _ = rx.wait_for(|v| *v).await;
+                })
+                .await
+            }));
+        }
+        let wait = Duration::from_secs(if args.attach { 10 } else { 30 });
+        wait_alive(&session, &robot, "physics", wait).await?;
+        wait_alive(&session, &robot, "controller", wait).await?;
+        let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
+        // Deep queues: they are drained once per trial, and a full FIFO would block the
+        // publisher (the physics service) until it is drained.
+        let fifo = || zenoh::handlers::FifoChannel::new(1 << 16);
+        let wire = Wire {
+            events: session
+                .declare_subscriber(keys::sim_events(&robot))
+                .with(fifo())
+                .await
+                .map_err(z)?,
+            plans: session
+                .declare_subscriber(keys::catch_plan(&robot))
+                .with(fifo())
+                .await
+                .map_err(z)?,
+            states: session
+                .declare_subscriber(keys::joint_state(&robot))
+                .with(fifo())
+                .await
+                .map_err(z)?,
+        };
+        let mut results: BTreeMap<String, Vec<(Trial, Truth, Seen)>> = BTreeMap::new();
+        let mut summaries = BTreeMap::new();
+        for scenario in &scenes {
+            let pb = indicatif::ProgressBar::new(args.trials as u64);
+            pb.set_style(
+                indicatif::ProgressStyle::with_template("{msg:>8} [{bar:30}] {pos}/{len} {elapsed_precise}")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            pb.set_message(scenario.name.clone());
+            let ticks_before = stats.lock().unwrap_or_else(|p| p.into_inner()).tick_us.len();
+            let mut rows = Vec::with_capacity(args.trials);
+            for i in 0..args.trials {
+                let seed = args.seed + i as u64;
+                let truth = judge.truth(scenario, seed)?;
+                let (seen, end) = run_trial(&session, &robot, &wire, scenario, seed, args.realtime)
+                    .await
+                    .with_context(|| format!("trial {} of `{}` (seed {seed})", i + 1, scenario.name))?;
+                let trial = trial_metrics(&scenario.name, seed, &truth, &seen, end);
+                rows.push((trial, truth, seen));
+                pb.inc(1);
+            }
+            pb.finish_and_clear();
+            let ticks: Vec<f64> = if args.attach {
+                Vec::new()
+            } else {
+                stats.lock().unwrap_or_else(|p| p.into_inner()).tick_us[ticks_before..].to_vec()
+            };
+            let trials: Vec<Trial> = rows.iter().map(|r| r.0.clone()).collect();
+            summaries.insert(scenario.name.clone(), summarise(&trials, &ticks));
+            results.insert(scenario.name.clone(), rows);
+        }
+        let _ = stop_tx.send(true);
+        for t in tasks {
+            t.await??;
+        }
+        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        anyhow::Ok((results, summaries))
+    })?;
+
+    print_table(&summaries);
+    if let Some(dir) = &args.out {
+        write_outputs(dir, &results, &summaries)?;
+        eprintln!("wrote {}", dir.display());
+    }
+    if args.json {
+        println!("{}", serde_json::json!({ "scenarios": summaries }));
+    }
+    Ok(())
+}
+
+fn fmt(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "–".to_string()
+    }
+}
+
+fn print_table(summaries: &BTreeMap<String, SceneSummary>) {
+    eprintln!(
+        "{:<7} {:>6} {:>9} {:>6} {:>8} {:>9} {:>13} {:>13} {:>9} {:>13}",
+        "scene",
+        "trials",
+        "catchable",
+        "caught",
+        "success",
+        "rejected",
+        "timing p50/95",
+        "pos err p50",
+        "tick p50",
+        "tick p99"
+    );
+    for (name, s) in summaries {
+        eprintln!(
+            "{:<7} {:>6} {:>9} {:>6} {:>7}% {:>4}/{:<4} {:>6}/{:<3} ms {:>10} mm {:>6} µs {:>10} µs",
+            name,
+            s.trials,
+            s.catchable,
+            s.caught,
+            fmt(s.success_rate * 100.0, 1),
+            s.rejected_correctly,
+            s.trials - s.catchable,
+            fmt(s.timing_error_ms_p50, 0),
+            fmt(s.timing_error_ms_p95, 0),
+            fmt(s.position_error_mm_p50, 0),
+            fmt(s.tick_us_p50, 0),
+            fmt(s.tick_us_p99, 0)
+        );
+    }
+}
+
+fn write_outputs(
+    dir: &Path,
+    results: &BTreeMap<String, Vec<(Trial, Truth, Seen)>>,
+    summaries: &BTreeMap<String, SceneSummary>,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut csv = String::from(
+        "scenario,seed,catchable,attempted,outcome,timing_error_s,position_error_m,planned_catch_s,contact_s,end_s,reason\n",
+    );
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
+    for rows in results.values() {
+        for (t, _, _) in rows {
+            csv.push_str(&format!(
+                "{},{},{},{},{:?},{},{},{},{},{},\"{}\"\n",
+                t.scenario,
+                t.seed,
+                t.catchable,
+                t.attempted,
+                t.outcome,
+                opt(t.timing_error_s),
+                opt(t.position_error_m),
+                opt(t.planned_catch_s),
+                opt(t.contact_s),
+                t.end_s,
+                t.reason.replace('"', "'")
+            ));
+        }
+    }
+    std::fs::write(dir.join("trials.csv"), csv)?;
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&serde_json::json!({ "scenarios": summaries }))?,
+    )?;
+    crate::demo_plot::write(
+        dir,
+        results.iter().map(|(k, v)| (k.as_str(), v.as_slice())),
+        summaries,
+    )?;
+    Ok(())
+}
+
+/// What the plots need of a trial.
+pub struct TrialView<'a> {
+    /// The trial.
+    pub trial: &'a Trial,
+    /// The true ball path.
+    pub truth: &'a [PathPoint],
+    /// Planned catch points over time: (stamp, target position).
+    pub plans: Vec<(f64, [f64; 3])>,
+    /// Joint states seen (for the hand's path by FK).
+    pub states: &'a [JointState],
+}
+
+/// Views of the trials of one scene for plotting.
+pub fn views(rows: &[(Trial, Truth, Seen)]) -> Vec<TrialView<'_>> {
+    rows.iter()
+        .map(|(t, truth, seen)| TrialView {
+            trial: t,
+            truth: &truth.path,
+            plans: seen
+                .plans
+                .iter()
+                .filter(|p| p.catchable)
+                .map(|p| (p.stamp_s, [p.target[0], p.target[1], p.target[2]]))
+                .collect(),
+            states: &seen.states,
+        })
+        .collect()
+}

@@ -1,0 +1,118 @@
+//! The plots of `catchds demo --out DIR`: for the first trials of each scene, the hand's
+//! path (FK of the joint states that crossed the network) against the true ball path and
+//! the catch points the controller planned over time, seen from the side (x–z) and from
+//! above (x–y); and the success rates by scene.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Context as _;
+use catchds_controller::kinematics::ArmKinematics;
+use catchds_schemas::robot::{ARM_DOF, ArmVersion, TORSO_DOF};
+
+use crate::demo::{SceneSummary, Trial, Truth, views};
+use crate::plot::{self, Color, Figure, Legend, Panel, Series};
+
+/// Trials drawn per scene.
+const SHOWN: usize = 3;
+
+/// Writes `paths_<scene>.png` (+ `.svg`) per scene and `success.png`.
+pub fn write<'a>(
+    dir: &Path,
+    scenes: impl Iterator<Item = (&'a str, &'a [(Trial, Truth, crate::demo::Seen)])>,
+    summaries: &BTreeMap<String, SceneSummary>,
+) -> anyhow::Result<()> {
+    let kin = ArmKinematics::icub(ArmVersion::V2);
+    for (name, rows) in scenes {
+        let mut fig = Figure::new(format!(
+            "{name}: hand path (blue) vs true ball path (grey) and planned catch points (green)"
+        ))
+        .columns(2)
+        .size(1400, 500 * SHOWN.min(rows.len()).max(1) as u32);
+        for v in views(rows).into_iter().take(SHOWN) {
+            let hand: Vec<[f64; 3]> = v
+                .states
+                .iter()
+                .filter(|s| s.q.len() >= ARM_DOF)
+                .map(|s| {
+                    let mut q = kin.rest();
+                    for i in 0..ARM_DOF {
+                        q[TORSO_DOF + i] = s.q[i];
+                    }
+                    kin.fk(&q).position_m.into()
+                })
+                .collect();
+            let ball: Vec<[f64; 3]> = v.truth.iter().map(|p| p.position_m.into()).collect();
+            let plans: Vec<[f64; 3]> = v.plans.iter().map(|p| p.1).collect();
+            let title = format!(
+                "seed {}: {:?}{}",
+                v.trial.seed,
+                v.trial.outcome,
+                if v.trial.catchable { "" } else { " (not catchable)" }
+            );
+            for (ax, label) in [(2usize, "z [m]"), (1, "y [m]")] {
+                let pick = |pts: &[[f64; 3]]| pts.iter().map(|p| (p[0], p[ax])).collect::<Vec<_>>();
+                let panel = Panel::new(format!("{title} — x–{}", if ax == 2 { "z" } else { "y" }))
+                    .xlabel("x [m] (front is −x)")
+                    .ylabel(label)
+                    .series(
+                        Series::new(pick(&ball), Color::GREY)
+                            .width(2.0)
+                            .label("ball (true)"),
+                    )
+                    .series(
+                        Series::new(pick(&hand), plot::palette(0))
+                            .width(2.2)
+                            .label("hand"),
+                    )
+                    .series(
+                        Series::new(pick(&plans), plot::palette(2))
+                            .width(1.2)
+                            .dashed()
+                            .label("planned catch point"),
+                    )
+                    .x_range(-1.5, 0.3)
+                    .legend(if ax == 2 {
+                        Legend::UpperLeft
+                    } else {
+                        Legend::Hidden
+                    });
+                fig = fig.panel(panel);
+            }
+        }
+        fig.save(
+            dir.join(format!("paths_{name}.svg")),
+            dir.join(format!("paths_{name}.png")),
+        )
+        .with_context(|| format!("writing the {name} plot"))?;
+    }
+    // Success by scene: one thick vertical bar per scene.
+    let mut panel = Panel::new("caught / catchable, by scene")
+        .xlabel("scene (1 = first in the table)")
+        .ylabel("success rate")
+        .y_range(0.0, 1.05)
+        .legend(Legend::Hidden);
+    for (i, (name, s)) in summaries.iter().enumerate() {
+        let x = i as f64 + 1.0;
+        let y = if s.success_rate.is_finite() {
+            s.success_rate
+        } else {
+            0.0
+        };
+        panel = panel.series(
+            Series::new(vec![(x, 0.0), (x, y)], plot::palette(i))
+                .width(18.0)
+                .label(name.clone()),
+        );
+    }
+    let fig = Figure::new("catchds demo: success on catchable trials")
+        .size(700, 450)
+        .panel(
+            panel
+                .x_range(0.0, summaries.len() as f64 + 1.0)
+                .legend(Legend::UpperRight),
+        );
+    fig.save(dir.join("success.svg"), dir.join("success.png"))
+        .context("writing the success plot")?;
+    Ok(())
+}

@@ -1,0 +1,105 @@
+//! `catchds gym`: the gymnasium env server (issue 7). See `catchds_bridge::server` for the
+//! keys, the claims and the idle reclaim, `catchds_bridge::spec` for the spaces and the
+//! reward, and `bridge/python` for the Python client (`import catchds`).
+
+use std::path::PathBuf;
+
+use anyhow::{Context as _, bail};
+use catchds_bridge::env::EnvContext;
+use catchds_bridge::keys::{self, KeysConfig};
+use catchds_bridge::server::{self, ServerConfig};
+use catchds_schemas::keys::RobotName;
+
+use crate::net::ZenohArgs;
+use crate::physics_cmd::{load_scenario, shutdown_signal};
+
+/// Where an env's physics comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    /// Each env owns an in-process physics world stepped in lockstep (deterministic, fast).
+    Embedded,
+    /// One env drives `{robot}`'s keys at 50 Hz wall clock (the physics service with
+    /// `--clock realtime`, or the robot); a reset asks `sim/reset` if it answers, else moves
+    /// to rest and waits for the next ball.
+    Keys,
+}
+
+/// `catchds gym`.
+#[derive(Debug, clap::Args)]
+pub struct GymArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// Number of envs (ids 0 .. N-1).
+    #[arg(long, default_value_t = 1)]
+    envs: usize,
+    /// Where the physics comes from.
+    #[arg(long, value_enum, default_value_t = Backend::Embedded)]
+    backend: Backend,
+    /// The `{robot}` key segment (liveliness tokens; the robot the `keys` backend drives).
+    #[arg(long, default_value = "icubSim")]
+    robot: String,
+    /// Scenario of a reset that names none: throw, slope, wire or a TOML file.
+    #[arg(long, default_value = "throw")]
+    scenario: String,
+    /// Seed from which unseeded resets derive theirs (env i starts from a mix of it and i).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Release an env whose client sent nothing for this long \[s\].
+    #[arg(long, default_value_t = 60.0)]
+    idle_timeout: f64,
+    /// OS threads a batch step is spread over.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Model directory (trained from the shipped data if missing).
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
+    /// Run without the catcher: no `expert` info, no `residual` mode (starts at once).
+    #[arg(long)]
+    no_expert: bool,
+}
+
+/// Runs `catchds gym`.
+pub fn gym(args: GymArgs) -> anyhow::Result<()> {
+    if args.backend == Backend::Keys && args.envs != 1 {
+        bail!("--backend keys drives one robot: it serves exactly one env (--envs 1)");
+    }
+    let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
+    let scenario = load_scenario(&args.scenario)?;
+    let models = if args.no_expert {
+        None
+    } else {
+        Some(crate::models::load_or_train(&crate::models::dir(&args.models))?)
+    };
+    let ctx = EnvContext::new(scenario, Vec::new(), models, args.seed)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .context("building the envs")?;
+    let cfg = ServerConfig {
+        envs: args.envs,
+        robot: robot.clone(),
+        idle_timeout_s: args.idle_timeout,
+        threads: args.threads.max(1),
+    };
+    let keys_cfg = KeysConfig {
+        robot,
+        idle_timeout_s: args.idle_timeout,
+        ..KeysConfig::default()
+    };
+    let backend = args.backend;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let session = args.zenoh.open().await?;
+        let stats = match backend {
+            Backend::Embedded => server::run(&session, ctx, cfg, shutdown_signal()).await?,
+            Backend::Keys => keys::run(&session, ctx, keys_cfg, shutdown_signal()).await?,
+        };
+        eprintln!(
+            "gym: {} resets, {} steps, {} batches, {} requests refused, {} envs reclaimed",
+            stats.resets, stats.steps, stats.batches, stats.refused, stats.reclaimed
+        );
+        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(())
+    })
+}

@@ -1,0 +1,100 @@
+//! The catcher's models on disk: `ds.json` (the 7-D SEDS DS of ξ = [x; o; ρ]) and
+//! `ball.json` (the learned ball model, Eq. 10) in one directory (default
+//! `target/models`). Missing files are trained from the shipped data
+//! (`data/catch_demos.csv`, `data/throws.csv`) with a progress spinner and written there;
+//! a corrupt file is refused with the loader's message, never silently replaced.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context as _, bail};
+use catchds_controller::ball::{BallModel, BallModelConfig, Throws};
+use catchds_controller::catcher::CatcherModels;
+use catchds_controller::data::Demos;
+use catchds_controller::model::{load_ds, save_ds};
+use catchds_controller::seds::{Components, SedsParams, fit};
+use catchds_controller::timing::TimedDs;
+
+/// Default model directory.
+pub const DEFAULT_DIR: &str = "target/models";
+/// Shipped catching demonstrations (`catchds record demos --count 40 --seed 2010`).
+pub const DEMOS: &str = "data/catch_demos.csv";
+/// Shipped ball throws (`catchds record throws --scenario throw --count 6 --seed 2010`).
+pub const THROWS: &str = "data/throws.csv";
+/// Components of the catching DS.
+pub const DS_K: usize = 6;
+
+fn spinner(msg: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new_spinner();
+    pb.set_message(msg.to_string());
+    pb.enable_steady_tick(Duration::from_millis(120));
+    pb
+}
+
+/// Trains the catching DS from `demos` (relative to each demonstration's end, SEDS, K = 6,
+/// contraction rate ≤ 20 /s as in `catchds repro`).
+pub fn train_ds(demos: &Path) -> anyhow::Result<catchds_controller::ds::Ds> {
+    let d = Demos::read_csv(demos).with_context(|| format!("reading {}", demos.display()))?;
+    if d.dim() != 7 {
+        bail!(
+            "{} has {} state columns; the catching state ξ = [x; o; ρ] has 7",
+            demos.display(),
+            d.dim()
+        );
+    }
+    let params = SedsParams {
+        components: Components::Fixed(DS_K),
+        seed: 0,
+        max_rate: Some(crate::repro::MAX_RATE),
+        ..SedsParams::default()
+    };
+    let (ds, _) = fit(&d.relative_to_end(), &params).context("learning the SEDS DS")?;
+    Ok(ds)
+}
+
+/// Loads the models in `dir`, training and writing any that are missing.
+pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let ds_path = dir.join("ds.json");
+    let ds = if ds_path.exists() {
+        load_ds(&ds_path).with_context(|| {
+            format!(
+                "refusing the DS model {} (delete it to retrain from {DEMOS})",
+                ds_path.display()
+            )
+        })?
+    } else {
+        let pb = spinner(&format!(
+            "training the catching DS from {DEMOS} (SEDS, K = {DS_K})"
+        ));
+        let ds = train_ds(Path::new(DEMOS))?;
+        save_ds(&ds, None, &ds_path)?;
+        pb.finish_with_message(format!("trained the catching DS → {}", ds_path.display()));
+        ds
+    };
+    let ball_path = dir.join("ball.json");
+    let ball = if ball_path.exists() {
+        BallModel::load(&ball_path).with_context(|| {
+            format!(
+                "refusing the ball model {} (delete it to retrain from {THROWS})",
+                ball_path.display()
+            )
+        })?
+    } else {
+        let pb = spinner(&format!("training the ball model from {THROWS}"));
+        let throws = Throws::load(Path::new(THROWS))?;
+        let model = BallModel::fit(&throws, &BallModelConfig::default())?;
+        model.save(&ball_path)?;
+        pb.finish_with_message(format!("trained the ball model → {}", ball_path.display()));
+        model
+    };
+    Ok(CatcherModels {
+        ds: TimedDs::new(&ds)?,
+        ball,
+    })
+}
+
+/// The model directory: the flag, or the default.
+pub fn dir(flag: &Option<PathBuf>) -> PathBuf {
+    flag.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_DIR))
+}

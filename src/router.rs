@@ -1,0 +1,32 @@
+//! `catchds router`: a Zenoh router from a configuration (deploy/router.json5), for
+//! deployments across machines. It routes; it runs no catchds service.
+
+use crate::net::ZenohArgs;
+
+/// `catchds router`.
+#[derive(Debug, clap::Args)]
+pub struct RouterArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+/// Runs the router until SIGINT/SIGTERM.
+pub fn router(mut args: RouterArgs) -> anyhow::Result<()> {
+    if args.zenoh.mode.is_none() {
+        args.zenoh.mode = Some(crate::net::Mode::Router);
+    }
+    if args.zenoh.mode != Some(crate::net::Mode::Router) {
+        anyhow::bail!("catchds router runs a zenoh router: leave --mode out or give --mode router");
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let session = args.zenoh.open().await?;
+        tracing::info!(zid = %session.zid(), "zenoh router up; Ctrl-C or SIGTERM stops it");
+        crate::physics_cmd::shutdown_signal().await;
+        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(())
+    })
+}

@@ -1,0 +1,203 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+//! The catcher (Algorithm 1) against the physics, in-process and in lockstep: it catches a
+//! throw, rejects one out of reach, refuses bad observations without disturbing its plan,
+//! keeps its plan through a 100 ms loss of the ball, and never commands a non-finite or
+//! out-of-limit value. The models are trained once from the shipped data
+//! (data/catch_demos.csv, data/throws.csv), as `catchds controller` does.
+
+use std::sync::OnceLock;
+
+use catchds_controller::ball::{BallModel, BallModelConfig, Throws};
+use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
+use catchds_controller::data::Demos;
+use catchds_controller::seds::{Components, SedsParams, fit};
+use catchds_controller::timing::TimedDs;
+use catchds_physics::scenario::Scenario;
+use catchds_physics::sim::Sim;
+use catchds_schemas::messages::{BallObservation, Outcome, Phase};
+use catchds_schemas::robot::{ArmVersion, RobotDescription};
+
+fn models() -> CatcherModels {
+    static MODELS: OnceLock<CatcherModels> = OnceLock::new();
+    MODELS
+        .get_or_init(|| {
+            let root = env!("CARGO_MANIFEST_DIR");
+            let demos =
+                Demos::read_csv(std::path::Path::new(&format!("{root}/data/catch_demos.csv"))).unwrap();
+            let params = SedsParams {
+                components: Components::Fixed(6),
+                seed: 0,
+                max_rate: Some(20.0),
+                ..SedsParams::default()
+            };
+            let (ds, _) = fit(&demos.relative_to_end(), &params).unwrap();
+            let throws = Throws::load(std::path::Path::new(&format!("{root}/data/throws.csv"))).unwrap();
+            let ball = BallModel::fit(&throws, &BallModelConfig::default()).unwrap();
+            CatcherModels {
+                ds: TimedDs::new(&ds).unwrap(),
+                ball,
+            }
+        })
+        .clone()
+}
+
+struct Episode {
+    outcome: Option<Outcome>,
+    phases: Vec<Phase>,
+    rejected: bool,
+}
+
+/// Runs one episode of `scene`/`seed` with the catcher in the loop, checking every command.
+fn run(scene: &str, seed: u64) -> Episode {
+    let limits = RobotDescription::icub(ArmVersion::V2).board_limits();
+    let mut catcher = Catcher::new(models(), CatcherConfig::default()).unwrap();
+    let scenario = Scenario::builtin(scene).unwrap();
+    let mut sim = Sim::new(&scenario, seed).unwrap();
+    let (mut obs, mut js) = (Vec::new(), Vec::new());
+    let mut phases = Vec::new();
+    let mut rejected = false;
+    for _ in 0..(scenario.max_duration_s() / 0.02) as usize + 1 {
+        sim.drain_ball_observations(&mut obs);
+        sim.drain_joint_states(&mut js);
+        let now = sim.time_s();
+        for o in obs.drain(..) {
+            catcher.observe_ball(&o, now).unwrap();
+        }
+        if let Some(j) = js.drain(..).next_back() {
+            catcher.observe_joints(&j).unwrap();
+        }
+        let out = catcher.tick(now);
+        for (i, (c, lim)) in out.command.iter().zip(&limits).enumerate() {
+            assert!(c.is_finite(), "joint {i} commanded {c}");
+            assert!(
+                *c >= lim.min_rad - 1e-12 && *c <= lim.max_rad + 1e-12,
+                "joint {i} commanded {c} outside [{}, {}]",
+                lim.min_rad,
+                lim.max_rad
+            );
+        }
+        phases.push(out.phase);
+        rejected |= out.rejected;
+        if sim.outcome().is_some() {
+            break;
+        }
+        sim.step_control(&out.command).unwrap();
+    }
+    Episode {
+        outcome: sim.outcome().map(|e| e.outcome),
+        phases,
+        rejected,
+    }
+}
+
+#[test]
+fn the_catcher_catches_a_throw_in_lockstep_physics() {
+    // Seed 1 of the throw scene: a catchable throw (the demo's ground truth says so).
+    let e = run("throw", 1);
+    assert!(e.phases.contains(&Phase::Reach), "never reached");
+    assert_eq!(e.outcome, Some(Outcome::Caught), "phases {:?}", e.phases);
+}
+
+#[test]
+fn a_throw_out_of_reach_is_rejected_and_the_arm_does_not_move() {
+    // Seed 2 of the throw scene is aimed out of reach.
+    let e = run("throw", 2);
+    assert!(e.rejected, "phases {:?}", e.phases);
+    assert!(!e.phases.contains(&Phase::Reach));
+    assert_eq!(e.outcome, Some(Outcome::Missed));
+}
+
+/// Runs a throw until the catcher is reaching; returns the two identical catchers and sim.
+fn reaching_pair(seed: u64) -> (Catcher, Catcher, Sim) {
+    let scenario = Scenario::builtin("throw").unwrap();
+    let mut sim = Sim::new(&scenario, seed).unwrap();
+    let mut a = Catcher::new(models(), CatcherConfig::default()).unwrap();
+    let (mut obs, mut js) = (Vec::new(), Vec::new());
+    for _ in 0..100 {
+        sim.drain_ball_observations(&mut obs);
+        sim.drain_joint_states(&mut js);
+        let now = sim.time_s();
+        for o in obs.drain(..) {
+            a.observe_ball(&o, now).unwrap();
+        }
+        if let Some(j) = js.drain(..).next_back() {
+            a.observe_joints(&j).unwrap();
+        }
+        let out = a.tick(now);
+        sim.step_control(&out.command).unwrap();
+        if out.phase == Phase::Reach {
+            let b = a.clone();
+            return (a, b, sim);
+        }
+    }
+    panic!("seed {seed} never reached");
+}
+
+#[test]
+fn bad_observations_are_refused_without_disturbing_the_plan() {
+    let (mut clean, mut dirty, mut sim) = reaching_pair(1);
+    let (mut obs, mut js) = (Vec::new(), Vec::new());
+    for k in 0..8 {
+        sim.drain_ball_observations(&mut obs);
+        sim.drain_joint_states(&mut js);
+        let now = sim.time_s();
+        for o in &obs {
+            clean.observe_ball(o, now).unwrap();
+            dirty.observe_ball(o, now).unwrap();
+        }
+        if let Some(last) = obs.last() {
+            let nan = BallObservation::new(now, [f64::NAN, 0.0, 0.0]);
+            assert!(dirty.observe_ball(&nan, now).is_err(), "NaN accepted");
+            let stale = BallObservation::new(now - 1.0, last.position_m);
+            assert!(dirty.observe_ball(&stale, now).is_err(), "stale accepted");
+            let old = BallObservation::new(last.stamp_s - 0.005, last.position_m);
+            assert!(dirty.observe_ball(&old, now).is_err(), "out-of-order accepted");
+        }
+        obs.clear();
+        if let Some(j) = js.drain(..).next_back() {
+            clean.observe_joints(&j).unwrap();
+            dirty.observe_joints(&j).unwrap();
+        }
+        let a = clean.tick(now);
+        let b = dirty.tick(now);
+        assert_eq!(a, b, "tick {k}: the refused observations changed the output");
+        sim.step_control(&a.command).unwrap();
+    }
+}
+
+#[test]
+fn losing_the_ball_for_100_ms_keeps_the_last_plan() {
+    let (mut c, _, mut sim) = reaching_pair(1);
+    let (mut obs, mut js) = (Vec::new(), Vec::new());
+    let mut target = None;
+    for k in 0..5 {
+        sim.drain_ball_observations(&mut obs);
+        sim.drain_joint_states(&mut js);
+        let now = sim.time_s();
+        // Ticks 0 and 1 see the ball; ticks 2–4 (100 ms with the latency) do not.
+        if k < 2 {
+            for o in &obs {
+                c.observe_ball(o, now).unwrap();
+            }
+        }
+        obs.clear();
+        if let Some(j) = js.drain(..).next_back() {
+            c.observe_joints(&j).unwrap();
+        }
+        let out = c.tick(now);
+        assert!(
+            matches!(out.phase, Phase::Reach | Phase::Close),
+            "tick {k}: {:?}",
+            out.phase
+        );
+        if k == 1 {
+            target = Some(out.target);
+        }
+        if let (true, Some(t)) = (k > 1, target) {
+            let moved = (0..3).map(|i| (out.target[i] - t[i]).powi(2)).sum::<f64>().sqrt();
+            assert!(moved < 0.01, "tick {k}: the plan moved {moved} m without a ball");
+            assert!(out.catchable, "tick {k}: the plan was dropped");
+        }
+        sim.step_control(&out.command).unwrap();
+    }
+}

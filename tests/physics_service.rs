@@ -1,0 +1,404 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+//! The physics service on a real Zenoh session (two peers on loopback, scouting off): the
+//! lockstep step and reset queries, typed errors for bad requests while it keeps stepping,
+//! bad commands refused with the last good one in force, the command watchdog, determinism
+//! against an in-process `Sim`, and a clean exit of the `catchds physics` process on
+//! SIGTERM.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use catchds_physics::scenario::Scenario;
+use catchds_physics::service::{self, Clock, ServiceConfig};
+use catchds_physics::sim::Sim;
+use catchds_schemas::codec;
+use catchds_schemas::keys::{self, RobotName};
+use catchds_schemas::messages::*;
+use zenoh::Session;
+
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().port()
+}
+
+fn config(listen: Option<u16>, connect: Option<u16>) -> zenoh::Config {
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", "\"peer\"").unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    c.insert_json5("scouting/gossip/enabled", "false").unwrap();
+    let listen = listen.map_or_else(|| "[]".to_string(), |p| format!("[\"tcp/127.0.0.1:{p}\"]"));
+    c.insert_json5("listen/endpoints", &listen).unwrap();
+    if let Some(p) = connect {
+        c.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{p}\"]"))
+            .unwrap();
+    }
+    c
+}
+
+async fn open(c: zenoh::Config) -> Session {
+    tokio::time::timeout(Duration::from_secs(10), zenoh::open(c))
+        .await
+        .unwrap()
+        .unwrap()
+}
+
+/// Sends a query and returns Ok(payload) or Err(ServiceError).
+async fn ask<M: codec::Message>(session: &Session, key: &str, payload: Vec<u8>) -> Result<M, ServiceError> {
+    let replies = session
+        .get(key)
+        .payload(payload)
+        .timeout(Duration::from_secs(10))
+        .await
+        .unwrap();
+    let reply = replies.recv_async().await.expect("no reply");
+    match reply.result() {
+        Ok(sample) => Ok(codec::decode(&sample.payload().to_bytes()).unwrap()),
+        Err(err) => Err(codec::decode::<ServiceError>(&err.payload().to_bytes()).unwrap()),
+    }
+}
+
+/// Waits until the service's liveliness token is visible.
+async fn wait_alive(session: &Session, robot: &RobotName) {
+    let key = keys::alive(robot, &keys::ServiceName::new("physics").unwrap());
+    for _ in 0..200 {
+        let replies = session
+            .liveliness()
+            .get(&key)
+            .timeout(Duration::from_millis(200))
+            .await
+            .unwrap();
+        if replies.recv_async().await.is_ok() {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    panic!("the physics service never declared {key}");
+}
+
+struct Harness {
+    client: Session,
+    robot: RobotName,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    server: Option<tokio::task::JoinHandle<service::ServiceStats>>,
+}
+
+async fn start(scenario: &str, seed: u64) -> Harness {
+    let port = free_port();
+    let server_session = open(config(Some(port), None)).await;
+    let client = open(config(None, Some(port))).await;
+    let robot = RobotName::sim();
+    let mut cfg = ServiceConfig::new(Scenario::builtin(scenario).unwrap());
+    cfg.clock = Clock::Lockstep;
+    cfg.seed = seed;
+    cfg.command_wait_s = 2.0;
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(async move {
+        let stats = service::run(&server_session, cfg, async {
+            let _ = rx.await;
+        })
+        .await
+        .unwrap();
+        server_session.close().await.unwrap();
+        stats
+    });
+    wait_alive(&client, &robot).await;
+    Harness {
+        client,
+        robot,
+        stop: Some(tx),
+        server: Some(server),
+    }
+}
+
+impl Harness {
+    async fn step(&self, request: StepRequest) -> Result<StepReply, ServiceError> {
+        ask(
+            &self.client,
+            &keys::sim_step(&self.robot),
+            codec::encode(&request),
+        )
+        .await
+    }
+
+    async fn reset(&self, scenario: &str, seed: u64) -> Result<ResetReply, ServiceError> {
+        ask(
+            &self.client,
+            &keys::sim_reset(&self.robot),
+            codec::encode(&ResetRequest::new(scenario, seed)),
+        )
+        .await
+    }
+
+    async fn stop(mut self) -> service::ServiceStats {
+        let _ = self.stop.take().unwrap().send(());
+        let stats = self.server.take().unwrap().await.unwrap();
+        self.client.close().await.unwrap();
+        stats
+    }
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn bad_requests_get_typed_errors_and_the_service_keeps_stepping() {
+    runtime().block_on(async {
+        let h = start("throw", 1).await;
+        let step_key = keys::sim_step(&h.robot);
+        let reset_key = keys::sim_reset(&h.robot);
+
+        let garbage = ask::<StepReply>(&h.client, &step_key, vec![0xc1, 0x00, 0x13]).await;
+        assert_eq!(garbage.unwrap_err().kind, ErrorKind::BadRequest);
+        let zero = h.step(StepRequest::new(0)).await.unwrap_err();
+        assert_eq!(zero.kind, ErrorKind::BadRequest);
+        assert!(zero.message.contains("periods"), "{}", zero.message);
+        let unknown = h.reset("trampoline", 3).await.unwrap_err();
+        assert_eq!(unknown.kind, ErrorKind::UnknownScenario);
+        assert!(
+            unknown.message.contains("throw"),
+            "lists the known ones: {}",
+            unknown.message
+        );
+        let bad_name = ask::<ResetReply>(&h.client, &reset_key, b"\x93\x01\x02\x03".to_vec()).await;
+        assert_eq!(bad_name.unwrap_err().kind, ErrorKind::BadRequest);
+
+        // Still serving: steps advance time by 20 ms per period.
+        let r = h.step(StepRequest::new(5)).await.unwrap();
+        assert!((r.stamp_s - 0.1).abs() < 1e-9, "{}", r.stamp_s);
+        let r = h.reset("slope", 9).await.unwrap();
+        assert_eq!((r.scenario.as_str(), r.seed, r.episode), ("slope", 9, 2));
+        let r = h.step(StepRequest::new(1)).await.unwrap();
+        assert!((r.stamp_s - 0.02).abs() < 1e-9);
+        let stats = h.stop().await;
+        assert_eq!(stats.requests_refused, 4);
+        assert_eq!(stats.periods, 6);
+    });
+}
+
+#[test]
+fn bad_commands_are_refused_counted_and_the_last_good_one_stays_in_force() {
+    runtime().block_on(async {
+        let h = start("throw", 2).await;
+        let command_key = keys::joint_command(&h.robot);
+        let publisher = h.client.declare_publisher(command_key.clone()).await.unwrap();
+        let states = h
+            .client
+            .declare_subscriber(keys::joint_state(&h.robot))
+            .await
+            .unwrap();
+
+        // A good command: the elbow to 60°.
+        let sim = Sim::new(&Scenario::builtin("throw").unwrap(), 2).unwrap();
+        let mut q = sim.hold_command();
+        q[3] = 60f64.to_radians();
+        publisher
+            .put(codec::encode(&JointCommand::new(0.0, 1, q)))
+            .await
+            .unwrap();
+        h.step(StepRequest::new(1).after_command(0.0)).await.unwrap();
+
+        // Then garbage, a NaN, and a wrong length, interleaved with steps.
+        publisher.put(vec![1u8, 2, 3]).await.unwrap();
+        let mut nan = JointCommand::new(0.02, 2, q);
+        nan.q[0] = f64::NAN;
+        publisher.put(codec::encode(&nan)).await.unwrap();
+        let mut short = JointCommand::new(0.02, 3, q);
+        short.q.truncate(7);
+        publisher.put(codec::encode(&short)).await.unwrap();
+        // Keep the good command alive past the watchdog with repeats.
+        let mut last = None;
+        for k in 1..=25u64 {
+            let stamp = k as f64 * 0.02;
+            publisher
+                .put(codec::encode(&JointCommand::new(stamp, 10 + k, q)))
+                .await
+                .unwrap();
+            last = Some(h.step(StepRequest::new(1).after_command(stamp)).await.unwrap());
+        }
+        let last = last.unwrap();
+        assert_eq!(last.commands_refused, 3);
+        assert!(!last.command_late);
+        // The newest published state has the elbow at 60°.
+        let mut newest = None;
+        while let Ok(Some(s)) = states.try_recv() {
+            newest = Some(codec::decode::<JointState>(&s.payload().to_bytes()).unwrap());
+        }
+        let newest = newest.expect("joint states are published");
+        assert!(
+            (newest.q[3] - q[3]).abs() < 1f64.to_radians(),
+            "elbow {}",
+            newest.q[3]
+        );
+        assert!(newest.q.iter().all(|v| v.is_finite()));
+        let stats = h.stop().await;
+        assert_eq!(stats.commands_refused, 3);
+        assert_eq!(stats.watchdog_trips, 0);
+    });
+}
+
+#[test]
+fn the_watchdog_holds_the_arm_when_commands_stop() {
+    runtime().block_on(async {
+        let h = start("throw", 3).await;
+        let publisher = h
+            .client
+            .declare_publisher(keys::joint_command(&h.robot))
+            .await
+            .unwrap();
+        let sim = Sim::new(&Scenario::builtin("throw").unwrap(), 3).unwrap();
+        let start_q = sim.hold_command();
+        // Command a fast elbow move once, then go silent.
+        let mut q = start_q;
+        q[3] = 95f64.to_radians();
+        publisher
+            .put(codec::encode(&JointCommand::new(0.0, 1, q)))
+            .await
+            .unwrap();
+        h.step(StepRequest::new(1).after_command(0.0)).await.unwrap();
+        let states = h
+            .client
+            .declare_subscriber(keys::joint_state(&h.robot))
+            .await
+            .unwrap();
+        // 100 ms later the watchdog trips: the elbow stops where it is, short of 95°.
+        h.step(StepRequest::new(30)).await.unwrap();
+        let mut seen = Vec::new();
+        while let Ok(Some(s)) = states.try_recv() {
+            seen.push(codec::decode::<JointState>(&s.payload().to_bytes()).unwrap());
+        }
+        let last = seen.last().expect("states");
+        assert!(
+            last.q[3] < 90f64.to_radians() && last.q[3] > start_q[3] + 5f64.to_radians(),
+            "elbow {}° (start {}°): it should have stopped between",
+            last.q[3].to_degrees(),
+            start_q[3].to_degrees()
+        );
+        let tail: Vec<f64> = seen.iter().rev().take(20).map(|s| s.q[3]).collect();
+        let spread =
+            tail.iter().cloned().fold(f64::MIN, f64::max) - tail.iter().cloned().fold(f64::MAX, f64::min);
+        assert!(
+            spread < 0.5f64.to_radians(),
+            "the held elbow drifts {}°",
+            spread.to_degrees()
+        );
+        let stats = h.stop().await;
+        assert_eq!(stats.watchdog_trips, 1);
+    });
+}
+
+#[test]
+fn lockstep_service_traces_match_the_in_process_sim_bit_for_bit() {
+    runtime().block_on(async {
+        for (scenario, seed) in [("throw", 11u64), ("wire", 12)] {
+            let h = start(scenario, seed + 1000).await;
+            let states = h
+                .client
+                .declare_subscriber(keys::joint_state(&h.robot))
+                .await
+                .unwrap();
+            let balls = h
+                .client
+                .declare_subscriber(keys::ball_observation(&h.robot))
+                .await
+                .unwrap();
+            h.reset(scenario, seed).await.unwrap();
+            let publisher = h
+                .client
+                .declare_publisher(keys::joint_command(&h.robot))
+                .await
+                .unwrap();
+            let mut sim = Sim::new(&Scenario::builtin(scenario).unwrap(), seed).unwrap();
+            let base = sim.hold_command();
+            let mut expect_states = Vec::new();
+            let mut expect_balls = Vec::new();
+            sim.drain_joint_states(&mut expect_states);
+            sim.drain_ball_observations(&mut expect_balls);
+            for k in 0..40u64 {
+                let mut q = base;
+                q[0] += 0.3 * (k as f64 * 0.1).sin();
+                q[3] += 0.2 * (k as f64 * 0.07).sin();
+                let stamp = k as f64 * 0.02;
+                publisher
+                    .put(codec::encode(&JointCommand::new(stamp, k, q)))
+                    .await
+                    .unwrap();
+                let r = h.step(StepRequest::new(1).after_command(stamp)).await.unwrap();
+                assert!(!r.command_late);
+                sim.step_control(&q).unwrap();
+                sim.drain_joint_states(&mut expect_states);
+                sim.drain_ball_observations(&mut expect_balls);
+            }
+            // Zenoh on one link delivers in order; give the last samples a moment.
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            let mut got_states = Vec::new();
+            while let Ok(Some(s)) = states.try_recv() {
+                got_states.push(codec::decode::<JointState>(&s.payload().to_bytes()).unwrap());
+            }
+            let mut got_balls = Vec::new();
+            while let Ok(Some(s)) = balls.try_recv() {
+                got_balls.push(codec::decode::<BallObservation>(&s.payload().to_bytes()).unwrap());
+            }
+            // The service's first episode (another seed) may have published before we
+            // subscribed; the reset's episode is the tail of what arrived.
+            assert!(!expect_states.is_empty() && !expect_balls.is_empty());
+            assert!(got_states.len() >= expect_states.len(), "{scenario}: states lost");
+            assert!(
+                got_balls.len() >= expect_balls.len(),
+                "{scenario}: observations lost"
+            );
+            let got_states = &got_states[got_states.len() - expect_states.len()..];
+            let got_balls = &got_balls[got_balls.len() - expect_balls.len()..];
+            assert_eq!(got_states, &expect_states[..], "{scenario}: joint states differ");
+            assert_eq!(
+                got_balls,
+                &expect_balls[..],
+                "{scenario}: ball observations differ"
+            );
+            h.stop().await;
+        }
+    });
+}
+
+#[test]
+fn the_physics_process_exits_cleanly_on_sigterm() {
+    let port = free_port();
+    let child = Command::new(env!("CARGO_BIN_EXE_catchds"))
+        .args(["physics", "--clock", "realtime", "--scenario", "throw"])
+        .args(["--zenoh-config", "deploy/peer-loopback.json5"])
+        .args(["--listen", &format!("tcp/127.0.0.1:{port}")])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("RUST_LOG", "info")
+        .env_remove("ZENOH_CONFIG")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for its token, then look at the realtime state stream for a moment.
+    runtime().block_on(async {
+        let client = open(config(None, Some(port))).await;
+        wait_alive(&client, &RobotName::sim()).await;
+        let states = client
+            .declare_subscriber(keys::joint_state(&RobotName::sim()))
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let mut n = 0;
+        while let Ok(Some(_)) = states.try_recv() {
+            n += 1;
+        }
+        assert!(n >= 20, "only {n} joint states in 0.5 s of realtime");
+        client.close().await.unwrap();
+    });
+    let pid = child.id().to_string();
+    let killed = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "exit {:?}: {err}", out.status);
+    assert!(err.contains("physics service stopped"), "{err}");
+}
