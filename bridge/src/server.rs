@@ -571,11 +571,24 @@ async fn serve_env(
 ) -> Result<(), StartError> {
     let id = shared.slots[i].id.clone();
     if std::env::var("CATCHDS_GYM_EXPERIMENT").is_ok() {
-        let steps = session.declare_queryable(keys::gym_step(&id)).await.map_err(zerr("q"))?;
-        let resets = session.declare_queryable(keys::gym_reset(&id)).await.map_err(zerr("q"))?;
-        let specs = session.declare_queryable(keys::gym_spec(&id)).await.map_err(zerr("q"))?;
+        let steps = session
+            .declare_queryable(keys::gym_step(&id))
+            .await
+            .map_err(zerr("q"))?;
+        let resets = session
+            .declare_queryable(keys::gym_reset(&id))
+            .await
+            .map_err(zerr("q"))?;
+        let specs = session
+            .declare_queryable(keys::gym_spec(&id))
+            .await
+            .map_err(zerr("q"))?;
         let name = ServiceName::new(&format!("gym-{id}")).map_err(|e| StartError::Config(e.to_string()))?;
-        let _token = session.liveliness().declare_token(keys::alive(&shared.cfg.robot, &name)).await.map_err(zerr("t"))?;
+        let _token = session
+            .liveliness()
+            .declare_token(keys::alive(&shared.cfg.robot, &name))
+            .await
+            .map_err(zerr("t"))?;
         let _ = ready.send(Ok(())).await;
         loop {
             tokio::select! {
