@@ -46,7 +46,7 @@ enum Command {
     /// iCub right-arm kinematics: forward kinematics and IK.
     #[command(subcommand)]
     Kin(kin::KinCommand),
-    /// Generate data sets (synthetic catching demonstrations).
+    /// Generate data sets (catching demonstrations, observed ball throws).
     #[command(subcommand)]
     Record(RecordCommand),
     /// Reproduce the paper's experiments.
