@@ -28,9 +28,9 @@
 //! Each env has its own task and lock: requests on different envs run in parallel on the
 //! runtime's worker threads (two by default), requests on one env in arrival order. A
 //! batch locks its envs (in env order, so two batches cannot deadlock), checks every item,
-//! and only then runs them on [`ServerConfig::threads`] scoped OS threads (the receiving
-//! thread is one of them) that take the items from a shared queue, resets first, so a
-//! 64-env batch keeps both cores busy.
+//! and only then runs them on up to [`ServerConfig::threads`] scoped OS threads (the
+//! receiving thread is one of them; one per 4 envs at most) that take the items from a
+//! shared queue, resets first, so a 64-env batch keeps both cores busy.
 
 use std::collections::HashMap;
 use std::future::Future;
@@ -105,6 +105,9 @@ pub enum StartError {
         reason: String,
     },
 }
+
+/// Envs per worker thread below which a batch does not start another thread.
+const MIN_ENVS_PER_THREAD: usize = 4;
 
 #[derive(Default)]
 struct Counters {
@@ -386,7 +389,9 @@ impl Shared {
             }
         }
         let n = guards.len();
-        let threads = self.cfg.threads.clamp(1, n.max(1));
+        // A helper thread pays for itself only with a few envs each: on a loaded machine a
+        // new thread can wait milliseconds for a core, which a 2-env batch would feel.
+        let threads = self.cfg.threads.clamp(1, (n / MIN_ENVS_PER_THREAD).max(1));
         let items = &req.items;
         let client = req.client;
         // Work queue: resets (a new world, several ms) first, then steps; each worker takes
@@ -570,35 +575,6 @@ async fn serve_env(
     ready: tokio::sync::mpsc::Sender<Result<(), StartError>>,
 ) -> Result<(), StartError> {
     let id = shared.slots[i].id.clone();
-    if std::env::var("CATCHDS_GYM_EXPERIMENT").is_ok() {
-        let steps = session
-            .declare_queryable(keys::gym_step(&id))
-            .await
-            .map_err(zerr("q"))?;
-        let resets = session
-            .declare_queryable(keys::gym_reset(&id))
-            .await
-            .map_err(zerr("q"))?;
-        let specs = session
-            .declare_queryable(keys::gym_spec(&id))
-            .await
-            .map_err(zerr("q"))?;
-        let name = ServiceName::new(&format!("gym-{id}")).map_err(|e| StartError::Config(e.to_string()))?;
-        let _token = session
-            .liveliness()
-            .declare_token(keys::alive(&shared.cfg.robot, &name))
-            .await
-            .map_err(zerr("t"))?;
-        let _ = ready.send(Ok(())).await;
-        loop {
-            tokio::select! {
-                q = steps.recv_async() => { let Ok(q) = q else { break }; let r = shared.step(i, &payload(&q), Instant::now()); answer_now(&q, r); }
-                q = resets.recv_async() => { let Ok(q) = q else { break }; let r = shared.reset(i, &payload(&q), Instant::now()); answer_now(&q, r); }
-                q = specs.recv_async() => { let Ok(q) = q else { break }; answer_now(&q, Ok(shared.spec(i))); }
-            }
-        }
-        return Ok(());
-    }
     let s = shared.clone();
     let _resets = session
         .declare_queryable(keys::gym_reset(&id))

@@ -1,0 +1,68 @@
+"""catchds: the Python client of ``catchds gym`` (an iCub learns to catch a ball; the env
+server runs the physics over Zenoh, on this machine or another).
+
+Importing the package registers ``catchds/ICubCatch-v0`` with gymnasium::
+
+    import gymnasium as gym
+    import catchds
+
+    env = gym.make("catchds/ICubCatch-v0", connect="tcp/127.0.0.1:7447")
+    vec = gym.make_vec("catchds/ICubCatch-v0", num_envs=8, vectorization_mode="vector_entry_point",
+                       connect="tcp/127.0.0.1:7447")
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from ._client import PROTOCOL_VERSION, Client, client
+from .env import ACTION_MODES, CatchEnv
+from .errors import (
+    BadRequestError,
+    BadSeedError,
+    CatchdsError,
+    EnvInUseError,
+    InvalidActionError,
+    ProtocolError,
+    QueryTimeoutError,
+    ServerFaultError,
+    ServerNotFoundError,
+    ServiceError,
+    UnknownEnvError,
+    UnknownScenarioError,
+    WrongModeError,
+)
+from .vector import CatchVectorEnv
+
+ENV_ID = "catchds/ICubCatch-v0"
+
+if ENV_ID not in registry:
+    register(
+        id=ENV_ID,
+        entry_point="catchds.env:CatchEnv",
+        vector_entry_point="catchds.vector:CatchVectorEnv",
+        nondeterministic=False,
+    )
+
+__all__ = [
+    "ACTION_MODES",
+    "ENV_ID",
+    "PROTOCOL_VERSION",
+    "BadRequestError",
+    "BadSeedError",
+    "CatchEnv",
+    "CatchVectorEnv",
+    "CatchdsError",
+    "Client",
+    "EnvInUseError",
+    "InvalidActionError",
+    "ProtocolError",
+    "QueryTimeoutError",
+    "ServerFaultError",
+    "ServerNotFoundError",
+    "ServiceError",
+    "UnknownEnvError",
+    "UnknownScenarioError",
+    "WrongModeError",
+    "client",
+]

@@ -1,0 +1,221 @@
+"""``CatchEnv``: one env of a ``catchds gym`` server as a ``gymnasium.Env``."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import _client
+from .errors import BadSeedError, InvalidActionError
+
+#: The action modes (see ``bridge/src/spec.rs``).
+ACTION_MODES = ("joint", "task", "residual")
+
+
+def check_seed(seed: Any) -> None:
+    """Raises :class:`BadSeedError` unless ``seed`` is ``None`` or an int in [0, 2**64)."""
+    if seed is None:
+        return
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**64:
+        raise BadSeedError(f"seed {seed!r}: give None or an integer in [0, 2**64)")
+
+
+def check_action(action: Any, shape: tuple[int, ...], mode: str) -> np.ndarray:
+    """The action as float64, or :class:`InvalidActionError` for a wrong shape or NaN/inf."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InvalidActionError(f"the action is not numeric: {e}") from e
+    if a.shape != shape:
+        raise InvalidActionError(
+            f"action of shape {a.shape}; the `{mode}` action mode takes shape {shape}"
+        )
+    bad = ~np.isfinite(a)
+    if bad.any():
+        idx = np.argwhere(bad)[0].tolist()
+        raise InvalidActionError(
+            f"action{idx} is {a[tuple(idx)]}: every entry must be a finite number in [-1, 1]"
+        )
+    return a
+
+
+def box(spec: dict[str, Any]) -> spaces.Box:
+    """A gymnasium ``Box`` from a server ``BoxSpec``."""
+    dtype = np.dtype(spec["dtype"])
+    return spaces.Box(
+        low=np.asarray(spec["low"], dtype=dtype),
+        high=np.asarray(spec["high"], dtype=dtype),
+        dtype=dtype,
+    )
+
+
+def action_box(spec: dict[str, Any], mode: str) -> spaces.Box:
+    """The action space of ``mode`` from a server ``GymSpec``."""
+    for a in spec["actions"]:
+        if a["mode"] == mode:
+            return box(a["space"])
+    raise ValueError(f"the server has no action mode {mode!r}")
+
+
+def info_of(raw: dict[str, Any]) -> dict[str, Any]:
+    """The gymnasium ``info`` dict of a server ``GymInfo`` (expert arrays as float32)."""
+    info = dict(raw)
+    for k in ("expert_action", "expert_command"):
+        v = info.get(k)
+        if v is None:
+            info.pop(k, None)
+        else:
+            info[k] = np.asarray(v, dtype=np.float32 if k == "expert_action" else np.float64)
+    for k in ("outcome", "reason", "expert_phase"):
+        if info.get(k) is None:
+            info.pop(k, None)
+    return info
+
+
+class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
+    """The iCub catching a ball, served by ``catchds gym`` (any machine, over Zenoh).
+
+    One step is one 20 ms control period of the server's physics (20 physics steps at
+    1 kHz). Observation: 16 joint positions and 16 velocities, the latest ball observation,
+    a detected flag and its age, and the episode time (float32, bounds from the server).
+    Reward: shaped approach + catch bonus − effort (``server_spec["reward"]["doc"]``).
+    ``terminated`` when the ball is caught or missed, ``truncated`` at the scenario's time
+    limit.
+
+    Args:
+        connect: Zenoh endpoint(s) of the server, e.g. ``"tcp/127.0.0.1:7447"``.
+        zenoh_config: A zenoh json5 configuration file (``connect`` adds to it).
+        env_id: Which env of the server (``"0"`` .. ``"N-1"``).
+        action_mode: ``"joint"``, ``"task"`` or ``"residual"``.
+        render_mode: ``None`` or ``"ansi"`` (a one-line text status).
+        scenario: Scenario of the resets (``throw``, ``slope``, ``wire``); ``None`` keeps the
+            server's.
+        expert: Put the catcher's action for the next step in ``info["expert_action"]``.
+        timeout: Seconds to wait for the server and for each reply.
+        client_id: The id the server knows this client by (default: one per process).
+    """
+
+    metadata = {"render_modes": ["ansi"], "render_fps": 50}
+
+    def __init__(
+        self,
+        connect: str | Sequence[str] | None = None,
+        zenoh_config: str | os.PathLike[str] | None = None,
+        env_id: str | int = "0",
+        action_mode: str = "joint",
+        render_mode: str | None = None,
+        scenario: str | None = None,
+        expert: bool = False,
+        timeout: float = 10.0,
+        client_id: int | None = None,
+    ) -> None:
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode {action_mode!r}: use one of {', '.join(ACTION_MODES)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r}: use None or 'ansi'")
+        self.env_id = str(env_id)
+        self.action_mode = action_mode
+        self.render_mode = render_mode
+        self.scenario = scenario
+        self.expert = bool(expert)
+        self.timeout = float(timeout)
+        self.client_id = _client.PROCESS_CLIENT_ID if client_id is None else int(client_id)
+        self._client = _client.client(connect, zenoh_config)
+        self._client.wait_for_env(self.env_id, self.timeout)
+        self.server_spec: dict[str, Any] = self.spec_query()
+        self.observation_space = box(self.server_spec["observation"])
+        self.action_space = action_box(self.server_spec, action_mode)
+        #: Server-side timing of the last reply: ``physics_us``, ``env_us``, ``server_us``.
+        self.last_timing: dict[str, float] = {}
+        self._last: tuple[np.ndarray, dict[str, Any]] | None = None
+        self._closed = False
+        self._k_reset = _client.key_reset(self.env_id)
+        self._k_step = _client.key_step(self.env_id)
+
+    def spec_query(self) -> dict[str, Any]:
+        """The server's ``GymSpec`` of this env (spaces, reward, limits, live status)."""
+        return self._client.query(_client.key_spec(self.env_id), None, self.timeout)
+
+    def _params(self, seed: int, options: dict[str, Any] | None) -> dict[str, Any]:
+        opts = dict(options or {})
+        scenario = opts.pop("scenario", self.scenario)
+        expert = bool(opts.pop("expert", self.expert))
+        if opts:
+            raise ValueError(f"unknown reset options {sorted(opts)}: use `scenario`, `expert`")
+        return {
+            "seed": seed,
+            "scenario": scenario,
+            "action_mode": self.action_mode,
+            "expert": expert,
+        }
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Starts an episode. ``reset(seed=s)`` runs the server's episode with seed ``s`` (the
+        same episode as ``catchds demo --seed s``); without a seed the server seed is drawn
+        from ``self.np_random``. Options: ``scenario``, ``expert``."""
+        check_seed(seed)
+        super().reset(seed=seed)
+        server_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63))
+        msg = {
+            "version": _client.PROTOCOL_VERSION,
+            "client": self.client_id,
+            "params": self._params(server_seed, options),
+            "release": False,
+        }
+        t = self._client.query(self._k_reset, _client.pack(msg), self.timeout)
+        obs = np.asarray(t["obs"], dtype=np.float32)
+        info = info_of(t["info"])
+        self.last_timing = t["timing"]
+        self._last = (obs.copy(), dict(info))
+        return obs, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """One 20 ms control period with ``action`` (entries outside [-1, 1] are clipped)."""
+        a = check_action(action, self.action_space.shape, self.action_mode)
+        msg = {"version": _client.PROTOCOL_VERSION, "client": self.client_id, "action": a.tolist()}
+        t = self._client.query(self._k_step, _client.pack(msg), self.timeout)
+        obs = np.asarray(t["obs"], dtype=np.float32)
+        info = info_of(t["info"])
+        self.last_timing = t["timing"]
+        self._last = (obs.copy(), dict(info))
+        return obs, float(t["reward"]), bool(t["terminated"]), bool(t["truncated"]), info
+
+    def render(self) -> str | None:
+        """``ansi``: a one-line status (time, ball, distance, outcome)."""
+        if self.render_mode != "ansi":
+            return None
+        if self._last is None:
+            return f"catchds env {self.env_id}: not reset"
+        obs, info = self._last
+        ball = "ball not seen yet" if obs[36] >= self.observation_space.high[36] else (
+            f"ball ({obs[32]:+.2f}, {obs[33]:+.2f}, {obs[34]:+.2f}) m, {obs[36] * 1000:.0f} ms old"
+        )
+        end = info.get("outcome") or ("truncated" if info.get("reason") else "running")
+        return (
+            f"catchds env {self.env_id} [{info.get('scenario')} seed {info.get('seed')}] "
+            f"t={info.get('time_s', 0.0):.2f} s  {ball}  palm-ball {info.get('distance_m', 0.0):.2f} m  {end}\n"
+        )
+
+    def close(self) -> None:
+        """Gives the env back to the server (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        msg = {
+            "version": _client.PROTOCOL_VERSION,
+            "client": self.client_id,
+            "params": {"seed": None, "scenario": None, "action_mode": "joint", "expert": False},
+            "release": True,
+        }
+        try:
+            self._client.query(self._k_reset, _client.pack(msg), min(self.timeout, 2.0))
+        except Exception:  # noqa: BLE001 - the server may be gone; the idle timeout frees the env
+            pass
+        super().close()

@@ -1,0 +1,89 @@
+"""Exceptions of the catchds client. Every one derives from :class:`CatchdsError` and from
+the built-in exception a caller would expect (``ValueError`` for bad input,
+``TimeoutError`` for a timeout, ...)."""
+
+from __future__ import annotations
+
+
+class CatchdsError(Exception):
+    """Base class of every catchds client error."""
+
+
+class ServerNotFoundError(CatchdsError, ConnectionError):
+    """No catchds gym server answered (nothing listening at the endpoint, or no env)."""
+
+
+class QueryTimeoutError(CatchdsError, TimeoutError):
+    """The server did not answer a query in time."""
+
+
+class UnknownEnvError(CatchdsError, LookupError):
+    """A gym server is reachable, but it has no env with that id."""
+
+
+class ProtocolError(CatchdsError):
+    """A reply could not be decoded (another protocol version, or not a catchds server)."""
+
+
+class ServiceError(CatchdsError):
+    """The server refused a request; ``kind`` is its typed error kind."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(f"{kind}: {message}")
+        self.kind = kind
+        self.message = message
+
+
+class BadRequestError(ServiceError, ValueError):
+    """The server refused a malformed request (``bad_request``)."""
+
+
+class InvalidActionError(BadRequestError):
+    """An action of the wrong shape or with NaN/infinite entries (found by the client before
+    sending, or by the server)."""
+
+    def __init__(self, message: str, kind: str = "bad_request") -> None:
+        super().__init__(kind, message)
+
+
+class BadSeedError(BadRequestError):
+    """A seed that is not an integer in [0, 2**64)."""
+
+    def __init__(self, message: str, kind: str = "bad_request") -> None:
+        super().__init__(kind, message)
+
+
+class UnknownScenarioError(ServiceError, ValueError):
+    """The reset named a scenario the server does not know (``unknown_scenario``)."""
+
+
+class WrongModeError(ServiceError, RuntimeError):
+    """The request does not apply now (``wrong_mode``): a step before a reset or after the
+    episode ended, or ``expert``/``residual`` on a server without models."""
+
+
+class EnvInUseError(ServiceError, RuntimeError):
+    """Another client holds the env (``unavailable``); it is freed when that client closes
+    it or after the server's idle timeout."""
+
+
+class ServerFaultError(ServiceError, RuntimeError):
+    """The server's physics failed (``fault``); reset the env."""
+
+
+_BY_KIND: dict[str, type[ServiceError]] = {
+    "bad_request": BadRequestError,
+    "unknown_scenario": UnknownScenarioError,
+    "wrong_mode": WrongModeError,
+    "unavailable": EnvInUseError,
+    "fault": ServerFaultError,
+}
+
+
+def service_error(kind: str, message: str) -> ServiceError:
+    """The exception for a server's ``ServiceError`` reply."""
+    if kind == "bad_request" and ("action" in message or "entries" in message):
+        return InvalidActionError(message, kind)
+    if kind == "bad_request" and "seed" in message:
+        return BadSeedError(message, kind)
+    return _BY_KIND.get(kind, ServiceError)(kind, message)

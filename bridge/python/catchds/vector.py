@@ -1,0 +1,211 @@
+"""``CatchVectorEnv``: many envs of one ``catchds gym`` server stepped by one batch query per
+step (``catchds/gym/batch/step``); the server spreads the batch over its cores."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import _client
+from .env import ACTION_MODES, action_box, box, check_action, check_seed, info_of
+from .errors import InvalidActionError
+
+
+def stack_infos(n: int, infos: list[tuple[int, dict[str, Any]]]) -> dict[str, Any]:
+    """The vector ``infos`` of per-env dicts, as gymnasium's ``VectorEnv._add_info`` builds it
+    (an array per key, and a ``_key`` mask of the envs that have it), in one pass per key."""
+    keys: dict[str, None] = {}
+    for _, d in infos:
+        keys.update(dict.fromkeys(d))
+    out: dict[str, Any] = {}
+    for k in keys:
+        first = next(d[k] for _, d in infos if k in d)
+        if isinstance(first, np.ndarray):
+            arr: np.ndarray = np.zeros((n, *first.shape), dtype=first.dtype)
+        elif type(first) in (int, float, bool) or isinstance(first, np.number):
+            arr = np.zeros(n, dtype=type(first))
+        else:
+            arr = np.full(n, fill_value=None, dtype=object)
+        mask = np.zeros(n, dtype=np.bool_)
+        for i, d in infos:
+            if k in d:
+                arr[i] = d[k]
+                mask[i] = True
+        out[k] = arr
+        out[f"_{k}"] = mask
+    return out
+
+
+class CatchVectorEnv(VectorEnv):
+    """``num_envs`` envs of a ``catchds gym`` server as one ``gymnasium.vector.VectorEnv``.
+
+    Autoreset: ``AutoresetMode.NEXT_STEP`` (gymnasium's default): the step after an env
+    terminated or truncated resets it (its action is ignored, its reward is 0) inside the
+    same batch query.
+
+    Args:
+        num_envs: How many envs (ignored if ``env_ids`` is given).
+        connect: Zenoh endpoint(s) of the server.
+        zenoh_config: A zenoh json5 configuration file.
+        env_ids: The server's env ids to use (default ``"0"`` .. ``str(num_envs - 1)``).
+        action_mode: ``"joint"``, ``"task"`` or ``"residual"``.
+        scenario: Scenario of the resets; ``None`` keeps the server's.
+        expert: Put the catcher's actions in ``infos["expert_action"]``.
+        timeout: Seconds to wait for the server and for each reply.
+        client_id: The id the server knows this client by (default: one per process).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        connect: str | Sequence[str] | None = None,
+        zenoh_config: str | os.PathLike[str] | None = None,
+        env_ids: Sequence[str | int] | None = None,
+        action_mode: str = "joint",
+        scenario: str | None = None,
+        expert: bool = False,
+        timeout: float = 30.0,
+        client_id: int | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode {action_mode!r}: use one of {', '.join(ACTION_MODES)}")
+        if render_mode is not None:
+            raise ValueError("CatchVectorEnv renders nothing: use render_mode=None")
+        ids = [str(e) for e in env_ids] if env_ids is not None else [str(i) for i in range(num_envs)]
+        if not ids or len(set(ids)) != len(ids):
+            raise ValueError(f"env_ids {ids}: give at least one, each once")
+        self.env_ids = ids
+        self.num_envs = len(ids)
+        self.action_mode = action_mode
+        self.scenario = scenario
+        self.expert = bool(expert)
+        self.timeout = float(timeout)
+        self.render_mode = None
+        self.client_id = _client.PROCESS_CLIENT_ID if client_id is None else int(client_id)
+        self._client = _client.client(connect, zenoh_config)
+        for e in ids:
+            self._client.wait_for_env(e, self.timeout)
+        self.server_spec: dict[str, Any] = self._client.query(_client.key_spec(ids[0]), None, self.timeout)
+        self.single_observation_space = box(self.server_spec["observation"])
+        self.single_action_space = action_box(self.server_spec, action_mode)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._is_reset = False
+        #: Server-side timing of the last batch: ``server_us`` (whole batch), ``threads``,
+        #: and per-env sums ``physics_us``, ``env_us``.
+        self.last_timing: dict[str, float] = {}
+        self.closed = False
+
+    def _params(self, seed: int, options: dict[str, Any]) -> dict[str, Any]:
+        return {
+            "seed": seed,
+            "scenario": options.get("scenario", self.scenario),
+            "action_mode": self.action_mode,
+            "expert": bool(options.get("expert", self.expert)),
+        }
+
+    def _draw_seed(self) -> int:
+        return int(self.np_random.integers(0, 2**63))
+
+    def _batch(self, items: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        msg = {"version": _client.PROTOCOL_VERSION, "client": self.client_id, "items": items}
+        reply = self._client.query(_client.KEY_BATCH, _client.pack(msg), self.timeout)
+        out = reply["items"]
+        self.last_timing = {
+            "server_us": float(reply["server_us"]),
+            "threads": int(reply["threads"]),
+            "physics_us": float(sum(t["timing"]["physics_us"] for t in out)),
+            "env_us": float(sum(t["timing"]["env_us"] for t in out)),
+        }
+        return out
+
+    def reset(
+        self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Resets the envs: ``seed=s`` gives env i the seed ``s + i``; a list gives each its own.
+        Options: ``scenario``, ``expert``, ``reset_mask`` (reset only these envs)."""
+        opts = dict(options or {})
+        mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, dtype=np.bool_)), dtype=np.bool_)
+        unknown = set(opts) - {"scenario", "expert"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}: use scenario, expert, reset_mask")
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"reset_mask of shape {mask.shape}; expected ({self.num_envs},)")
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            check_seed(seed)
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed) % 2**63)
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        for s in seeds:
+            check_seed(s)
+        items = []
+        for i, e in enumerate(self.env_ids):
+            if mask[i]:
+                s = seeds[i] if seeds[i] is not None else self._draw_seed()
+                items.append({"env": e, "action": None, "reset": self._params(int(s), opts)})
+        out = self._batch(items) if items else []
+        obs = np.zeros(self.observation_space.shape, dtype=np.float32) if not self._is_reset else self._obs.copy()
+        idx = np.flatnonzero(mask)
+        if len(idx):
+            obs[idx] = np.asarray([t["obs"] for t in out], dtype=np.float32)
+        infos = stack_infos(self.num_envs, [(int(i), info_of(t["info"])) for i, t in zip(idx, out)])
+        self._autoreset[idx] = False
+        self._obs = obs.copy()
+        self._is_reset = True
+        return obs, infos
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Steps every env with its row of ``actions`` (autoresetting those that ended)."""
+        if not self._is_reset:
+            raise RuntimeError("call reset() before step()")
+        a = check_action(actions, self.action_space.shape, self.action_mode)
+        items = []
+        for i, e in enumerate(self.env_ids):
+            if self._autoreset[i]:
+                items.append({"env": e, "action": None, "reset": self._params(self._draw_seed(), {})})
+            else:
+                items.append({"env": e, "action": a[i].tolist(), "reset": None})
+        out = self._batch(items)
+        obs = np.asarray([t["obs"] for t in out], dtype=np.float32)
+        stepped = ~self._autoreset
+        rewards = np.where(stepped, np.array([t["reward"] for t in out], dtype=np.float64), 0.0)
+        terminations = stepped & np.array([t["terminated"] for t in out], dtype=np.bool_)
+        truncations = stepped & np.array([t["truncated"] for t in out], dtype=np.bool_)
+        infos = stack_infos(self.num_envs, [(i, info_of(t["info"])) for i, t in enumerate(out)])
+        self._autoreset = terminations | truncations
+        self._obs = obs.copy()
+        return obs, rewards, terminations, truncations, infos
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Gives the envs back to the server."""
+        for e in self.env_ids:
+            msg = {
+                "version": _client.PROTOCOL_VERSION,
+                "client": self.client_id,
+                "params": {"seed": None, "scenario": None, "action_mode": "joint", "expert": False},
+                "release": True,
+            }
+            try:
+                self._client.query(_client.key_reset(e), _client.pack(msg), min(self.timeout, 2.0))
+            except Exception:  # noqa: BLE001 - the idle timeout frees it anyway
+                pass
+
+
+__all__ = ["CatchVectorEnv", "InvalidActionError"]

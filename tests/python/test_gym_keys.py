@@ -1,0 +1,80 @@
+"""The gym bridge's `keys` backend against real processes: `catchds physics --clock
+realtime` (the robot's keys at 50 Hz wall clock) and `catchds gym --backend keys` driving
+it. Episodes end with the physics service's `sim/events`, steps follow the robot's clock
+(20 ms of its time per step), bad input is refused while the env goes on, and the batch
+step (embedded only) is refused with a typed error."""
+
+from __future__ import annotations
+
+import subprocess
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+import catchds
+from catchds import _client
+from catchds.testing import GymServer, find_binary, free_port, repo_root
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[GymServer]:
+    root = repo_root()
+    port = free_port()
+    log = open(root / "target" / "tmp" / f"physics-{port}.log", "wb")  # noqa: SIM115
+    physics = subprocess.Popen(
+        [str(find_binary()), "physics", "--clock", "realtime", "--auto-reset=-1",
+         "--zenoh-config", str(root / "deploy" / "peer-loopback.json5"), "--listen", f"tcp/127.0.0.1:{port}"],
+        cwd=root, stdout=log, stderr=subprocess.STDOUT,
+    )
+    try:
+        try:
+            physics.wait(0.5)
+            raise RuntimeError(f"catchds physics exited with {physics.returncode}; see {log.name}")
+        except subprocess.TimeoutExpired:
+            pass  # still running, as it should
+        gym_args = ["--backend", "keys", "--connect", f"tcp/127.0.0.1:{port}"]
+        with GymServer(envs=1, args=gym_args, ready_timeout=120) as s:
+            yield s
+            assert s.proc is not None and s.proc.poll() is None, s.log()[-3000:]
+    finally:
+        physics.terminate()
+        physics.wait(10)
+        log.close()
+
+
+def test_the_keys_backend_runs_episodes_on_the_realtime_physics(server: GymServer) -> None:
+    env = catchds.CatchEnv(connect=server.endpoint, env_id="0", expert=True)
+    assert env.server_spec["backend"] == "keys"
+    outcomes = []
+    for seed in (1, 2):
+        obs, info = env.reset(seed=seed)
+        assert obs in env.observation_space and info["seed"] == seed
+        t_prev = info["time_s"]
+        done = False
+        n = 0
+        while not done:
+            obs, r, term, trunc, info = env.step(info["expert_action"])
+            assert obs in env.observation_space and np.isfinite(r)
+            # One step is one 20 ms period of the robot's clock.
+            assert info["time_s"] - t_prev == pytest.approx(0.02, abs=0.011)
+            t_prev = info["time_s"]
+            n += 1
+            done = term or trunc
+            assert n < 200
+        outcomes.append(info.get("outcome", "truncated"))
+    assert all(o in ("caught", "missed") for o in outcomes), outcomes
+    with pytest.raises(catchds.WrongModeError, match="ended"):
+        env.step(np.zeros(16, np.float32))
+    env.reset(seed=3)
+    with pytest.raises(catchds.InvalidActionError):
+        _client.client(server.endpoint).query(
+            _client.key_step("0"), _client.pack({"version": 1, "client": env.client_id, "action": [0.0] * 5}), 5.0
+        )
+    with pytest.raises(catchds.WrongModeError, match="batch"):
+        _client.client(server.endpoint).query(
+            _client.KEY_BATCH, _client.pack({"version": 1, "client": env.client_id, "items": []}), 5.0
+        )
+    obs, r, term, trunc, info = env.step(np.zeros(16, np.float32))
+    assert info["steps"] == 1
+    env.close()
