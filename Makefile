@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 LASA   := target/lasa
 CARGO  ?= cargo
 
-.PHONY: test venv lasa fmt-check clippy rust-test py-test bench bench-peers demo clean-venv
+.PHONY: test venv lasa fmt-check clippy rust-test py-test bench bench-peers bench-gym demo clean-venv
 
 test: fmt-check clippy lasa rust-test py-test
 
@@ -45,6 +45,11 @@ bench-peers: lasa
 	env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE $(PY) bench/peers/gmm_sklearn.py
 	env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE $(PY) bench/peers/lasa_gmr.py
 	$(PY) bench/peers/dmp_movement_primitives.py
+
+# The gym bridge from a separate Python process (1 env, vector env 1..64), Rust time beside.
+bench-gym: venv
+	$(CARGO) build --release --locked
+	$(PY) bench/gym_throughput.py
 
 clean-venv:
 	rm -rf $(VENV) $(LASA)

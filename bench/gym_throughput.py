@@ -10,6 +10,8 @@ server), then measures, on the same server in the same run:
 - **peer**: a plain Python Zenoh queryable that busy-waits as long as the env's Rust
   work, queried the same way: the Zenoh + OS floor of a round trip on this machine, beside
   the bridge's overhead.
+- **OS floor**: a 1-byte ping-pong between two processes over a Unix socket pair (free,
+  and pinned to one CPU): the cost of the wake-ups any cross-process round trip pays.
 - **vector env** (`CatchVectorEnv.step`, one batch query per step) for 1..64 envs:
   env-steps/s (autoresets included), its ratio to the 1-env rate with resets, the Rust
   time per env-step (resets included), and the overhead per env-step = wall time per
@@ -142,6 +144,46 @@ def zenoh_floor(busy_us: float, n: int) -> dict[str, Any]:
     return {"busy_us": busy_us, "wall_us_per_query": wall_us, "overhead_us_per_query": wall_us - busy_us}
 
 
+def os_floor(n: int = 5000) -> dict[str, Any]:
+    """The OS floor under any cross-process round trip: a 1-byte ping-pong between two
+    processes over a Unix socket pair, once with the processes free to run on any CPU (as
+    the bench's client and server are) and once both pinned to one CPU. On a VM the first
+    is dominated by waking a thread on the other (idle) virtual CPU."""
+    import socket
+
+    def pingpong(pin: bool) -> float:
+        a, b = socket.socketpair()
+        pid = os.fork()
+        if pid == 0:  # the echo process
+            a.close()
+            if pin:
+                os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+            while True:
+                d = b.recv(16)
+                if not d:
+                    os._exit(0)
+                b.send(d)
+        b.close()
+        old = os.sched_getaffinity(0)
+        if pin:
+            os.sched_setaffinity(0, {min(old)})
+        try:
+            for _ in range(200):
+                a.send(b"x")
+                a.recv(16)
+            t0 = time.perf_counter()
+            for _ in range(n):
+                a.send(b"x")
+                a.recv(16)
+            return (time.perf_counter() - t0) / n * 1e6
+        finally:
+            os.sched_setaffinity(0, old)
+            a.close()
+            os.waitpid(pid, 0)
+
+    return {"pingpong_us": pingpong(False), "pingpong_us_one_cpu": pingpong(True)}
+
+
 def vector(endpoint: str, n: int, batches: int, threads: int) -> dict[str, Any]:
     """n envs, one batch query per step (autoreset inside the batch)."""
     vec = catchds.CatchVectorEnv(num_envs=n, connect=endpoint)
@@ -197,6 +239,7 @@ def main() -> None:
     try:
         one = single(endpoint, a.steps, str(max(sizes + [1])))
         floor = zenoh_floor(one["env_us_per_step"], min(a.steps, 2000))
+        floor.update(os_floor())
         rows = []
         for n in sizes:
             r = vector(endpoint, n, max(20, a.env_steps // n), a.threads)
@@ -226,6 +269,10 @@ def main() -> None:
     print(
         f"peer (plain Python zenoh queryable busy {floor['busy_us']:.0f} us): {floor['wall_us_per_query']:.0f} us "
         f"per query = {floor['overhead_us_per_query']:.0f} us Zenoh + OS floor on this machine"
+    )
+    print(
+        f"OS floor: a 1-byte ping-pong between two processes takes {floor['pingpong_us']:.0f} us "
+        f"({floor['pingpong_us_one_cpu']:.0f} us with both on one CPU)"
     )
     print(f"{'envs':>5} {'env-steps/s':>12} {'x 1 env':>9} {'wall us/es':>11} {'rust us/es':>11} {'overhead us/es':>15}")
     for r in rows:

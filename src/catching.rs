@@ -286,7 +286,7 @@ pub struct BenchBallArgs {
     /// Scenario the throws come from.
     #[arg(long, default_value = "throw")]
     scenario: String,
-    /// The object: radius \[m\], mass \[kg\] and drag coefficient C_d (default: the scene's
+    /// The object: radius (m), mass (kg) and drag coefficient C_d (default: the scene's
     /// ball), e.g. `radius=0.2,mass=0.1,drag=0.47` for a beach ball.
     #[arg(long)]
     object: Option<ObjectSpec>,

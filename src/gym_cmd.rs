@@ -44,7 +44,7 @@ pub struct GymArgs {
     /// Seed from which unseeded resets derive theirs (env i starts from a mix of it and i).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Release an env whose client sent nothing for this long \[s\].
+    /// Release an env whose client sent nothing for this many seconds.
     #[arg(long, default_value_t = 60.0)]
     idle_timeout: f64,
     /// OS threads a batch step is spread over.

@@ -46,11 +46,11 @@ pub struct ArmArgs {
 /// `catchds kin fk` arguments.
 #[derive(Debug, clap::Args)]
 pub struct FkArgs {
-    /// The 7 arm joints \[rad\], comma-separated: shoulder pitch, roll, yaw, elbow, wrist
+    /// The 7 arm joints (rad), comma-separated: shoulder pitch, roll, yaw, elbow, wrist
     /// pro-supination, pitch, yaw.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
     q: Vec<f64>,
-    /// Torso pitch, roll, yaw \[rad\].
+    /// Torso pitch, roll, yaw (rad).
     #[arg(
         long,
         value_delimiter = ',',
@@ -68,13 +68,13 @@ pub struct FkArgs {
 /// `catchds kin ik` arguments.
 #[derive(Debug, clap::Args)]
 pub struct IkArgs {
-    /// Wanted palm position x,y,z \[m\], root frame.
+    /// Wanted palm position x,y,z (m), root frame.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
     position: Vec<f64>,
     /// Wanted palm direction ox,oy,oz (unit vector, the normal leaving the palm).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
     palm: Vec<f64>,
-    /// Start configuration \[rad\]: 7 arm joints, or 10 with the torso first (default: rest
+    /// Start configuration (rad): 7 arm joints, or 10 with the torso first (default: rest
     /// posture −30°, 30°, 0, 45°, 0, 0, 0).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     q0: Option<Vec<f64>>,

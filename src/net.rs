@@ -98,7 +98,7 @@ fn insert(config: &mut zenoh::Config, key: &str, json5: &str) -> anyhow::Result<
 pub struct StatusArgs {
     #[command(flatten)]
     zenoh: ZenohArgs,
-    /// How long to wait for answers \[s\].
+    /// How long to wait for answers, in seconds.
     #[arg(long, default_value_t = 1.0)]
     timeout: f64,
     /// Print JSON.

@@ -133,7 +133,7 @@ pub struct SimArgs {
     /// Seed of the episode.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Simulated duration \[s\].
+    /// Simulated duration, in seconds.
     #[arg(long, default_value_t = 2.0)]
     duration: f64,
     /// Hold the start posture (the default when no command file is given).

@@ -478,15 +478,12 @@ impl Shared {
         }
         self.counters.batches.fetch_add(1, Ordering::Relaxed);
         let server_us = started.elapsed().as_secs_f64() * 1e6;
-        for t in &mut out {
-            t.timing.server_us = server_us;
-        }
-        Ok(codec::encode(&BatchReply {
-            version: PROTOCOL_VERSION,
-            items: out,
+        Ok(codec::encode(&BatchReply::from_transitions(
+            out,
+            crate::spec::OBS_DIM,
             server_us,
-            threads: threads as u32,
-        }))
+            threads as u32,
+        )))
     }
 
     fn sweep(&self) {

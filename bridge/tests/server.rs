@@ -211,10 +211,14 @@ async fn the_server_steps_like_an_in_process_env_and_refuses_bad_requests() {
     let reply: BatchReply = ask(&client, &keys::gym_batch_step(), codec::encode(&batch))
         .await
         .unwrap();
-    assert_eq!(reply.items.len(), 2);
-    assert_eq!(reply.items[0].env, "1");
-    assert_eq!(reply.items[0].obs, local1.step(&action(3)).unwrap().obs);
-    assert_eq!(reply.items[1].obs, local.step(&action(31)).unwrap().obs);
+    assert_eq!(reply.len(), 2);
+    assert_eq!(reply.env, vec!["1", "0"]);
+    let f32s = |t: Transition| t.obs.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    let (t1, t0) = (local1.step(&action(3)).unwrap(), local.step(&action(31)).unwrap());
+    assert_eq!(reply.transition(0).info, t1.info);
+    assert_eq!((reply.reward[1], reply.terminated[1]), (t0.reward, t0.terminated));
+    assert_eq!(reply.obs_row(0), f32s(t1).as_slice());
+    assert_eq!(reply.obs_row(1), f32s(t0).as_slice());
 
     // The spec documents the spaces and the env's status.
     let spec: GymSpec = ask(&client, &keys::gym_spec(&e0), Vec::new()).await.unwrap();

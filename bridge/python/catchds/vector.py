@@ -13,32 +13,55 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _client
-from .env import ACTION_MODES, action_box, box, check_action, check_seed, info_of
+from .env import ACTION_MODES, action_box, box, check_action, check_seed
 from .errors import InvalidActionError
 
 
-def stack_infos(n: int, infos: list[tuple[int, dict[str, Any]]]) -> dict[str, Any]:
-    """The vector ``infos`` of per-env dicts, as gymnasium's ``VectorEnv._add_info`` builds it
-    (an array per key, and a ``_key`` mask of the envs that have it), in one pass per key."""
-    keys: dict[str, None] = {}
-    for _, d in infos:
-        keys.update(dict.fromkeys(d))
+#: ``info`` columns that every item has, with their numpy dtypes (``scenario`` is a string).
+_ALWAYS = {
+    "seed": np.uint64,
+    "steps": np.int64,
+    "time_s": np.float64,
+    "distance_m": np.float64,
+    "reward_approach": np.float64,
+    "reward_catch": np.float64,
+    "reward_effort": np.float64,
+    "action_clipped": np.bool_,
+}
+#: ``info`` columns whose entries may be ``None`` (absent for that env): arrays of a fixed
+#: length, or (``None`` dtype) Python strings.
+_OPTIONAL = {"outcome": None, "reason": None, "expert_phase": None, "expert_action": np.float32, "expert_command": np.float64}
+
+
+def batch_infos(n: int, idx: np.ndarray, cols: dict[str, list[Any]]) -> dict[str, Any]:
+    """The vector ``infos`` of a batch reply's ``info`` columns for the envs ``idx``, laid out
+    as gymnasium's ``VectorEnv._add_info`` does (an array per key, and a ``_key`` mask of the
+    envs that have it); a key no env has is left out, like a ``None`` in a single env's info."""
+    have = np.zeros(n, dtype=np.bool_)
+    have[idx] = True
     out: dict[str, Any] = {}
-    for k in keys:
-        first = next(d[k] for _, d in infos if k in d)
-        if isinstance(first, np.ndarray):
-            arr: np.ndarray = np.zeros((n, *first.shape), dtype=first.dtype)
-        elif type(first) in (int, float, bool) or isinstance(first, np.number):
-            arr = np.zeros(n, dtype=type(first))
-        else:
-            arr = np.full(n, fill_value=None, dtype=object)
-        mask = np.zeros(n, dtype=np.bool_)
-        for i, d in infos:
-            if k in d:
-                arr[i] = d[k]
-                mask[i] = True
+    for k, dtype in _ALWAYS.items():
+        arr = np.zeros(n, dtype=dtype)
+        arr[idx] = cols[k]
         out[k] = arr
-        out[f"_{k}"] = mask
+        out[f"_{k}"] = have.copy()
+    scen = np.full(n, None, dtype=object)
+    scen[idx] = cols["scenario"]
+    out["scenario"], out["_scenario"] = scen, have.copy()
+    for k, dtype in _OPTIONAL.items():
+        col = cols[k]
+        present = [j for j, v in enumerate(col) if v is not None]
+        if not present:
+            continue
+        mask = np.zeros(n, dtype=np.bool_)
+        if dtype is None:
+            arr = np.full(n, None, dtype=object)
+        else:
+            arr = np.zeros((n, len(col[present[0]])), dtype=dtype)
+        for j in present:
+            arr[idx[j]] = col[j]
+            mask[idx[j]] = True
+        out[k], out[f"_{k}"] = arr, mask
     return out
 
 
@@ -117,17 +140,19 @@ class CatchVectorEnv(VectorEnv):
     def _draw_seed(self) -> int:
         return int(self.np_random.integers(0, 2**63))
 
-    def _batch(self, items: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    def _batch(self, items: list[dict[str, Any]]) -> tuple[dict[str, Any], np.ndarray]:
+        """One batch query: the reply's columns and its observations (``len(items) × dim``)."""
         msg = {"version": _client.PROTOCOL_VERSION, "client": self.client_id, "items": items}
         reply = self._client.query(_client.KEY_BATCH, _client.pack(msg), self.timeout)
-        out = reply["items"]
+        n, dim = len(reply["env"]), int(reply["obs_dim"])
+        obs = np.frombuffer(reply["obs"], dtype="<f4").reshape(n, dim)
         self.last_timing = {
             "server_us": float(reply["server_us"]),
             "threads": int(reply["threads"]),
-            "physics_us": float(sum(t["timing"]["physics_us"] for t in out)),
-            "env_us": float(sum(t["timing"]["env_us"] for t in out)),
+            "physics_us": float(sum(reply["physics_us"])),
+            "env_us": float(sum(reply["env_us"])),
         }
-        return out
+        return reply, obs
 
     def reset(
         self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
@@ -158,12 +183,13 @@ class CatchVectorEnv(VectorEnv):
             if mask[i]:
                 s = seeds[i] if seeds[i] is not None else self._draw_seed()
                 items.append({"env": e, "action": None, "reset": self._params(int(s), opts)})
-        out = self._batch(items) if items else []
         obs = np.zeros(self.observation_space.shape, dtype=np.float32) if not self._is_reset else self._obs.copy()
         idx = np.flatnonzero(mask)
-        if len(idx):
-            obs[idx] = np.asarray([t["obs"] for t in out], dtype=np.float32)
-        infos = stack_infos(self.num_envs, [(int(i), info_of(t["info"])) for i, t in zip(idx, out)])
+        infos: dict[str, Any] = {}
+        if items:
+            reply, rows = self._batch(items)
+            obs[idx] = rows
+            infos = batch_infos(self.num_envs, idx, reply["info"])
         self._autoreset[idx] = False
         self._obs = obs.copy()
         self._is_reset = True
@@ -182,13 +208,13 @@ class CatchVectorEnv(VectorEnv):
                 items.append({"env": e, "action": None, "reset": self._params(self._draw_seed(), {})})
             else:
                 items.append({"env": e, "action": a[i].tolist(), "reset": None})
-        out = self._batch(items)
-        obs = np.asarray([t["obs"] for t in out], dtype=np.float32)
+        reply, rows = self._batch(items)
+        obs = rows.copy()
         stepped = ~self._autoreset
-        rewards = np.where(stepped, np.array([t["reward"] for t in out], dtype=np.float64), 0.0)
-        terminations = stepped & np.array([t["terminated"] for t in out], dtype=np.bool_)
-        truncations = stepped & np.array([t["truncated"] for t in out], dtype=np.bool_)
-        infos = stack_infos(self.num_envs, [(i, info_of(t["info"])) for i, t in enumerate(out)])
+        rewards = np.where(stepped, np.asarray(reply["reward"], dtype=np.float64), 0.0)
+        terminations = stepped & np.asarray(reply["terminated"], dtype=np.bool_)
+        truncations = stepped & np.asarray(reply["truncated"], dtype=np.bool_)
+        infos = batch_infos(self.num_envs, np.arange(self.num_envs), reply["info"])
         self._autoreset = terminations | truncations
         self._obs = obs.copy()
         return obs, rewards, terminations, truncations, infos
