@@ -1,0 +1,90 @@
+//! Diagnostic: runs the catcher on the in-process physics (as the gym's expert does) and
+//! prints, after the first ball–hand contact, the ball in the palm frame every control
+//! period. `cargo run --release -p catchds-bridge --example catch_trace -- [scenario] [seeds]`
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
+
+use catchds_bridge::expert::Expert;
+use catchds_controller::catcher::{Catcher, CatcherConfig};
+use catchds_physics::{HandPart, Scenario, Sim};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let scen = Scenario::builtin(args.get(1).map_or("throw", String::as_str)).unwrap();
+    let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
+    let models = catchds_bridge::models::load(std::path::Path::new("target/models")).unwrap();
+    let proto = Catcher::new(models, CatcherConfig::default()).unwrap();
+    for seed in 1..=seeds {
+        let mut sim = Sim::new(&scen, seed).unwrap();
+        let mut ex = Expert::new(&proto);
+        let (mut balls, mut states, mut contacts) = (Vec::new(), Vec::new(), Vec::new());
+        let mut touched = None;
+        let mut cmd = sim.hold_command();
+        println!("== seed {seed}");
+        for _ in 0..200 {
+            sim.drain_ball_observations(&mut balls);
+            sim.drain_joint_states(&mut states);
+            ex.feed(&balls, &states);
+            balls.clear();
+            states.clear();
+            if let Some(t) = ex.last() {
+                cmd = t.command;
+            }
+            sim.step_control(&cmd).unwrap();
+            let w = sim.world();
+            contacts.clear();
+            w.hand_contacts(&mut contacts);
+            if touched.is_none() && !contacts.is_empty() {
+                touched = Some(sim.time_s());
+            }
+            if let Some(t0) = touched {
+                let palm = w.palm_pose();
+                let rt = palm.rotation.transpose();
+                let b = w.ball_state();
+                let p = rt * (b.position_m - palm.position_m);
+                let v = rt * b.velocity_m_s;
+                let g = rt * nalgebra::Vector3::new(0.0, 0.0, -1.0);
+                let parts: Vec<String> = contacts
+                    .iter()
+                    .map(|c| {
+                        let n = rt * c.normal;
+                        let name = match c.part {
+                            HandPart::Palm => "palm".to_string(),
+                            HandPart::Finger(k) => format!("f{k}"),
+                        };
+                        format!("{name}({:+.2},{:+.2},{:+.2})", n.x, n.y, n.z)
+                    })
+                    .collect();
+                println!(
+                    "t {:.2} phase {:?} ball@palm ({:+.3},{:+.3},{:+.3}) v ({:+.2},{:+.2},{:+.2}) g ({:+.2},{:+.2},{:+.2}) hand_q0..3 {:.2} {:.2} {:.2} {:.2} grasped {} {}",
+                    sim.time_s(),
+                    ex.last().map(|t| t.phase),
+                    p.x,
+                    p.y,
+                    p.z,
+                    v.x,
+                    v.y,
+                    v.z,
+                    g.x,
+                    g.y,
+                    g.z,
+                    w.hand_q()[0],
+                    w.hand_q()[1],
+                    w.hand_q()[4],
+                    w.hand_q()[6],
+                    sim.grasped(),
+                    parts.join(" ")
+                );
+                if sim.time_s() - t0 > 0.3 {
+                    break;
+                }
+            }
+            if sim.outcome().is_some() {
+                println!(
+                    "outcome {:?}",
+                    sim.outcome().map(|o| (o.outcome, o.reason.clone()))
+                );
+                break;
+            }
+        }
+    }
+}
