@@ -4,9 +4,9 @@ PY     := $(VENV)/bin/python
 LASA   := target/lasa
 CARGO  ?= cargo
 
-.PHONY: test venv lasa fmt-check clippy rust-test py-test bench bench-peers bench-gym demo clean-venv
+.PHONY: test venv lasa fmt-check clippy rust-test py-test netns bench bench-peers bench-gym demo clean-venv
 
-test: fmt-check clippy lasa rust-test py-test
+test: fmt-check clippy lasa rust-test py-test netns
 
 # Python side (data export, peers, Python tests) in a venv under target/.
 venv: $(VENV)/.installed
@@ -32,6 +32,22 @@ rust-test: lasa
 
 py-test: venv
 	$(PY) -m pytest -q tests/python
+
+# catchds across machines, simulated by Linux network namespaces (deploy/netns_demo.sh):
+# router, physics and controller each in a namespace of their own, `demo --attach` from a
+# fourth, the in-process run of the same seeds beside it; fails if the rates differ by more
+# than 5 points. Needs root (CI runs as root); CATCHDS_NETNS_OPTIONAL=1 skips it elsewhere.
+# The debug binary is the one `rust-test` builds, so `make test` compiles nothing more;
+# NETNS_PROFILE=release runs the release binary.
+NETNS_PROFILE ?= debug
+NETNS_TRIALS  ?= 30
+netns:
+ifeq ($(NETNS_PROFILE),release)
+	$(CARGO) build --release --locked
+else
+	$(CARGO) test --workspace --locked --no-run
+endif
+	deploy/netns_demo.sh --bin target/$(NETNS_PROFILE)/catchds --trials $(NETNS_TRIALS)
 
 # Speed and accuracy figures (not part of the tests).
 bench: lasa

@@ -10,7 +10,10 @@
 //!
 //! A state stamped earlier than the one before, or a ball observation stamped more than
 //! 0.25 s before the one before, means the other side restarted (a new episode, or the
-//! physics service restarted): the catcher is reset. Malformed payloads and
+//! physics service restarted): the catcher is reset. A state stamped the same as the one
+//! the last command answered is answered again, with the same targets and plan (a lockstep
+//! physics whose clock restarted at that stamp, e.g. a new physics process reset at t = 0
+//! after publishing its first state at t = 0, waits for that answer). Malformed payloads and
 //! refused observations are counted and logged (the first ten, then every hundredth) and
 //! change nothing.
 
@@ -22,6 +25,7 @@ use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{BallObservation, JointCommand, JointState};
+use catchds_schemas::robot::BOARD_DOF;
 use zenoh::Session;
 
 /// A ball-observation clock that jumps back by more than this means the other side
@@ -102,6 +106,10 @@ pub async fn run(
     let mut next_tick = f64::NEG_INFINITY;
     let mut seq = 0u64;
     let mut buf = Vec::with_capacity(512);
+    // The last answer: the state stamp it answered, its targets, and its encoded plan.
+    let mut answered_s = f64::NAN;
+    let mut answered_q = [0.0; BOARD_DOF];
+    let mut answered_plan = Vec::with_capacity(512);
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
@@ -166,6 +174,18 @@ pub async fn run(
                     continue;
                 }
                 if js.stamp_s + 1e-6 < next_tick {
+                    if (js.stamp_s - answered_s).abs() <= 1e-9 {
+                        // The answered state again: the same answer, under a new seq.
+                        seq += 1;
+                        codec::encode_into(&JointCommand::new(js.stamp_s, seq, answered_q), &mut buf);
+                        if let Err(e) = commands.put(buf.as_slice()).await {
+                            tracing::warn!("publishing a command: {e}");
+                        }
+                        if let Err(e) = plans.put(answered_plan.as_slice()).await {
+                            tracing::warn!("publishing a plan: {e}");
+                        }
+                        tracing::debug!(stamp = js.stamp_s, "state repeated: answered again");
+                    }
                     continue;
                 }
                 next_tick = js.stamp_s + period - 0.25 * period;
@@ -177,10 +197,12 @@ pub async fn run(
                 if let Err(e) = commands.put(buf.as_slice()).await {
                     tracing::warn!("publishing a command: {e}");
                 }
-                codec::encode_into(&out.plan(js.stamp_s), &mut buf);
-                if let Err(e) = plans.put(buf.as_slice()).await {
+                codec::encode_into(&out.plan(js.stamp_s), &mut answered_plan);
+                if let Err(e) = plans.put(answered_plan.as_slice()).await {
                     tracing::warn!("publishing a plan: {e}");
                 }
+                answered_s = js.stamp_s;
+                answered_q = out.command;
                 let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
                 s.ticks += 1;
                 if s.tick_us.len() < 10_000_000 {

@@ -10,7 +10,15 @@
 //!
 //! Each trial: `sim/reset` (scene, seed), then `sim/step` one control period at a time,
 //! each step waiting for the controller's command stamped at the previous step's time, until
-//! `sim/events` reports the end. The trial's metrics come from what crossed the network
+//! `sim/events` reports the end; then the trial waits until it has seen the controller's
+//! answer to the last state, so that answer reaches the physics before the next reset
+//! (arriving after it, a command of the old episode would pass for the answer to the new
+//! episode's first steps, and the physics would run ahead of the controller). Seeing it
+//! here means the physics has it when both share this session or a router's link order; on
+//! a direct peer link between them it is all but certain. With both handshakes,
+//! the same seeds give the same trials in-process, across processes and across machines.
+//! A step the physics had to take without the controller's answer is logged as a warning:
+//! such a run is not reproducible. The trial's metrics come from what crossed the network
 //! (the plans on `catch/plan`, the event), and its ground truth from an in-process replay
 //! of the same scene and seed with the arm at rest: a trial is **catchable** when the true
 //! ball path crosses the reachable workspace at a time the arm can make from rest (the same
@@ -34,8 +42,8 @@ use catchds_physics::sim::Sim;
 use catchds_schemas::codec::{self, Message};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{
-    CatchPlan, EpisodeEvent, JointState, Outcome, Phase, ResetReply, ResetRequest, ServiceError, StepReply,
-    StepRequest,
+    CatchPlan, EpisodeEvent, JointCommand, JointState, Outcome, Phase, ResetReply, ResetRequest,
+    ServiceError, StepReply, StepRequest,
 };
 use catchds_schemas::robot::ArmVersion;
 use serde::Serialize;
@@ -418,6 +426,20 @@ struct Wire {
     events: Fifo,
     plans: Fifo,
     states: Fifo,
+    commands: Fifo,
+}
+
+/// Waits until `sub` delivers a command stamped at or after `stamp_s`; false on timeout.
+async fn command_seen(sub: &Fifo, stamp_s: f64, timeout: Duration) -> bool {
+    let deadline = tokio::time::Instant::now() + timeout;
+    while let Ok(Ok(sample)) = tokio::time::timeout_at(deadline, sub.recv_async()).await {
+        if let Ok(c) = codec::decode::<JointCommand>(&sample.payload().to_bytes())
+            && c.stamp_s >= stamp_s - 1e-9
+        {
+            return true;
+        }
+    }
+    false
 }
 
 /// Runs one trial over the keys; returns what was seen and the end time.
@@ -433,6 +455,7 @@ async fn run_trial(
     let _ = drain::<CatchPlan>(&wire.plans);
     let _ = drain::<EpisodeEvent>(&wire.events);
     let _ = drain::<JointState>(&wire.states);
+    let _ = drain::<JointCommand>(&wire.commands);
     let reset: ResetReply = ask(
         session,
         &keys::sim_reset(robot),
@@ -455,6 +478,7 @@ async fn run_trial(
         }
         end = event.as_ref().map_or(limit, |e| e.stamp_s);
     } else {
+        let mut late = 0usize;
         while t < limit {
             let reply: StepReply = ask(
                 session,
@@ -463,11 +487,28 @@ async fn run_trial(
                 timeout,
             )
             .await?;
+            late += usize::from(reply.command_late);
             t = reply.stamp_s;
             end = t;
             if reply.outcome.is_some() {
                 break;
             }
+        }
+        if late > 0 {
+            tracing::warn!(
+                scenario = scenario.name.as_str(),
+                seed,
+                late,
+                "the physics stepped {late} time(s) without the controller's answer; this trial is not reproducible"
+            );
+        }
+        // The physics waits up to its command_wait_s (default 1 s) for an answer; so do we.
+        if !command_seen(&wire.commands, t, Duration::from_secs(1)).await {
+            tracing::warn!(
+                scenario = scenario.name.as_str(),
+                seed,
+                "no controller answer to the last state (t = {t} s) within 1 s"
+            );
         }
         // The event was published before the step's reply; give it a moment on a network.
         for _ in 0..50 {
@@ -573,6 +614,11 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
                 .map_err(z)?,
             states: session
                 .declare_subscriber(keys::joint_state(&robot))
+                .with(fifo())
+                .await
+                .map_err(z)?,
+            commands: session
+                .declare_subscriber(keys::joint_command(&robot))
                 .with(fifo())
                 .await
                 .map_err(z)?,

@@ -1,0 +1,443 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+//! catchds across processes (issue 6, deliverable 7): a `catchds router`, the physics
+//! service (`--clock lockstep`) and the controller service as separate processes on
+//! loopback, driven by `catchds demo --attach`, catch as often as the in-process run of the
+//! same seeds; the controller service outlives a crash and restart of the physics service;
+//! every process a test starts is killed and reaped when its guard is dropped.
+//!
+//! All sessions are zenoh clients of a router on a free loopback port (`deploy/client.json5`
+//! plus `--connect`; the router runs `deploy/peer-loopback.json5` with `--mode router`), so
+//! scouting is off everywhere and nothing here can meet another test's processes.
+
+use std::io::Read as _;
+use std::net::TcpStream;
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_catchds");
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+const TMP: &str = env!("CARGO_TARGET_TMPDIR");
+
+/// Trials of the throw scene per run (seeds `SEED..SEED + TRIALS`); about 40 are
+/// catchable, so one trial is 2.5 points of success rate. A debug run takes ~7 s.
+const TRIALS: usize = 60;
+const SEED: u64 = 1;
+
+/// The tolerance of the issue's figure: rates within 5 points of the in-process run.
+///
+/// With the lockstep handshake as it is (each step waits for the controller's answer to
+/// the last state, each trial waits for the answer to its final state before the next
+/// reset; see src/demo.rs), the runs are not merely close: a multi-process run gives the
+/// in-process trials one for one (measured: identical per-trial CSVs over 100 seeds,
+/// in-process and across processes, also under CPU load). So 5 points is the figure, not
+/// a noise bound: were the runs independent draws, their success rates (p ≈ 0.4 over
+/// n ≈ 38 catchable trials) would differ with σ = √(2p(1 − p)/n) ≈ 11 points.
+const TOLERANCE: f64 = 0.05;
+
+/// A child process, killed (SIGKILL) and reaped when dropped; stderr goes to a log file
+/// (`target/tmp/multiprocess/`).
+struct Proc {
+    name: String,
+    child: Child,
+    log: PathBuf,
+}
+
+impl Proc {
+    fn spawn(test: &str, name: &str, args: &[&str]) -> Self {
+        let dir = PathBuf::from(TMP).join("multiprocess");
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join(format!("{test}-{name}-{}.log", std::process::id()));
+        let err = std::fs::File::create(&log).unwrap();
+        let child = Command::new(BIN)
+            .args(args)
+            .current_dir(ROOT)
+            // No colour codes in the logs that are searched below.
+            .env("NO_COLOR", "1")
+            .env_remove("ZENOH_CONFIG")
+            .env_remove("RUST_LOG")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {BIN} {args:?}: {e}"));
+        Self {
+            name: name.to_string(),
+            child,
+            log,
+        }
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    fn alive(&mut self) -> bool {
+        self.child.try_wait().unwrap().is_none()
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Waits until `cond` holds on the log, failing after `timeout` or if the process dies.
+    fn wait_log(&mut self, timeout: Duration, what: &str, cond: impl Fn(&str) -> bool) {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if cond(&self.log()) {
+                return;
+            }
+            assert!(
+                self.alive(),
+                "{} exited before {what}:\n{}",
+                self.name,
+                self.log()
+            );
+            assert!(
+                Instant::now() < deadline,
+                "{} never {what}:\n{}",
+                self.name,
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// SIGTERM, then waits (up to 20 s) for the exit; returns the status and the log.
+    fn terminate(mut self) -> (ExitStatus, String) {
+        let pid = self.pid().to_string();
+        let sent = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+        assert!(sent.success(), "kill -TERM {pid}");
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return (status, self.log());
+            }
+            assert!(
+                Instant::now() < deadline,
+                "{} did not stop on SIGTERM:\n{}",
+                self.name,
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        // Logs of a passing test go; those of a failing one stay in CARGO_TARGET_TMPDIR.
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_file(&self.log);
+        }
+    }
+}
+
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().port()
+}
+
+/// A router and the two services as separate processes, all on one loopback port.
+struct Deployment {
+    test: String,
+    endpoint: String,
+    // Fields drop in declaration order: the services first, then their router.
+    physics: Option<Proc>,
+    controller: Option<Proc>,
+    router: Proc,
+}
+
+fn client_args(endpoint: &str) -> Vec<&str> {
+    vec!["--zenoh-config", "deploy/client.json5", "--connect", endpoint]
+}
+
+fn spawn_router(test: &str, port: u16) -> Proc {
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let router = Proc::spawn(
+        test,
+        "router",
+        &[
+            "router",
+            "--zenoh-config",
+            "deploy/peer-loopback.json5",
+            "--mode",
+            "router",
+            "--listen",
+            &listen,
+            "--log",
+            "warn",
+        ],
+    );
+    // A zenoh client gives up if its router is not there yet: wait for the port.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < deadline, "the router never listened on {listen}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    router
+}
+
+impl Deployment {
+    fn start(test: &str) -> Self {
+        let port = free_port();
+        let router = spawn_router(test, port);
+        let mut d = Self {
+            test: test.to_string(),
+            endpoint: format!("tcp/127.0.0.1:{port}"),
+            physics: None,
+            controller: None,
+            router,
+        };
+        let mut args = vec!["controller", "--robot", "icubSim", "--log", "info"];
+        args.extend(client_args(&d.endpoint));
+        d.controller = Some(Proc::spawn(test, "controller", &args));
+        d.start_physics("physics");
+        d
+    }
+
+    fn controller(&mut self) -> &mut Proc {
+        self.controller.as_mut().unwrap()
+    }
+
+    fn start_physics(&mut self, name: &str) {
+        let mut args = vec![
+            "physics",
+            "--robot",
+            "icubSim",
+            "--clock",
+            "lockstep",
+            "--scenario",
+            "throw",
+            "--log",
+            "info",
+        ];
+        args.extend(client_args(&self.endpoint));
+        self.physics = Some(Proc::spawn(&self.test, name, &args));
+    }
+
+    /// `catchds demo --attach` over the router: its JSON summary and its stderr.
+    fn demo(&self) -> (Value, String, Duration) {
+        let mut args = demo_args();
+        args.push("--attach".into());
+        args.extend(client_args(&self.endpoint).iter().map(|s| s.to_string()));
+        run_demo(&args)
+    }
+}
+
+fn demo_args() -> Vec<String> {
+    [
+        "demo",
+        "--scenario",
+        "throw",
+        "--trials",
+        &TRIALS.to_string(),
+        "--seed",
+        &SEED.to_string(),
+        "--json",
+        "--log",
+        "warn",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+/// Runs `catchds demo ARGS` to the end (at most 5 min); returns the throw summary.
+fn run_demo(args: &[String]) -> (Value, String, Duration) {
+    let started = Instant::now();
+    let mut child = Command::new(BIN)
+        .args(args)
+        .current_dir(ROOT)
+        .env("NO_COLOR", "1")
+        .env_remove("ZENOH_CONFIG")
+        .env_remove("RUST_LOG")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read both pipes on threads so neither can fill up and block the demo.
+    let mut out = child.stdout.take().unwrap();
+    let mut err = child.stderr.take().unwrap();
+    let out = std::thread::spawn(move || {
+        let mut s = String::new();
+        out.read_to_string(&mut s).map(|_| s)
+    });
+    let err = std::thread::spawn(move || {
+        let mut s = String::new();
+        err.read_to_string(&mut s).map(|_| s)
+    });
+    let deadline = started + Duration::from_secs(300);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("catchds {args:?} ran past 5 min");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let elapsed = started.elapsed();
+    let out = out.join().unwrap().unwrap();
+    let err = err.join().unwrap().unwrap();
+    assert!(status.success(), "catchds {args:?} failed ({status}):\n{err}");
+    let json: Value = serde_json::from_str(out.trim())
+        .unwrap_or_else(|e| panic!("catchds {args:?} printed no JSON ({e}):\n{out}\n{err}"));
+    let throw = json["scenarios"]["throw"].clone();
+    assert!(throw.is_object(), "no throw summary in {json}");
+    (throw, err, elapsed)
+}
+
+/// The in-process run of the same seeds (once per test binary). It runs before any
+/// controller process starts, so it is the one that trains `target/models` if missing.
+fn in_process() -> &'static Value {
+    static RUN: OnceLock<Value> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let (summary, _, took) = run_demo(&demo_args());
+        eprintln!("in-process: {summary} ({:.1} s)", took.as_secs_f64());
+        summary
+    })
+}
+
+fn number(s: &Value, field: &str) -> f64 {
+    s[field]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{field} missing in {s}"))
+}
+
+/// Caught fraction (of all trials) and success rate (caught among catchable).
+fn rates(s: &Value) -> (f64, f64) {
+    (
+        number(s, "caught") / number(s, "trials"),
+        number(s, "success_rate"),
+    )
+}
+
+fn assert_matches(what: &str, got: &Value, want: &Value) {
+    assert_eq!(number(got, "trials"), TRIALS as f64, "{what}: {got}");
+    // The ground truth is computed from the scene and the seed; equal counts show both
+    // runs ran the same trials.
+    assert_eq!(
+        number(got, "catchable"),
+        number(want, "catchable"),
+        "{what}: {got} vs {want}"
+    );
+    let (caught, success) = rates(got);
+    let (caught0, success0) = rates(want);
+    eprintln!(
+        "{what}: caught {:.1} % vs {:.1} % in-process, success {:.1} % vs {:.1} %",
+        caught * 100.0,
+        caught0 * 100.0,
+        success * 100.0,
+        success0 * 100.0
+    );
+    assert!(
+        (caught - caught0).abs() <= TOLERANCE + 1e-12,
+        "{what}: caught rate {caught} vs in-process {caught0}\n{got}\n{want}"
+    );
+    assert!(
+        (success - success0).abs() <= TOLERANCE + 1e-12,
+        "{what}: success rate {success} vs in-process {success0}\n{got}\n{want}"
+    );
+    // A run that catches nothing would match a broken in-process run that catches nothing.
+    assert!(caught0 > 0.0, "the in-process run caught nothing: {want}");
+}
+
+#[test]
+fn a_multi_process_run_matches_the_in_process_run() {
+    let want = in_process();
+    let mut d = Deployment::start("match");
+    let (got, err, took) = d.demo();
+    eprintln!("multi-process: {got} ({:.1} s)", took.as_secs_f64());
+    assert_matches("multi-process", &got, want);
+    let physics = d.physics.as_mut().unwrap();
+    assert!(physics.alive(), "physics exited:\n{}", physics.log());
+    let controller = d.controller();
+    assert!(controller.alive(), "controller exited:\n{}", controller.log());
+    assert!(d.router.alive(), "router exited:\n{}", d.router.log());
+    // Both services stop cleanly on SIGTERM and account for the trials.
+    let (status, log) = d.physics.take().unwrap().terminate();
+    assert!(status.success(), "physics: {status}\n{log}");
+    assert!(log.contains("physics: "), "no physics stats line:\n{log}");
+    let (status, log) = d.controller.take().unwrap().terminate();
+    assert!(status.success(), "controller: {status}\n{log}");
+    assert!(log.contains("controller: "), "no controller stats line:\n{log}");
+    if err.contains("not reproducible") {
+        eprintln!("note: the attached demo reported steps without the controller's answer:\n{err}");
+    }
+}
+
+#[test]
+fn the_controller_service_survives_the_physics_service_restarting() {
+    let want = in_process();
+    let mut d = Deployment::start("restart");
+    // A long attached run, killed (SIGKILL: a crash, no goodbye) in the middle of its
+    // fourth trial or so.
+    let mut args: Vec<String> = [
+        "demo",
+        "--scenario",
+        "throw",
+        "--trials",
+        "1000",
+        "--log",
+        "warn",
+        "--attach",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    args.extend(client_args(&d.endpoint).iter().map(|s| s.to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let first = Proc::spawn("restart", "demo-1", &args);
+    let physics = d.physics.as_mut().unwrap();
+    physics.wait_log(Duration::from_secs(120), "ended three episodes", |log| {
+        log.matches("outcome").count() >= 3
+    });
+    let old_pid = physics.pid();
+    drop(d.physics.take());
+    // The driver of the dead service goes too (it would only time out on its next step).
+    drop(first);
+    let controller = d.controller();
+    assert!(
+        controller.alive(),
+        "the controller died with the physics (pid {old_pid}):\n{}",
+        controller.log()
+    );
+
+    d.start_physics("physics-2");
+    let (got, err, took) = d.demo();
+    eprintln!("after the restart: {got} ({:.1} s)", took.as_secs_f64());
+    let controller = d.controller();
+    assert!(controller.alive(), "controller exited:\n{}", controller.log());
+    assert_matches("after the physics restart", &got, want);
+    // The controller answers the new service's first state even though it answered its
+    // startup state at the same stamp (t = 0): no step waited out its command timeout.
+    let log = d.physics.as_ref().unwrap().log();
+    assert!(
+        !log.contains("no command stamped"),
+        "the new physics stepped without the controller's answer:\n{log}"
+    );
+    assert!(!err.contains("not reproducible"), "{err}");
+    let (status, log) = d.controller.take().unwrap().terminate();
+    assert!(status.success(), "controller: {status}\n{log}");
+}
+
+#[test]
+fn every_process_is_killed_and_reaped_when_its_guard_drops() {
+    let router = spawn_router("drop", free_port());
+    let pid = router.pid();
+    let proc_dir = PathBuf::from(format!("/proc/{pid}"));
+    assert!(proc_dir.exists(), "the router did not start");
+    // SIGKILL: the guard must not depend on the process honouring SIGTERM.
+    drop(router);
+    // Killed and reaped: no process, not even a zombie, under that pid.
+    assert!(!proc_dir.exists(), "pid {pid} is still there after the drop");
+}
