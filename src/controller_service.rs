@@ -24,7 +24,7 @@ use std::time::Instant;
 use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
-use catchds_schemas::messages::{BallObservation, JointCommand, JointState};
+use catchds_schemas::messages::{BallObservation, JointCommand, JointState, Phase};
 use catchds_schemas::robot::BOARD_DOF;
 use zenoh::Session;
 
@@ -53,7 +53,10 @@ pub struct ControllerStats {
     pub observations_refused: u64,
     /// Joint states refused.
     pub states_refused: u64,
-    /// Wall time of each tick \[µs\] (prediction, planning, timing, IK, hand).
+    /// Wall time of each tick that had a ball to work on \[µs\]: the catcher ended the
+    /// tick tracking, reaching or closing, so it predicted, planned, stepped the timed DS and
+    /// solved the IK (a waiting or resting tick does none of that and is only counted in
+    /// `ticks`).
     pub tick_us: Vec<f64>,
 }
 
@@ -205,7 +208,8 @@ pub async fn run(
                 answered_q = out.command;
                 let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
                 s.ticks += 1;
-                if s.tick_us.len() < 10_000_000 {
+                let busy = matches!(out.phase, Phase::Track | Phase::Reach | Phase::Close);
+                if busy && s.tick_us.len() < 10_000_000 {
                     s.tick_us.push(us);
                 }
             },

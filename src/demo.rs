@@ -134,7 +134,8 @@ pub struct SceneSummary {
     pub timing_error_ms_p95: f64,
     /// Catch position error p50 \[mm\].
     pub position_error_mm_p50: f64,
-    /// Controller tick p50 \[µs\] (in-process only; NaN with `--attach`).
+    /// Controller tick p50 over the ticks that tracked, reached or closed (prediction,
+    /// planning, timing, IK) \[µs\] (in-process only; NaN with `--attach`).
     pub tick_us_p50: f64,
     /// Controller tick p99 \[µs\].
     pub tick_us_p99: f64,

@@ -13,17 +13,26 @@ fn main() {
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     let models = catchds_bridge::models::load(std::path::Path::new("target/models")).unwrap();
     let proto = Catcher::new(models, CatcherConfig::default()).unwrap();
+    let quiet = args.get(3).is_some_and(|a| a == "--ticks");
+    let mut times: Vec<(f64, String)> = Vec::new();
     for seed in 1..=seeds {
         let mut sim = Sim::new(&scen, seed).unwrap();
         let mut ex = Expert::new(&proto);
         let (mut balls, mut states, mut contacts) = (Vec::new(), Vec::new(), Vec::new());
         let mut touched = None;
         let mut cmd = sim.hold_command();
-        println!("== seed {seed}");
+        if !quiet {
+            println!("== seed {seed}");
+        }
         for _ in 0..200 {
             sim.drain_ball_observations(&mut balls);
             sim.drain_joint_states(&mut states);
+            let t_feed = std::time::Instant::now();
             ex.feed(&balls, &states);
+            let us = t_feed.elapsed().as_secs_f64() * 1e6;
+            if let Some(t) = ex.last().filter(|_| quiet) {
+                times.push((us, format!("{:?}", t.phase)));
+            }
             balls.clear();
             states.clear();
             if let Some(t) = ex.last() {
@@ -36,7 +45,7 @@ fn main() {
             if touched.is_none() && !contacts.is_empty() {
                 touched = Some(sim.time_s());
             }
-            if let Some(t0) = touched {
+            if let Some(t0) = touched.filter(|_| !quiet) {
                 let palm = w.palm_pose();
                 let rt = palm.rotation.transpose();
                 let b = w.ball_state();
@@ -79,12 +88,33 @@ fn main() {
                 }
             }
             if sim.outcome().is_some() {
+                if quiet {
+                    break;
+                }
                 println!(
                     "outcome {:?}",
                     sim.outcome().map(|o| (o.outcome, o.reason.clone()))
                 );
                 break;
             }
+        }
+    }
+    if quiet {
+        // Tick wall time by the phase the tick ended in: p50, p99, max over all seeds.
+        let mut phases: Vec<String> = times.iter().map(|(_, p)| p.clone()).collect();
+        phases.sort();
+        phases.dedup();
+        for ph in phases {
+            let mut v: Vec<f64> = times.iter().filter(|(_, p)| *p == ph).map(|(t, _)| *t).collect();
+            v.sort_by(f64::total_cmp);
+            let q = |f: f64| v[((v.len() - 1) as f64 * f) as usize];
+            println!(
+                "{ph:>7}: {:>6} ticks, p50 {:>7.0} us, p99 {:>7.0} us, max {:>7.0} us",
+                v.len(),
+                q(0.5),
+                q(0.99),
+                q(1.0)
+            );
         }
     }
 }

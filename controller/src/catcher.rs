@@ -319,8 +319,16 @@ impl Catcher {
         let kin = ArmKinematics::icub(ArmVersion::V2);
         let reach = ReachModel::build(&kin, &ReachConfig::default())
             .map_err(|e| CatcherError::Build(e.to_string()))?;
-        let ik = IkSolver::new(kin.clone(), IkConfig::default())
-            .map_err(|e| CatcherError::Build(e.to_string()))?;
+        // The tracking solver: warm-started from the last command, no restarts. A restart
+        // could jump to another posture (a discontinuous command), and a target the DS puts
+        // just out of reach would cost ~1 ms of restarts every tick; the best warm-started
+        // attempt is the command instead. (The planner verifies catch points with its own
+        // solver.)
+        let tracking = IkConfig {
+            max_restarts: 0,
+            ..IkConfig::default()
+        };
+        let ik = IkSolver::new(kin.clone(), tracking).map_err(|e| CatcherError::Build(e.to_string()))?;
         let robot = RobotDescription::icub(ArmVersion::V2);
         let limits = robot.board_limits();
         let hand = Hand::icub(ClosedPreset::Real);
