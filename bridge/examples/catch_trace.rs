@@ -14,6 +14,7 @@ fn main() {
     let models = catchds_bridge::models::load(std::path::Path::new("target/models")).unwrap();
     let proto = Catcher::new(models, CatcherConfig::default()).unwrap();
     let quiet = args.get(3).is_some_and(|a| a == "--ticks");
+    let phases = args.get(3).is_some_and(|a| a == "--phases");
     let mut times: Vec<(f64, String)> = Vec::new();
     for seed in 1..=seeds {
         let mut sim = Sim::new(&scen, seed).unwrap();
@@ -39,6 +40,20 @@ fn main() {
                 cmd = t.command;
             }
             sim.step_control(&cmd).unwrap();
+            if let Some(t) = ex.last().filter(|_| phases) {
+                let b = sim.true_ball().position_m;
+                println!(
+                    "t {:.2} {:?} catchable {} rejected {} T {:.2} ball ({:+.2},{:+.2},{:+.2})",
+                    sim.time_s(),
+                    t.phase,
+                    t.catchable,
+                    t.rejected,
+                    t.duration_s,
+                    b.x,
+                    b.y,
+                    b.z
+                );
+            }
             let w = sim.world();
             contacts.clear();
             w.hand_contacts(&mut contacts);
