@@ -28,6 +28,7 @@ fn main() {
         for _ in 0..200 {
             sim.drain_ball_observations(&mut balls);
             sim.drain_joint_states(&mut states);
+            let nballs = balls.len();
             let t_feed = std::time::Instant::now();
             ex.feed(&balls, &states);
             let us = t_feed.elapsed().as_secs_f64() * 1e6;
@@ -43,8 +44,9 @@ fn main() {
             if let Some(t) = ex.last().filter(|_| phases) {
                 let b = sim.true_ball().position_m;
                 println!(
-                    "t {:.2} {:?} catchable {} rejected {} T {:.2} ball ({:+.2},{:+.2},{:+.2})",
+                    "t {:.2} obs {nballs} refused {} {:?} catchable {} rejected {} T {:.2} ball ({:+.2},{:+.2},{:+.2})",
                     sim.time_s(),
+                    ex.refused(),
                     t.phase,
                     t.catchable,
                     t.rejected,
