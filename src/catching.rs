@@ -35,10 +35,7 @@ pub struct ControllerArgs {
 pub fn controller(args: ControllerArgs) -> anyhow::Result<()> {
     let models = crate::models::load_or_train(&crate::models::dir(&args.models))?;
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
+    let rt = crate::net::runtime()?;
     rt.block_on(async move {
         let session = args.zenoh.open().await?;
         let stats = Arc::new(Mutex::new(ControllerStats::default()));

@@ -543,10 +543,7 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
     } else {
         Some(crate::models::load_or_train(&crate::models::dir(&args.models))?)
     };
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
+    let rt = crate::net::runtime()?;
     let stats = Arc::new(Mutex::new(ControllerStats::default()));
     let (results, summaries) = rt.block_on(async {
         let session = if args.attach {

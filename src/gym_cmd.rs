@@ -85,10 +85,7 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
         ..KeysConfig::default()
     };
     let backend = args.backend;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
+    let rt = crate::net::runtime()?;
     rt.block_on(async move {
         let session = args.zenoh.open().await?;
         let stats = match backend {

@@ -108,10 +108,7 @@ pub struct StatusArgs {
 
 /// Runs `catchds status`.
 pub fn status(args: StatusArgs) -> anyhow::Result<()> {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
+    let rt = runtime()?;
     rt.block_on(async move {
         let session = args.zenoh.open().await?;
         let replies = session
@@ -139,4 +136,13 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
         session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
         Ok(())
     })
+}
+
+/// The tokio runtime of every subcommand that opens a Zenoh session: two worker threads
+/// (this project's machines have two cores; Zenoh runs its own threads beside them).
+pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?)
 }

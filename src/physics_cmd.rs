@@ -58,13 +58,6 @@ pub fn load_scenario(spec: &str) -> anyhow::Result<Scenario> {
     }
 }
 
-fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
-    Ok(tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?)
-}
-
 /// Completes on SIGINT or SIGTERM.
 pub async fn shutdown_signal() {
     let ctrl_c = tokio::signal::ctrl_c();
@@ -107,7 +100,7 @@ pub fn physics(args: PhysicsArgs) -> anyhow::Result<()> {
     cfg.extra_scenarios = extra;
     cfg.seed = args.seed;
     cfg.auto_reset_s = (args.auto_reset >= 0.0).then_some(args.auto_reset);
-    runtime()?.block_on(async move {
+    crate::net::runtime()?.block_on(async move {
         let session = args.zenoh.open().await?;
         let stats = catchds_physics::service::run(&session, cfg, shutdown_signal()).await?;
         eprintln!(

@@ -18,10 +18,7 @@ pub fn router(mut args: RouterArgs) -> anyhow::Result<()> {
     if args.zenoh.mode != Some(crate::net::Mode::Router) {
         anyhow::bail!("catchds router runs a zenoh router: leave --mode out or give --mode router");
     }
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
+    let rt = crate::net::runtime()?;
     rt.block_on(async move {
         let session = args.zenoh.open().await?;
         tracing::info!(zid = %session.zid(), "zenoh router up; Ctrl-C or SIGTERM stops it");
