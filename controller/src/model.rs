@@ -254,28 +254,41 @@ pub fn save_ds(ds: &Ds, training: Option<TrainReport>, path: &Path) -> Result<()
         path: path.display().to_string(),
         reason: e.to_string(),
     })?;
+    write_text(path, &text)
+}
+
+/// Parses and checks a DS from JSON text; `origin` names it in errors.
+pub fn parse_ds(text: &str, origin: &str) -> Result<Ds, ModelError> {
+    from_json::<DsFile>(text, origin)?.into_ds(origin)
+}
+
+/// Reads, checks and builds a DS from `path`.
+pub fn load_ds(path: &Path) -> Result<Ds, ModelError> {
+    parse_ds(&read_text(path)?, &path.display().to_string())
+}
+
+/// Reads a model file's text.
+pub(crate) fn read_text(path: &Path) -> Result<String, ModelError> {
+    std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Writes a model file's text.
+pub(crate) fn write_text(path: &Path, text: &str) -> Result<(), ModelError> {
     std::fs::write(path, text).map_err(|source| ModelError::Io {
         path: path.display().to_string(),
         source,
     })
 }
 
-/// Parses and checks a DS from JSON text; `origin` names it in errors.
-pub fn parse_ds(text: &str, origin: &str) -> Result<Ds, ModelError> {
-    let file: DsFile = serde_json::from_str(text).map_err(|e| ModelError::Json {
+/// Parses a model file's JSON text into its file form; `origin` names it in errors.
+pub(crate) fn from_json<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> Result<T, ModelError> {
+    serde_json::from_str(text).map_err(|e| ModelError::Json {
         path: origin.to_string(),
         reason: e.to_string(),
-    })?;
-    file.into_ds(origin)
-}
-
-/// Reads, checks and builds a DS from `path`.
-pub fn load_ds(path: &Path) -> Result<Ds, ModelError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-        path: path.display().to_string(),
-        source,
-    })?;
-    parse_ds(&text, &path.display().to_string())
+    })
 }
 
 #[cfg(test)]

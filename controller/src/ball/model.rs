@@ -269,28 +269,17 @@ impl BallModel {
 
     /// Writes the model to `path` as JSON.
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        std::fs::write(path, self.to_json()).map_err(|source| ModelError::Io {
-            path: path.display().to_string(),
-            source,
-        })
+        crate::model::write_text(path, &self.to_json())
     }
 
     /// Parses and checks a model from JSON text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ModelError> {
-        let file: BallFile = serde_json::from_str(text).map_err(|e| ModelError::Json {
-            path: origin.to_string(),
-            reason: e.to_string(),
-        })?;
-        file.into_model(origin)
+        crate::model::from_json::<BallFile>(text, origin)?.into_model(origin)
     }
 
     /// Reads, checks and builds a model from `path`.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::parse(&text, &path.display().to_string())
+        Self::parse(&crate::model::read_text(path)?, &path.display().to_string())
     }
 }
 
