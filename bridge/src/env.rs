@@ -538,22 +538,13 @@ impl CatchEnv {
     }
 
     fn info(&self, ep: &Episode) -> GymInfo {
-        GymInfo {
-            seed: ep.seed,
-            scenario: ep.scenario.clone(),
-            steps: ep.steps,
-            time_s: ep.sim.time_s(),
-            outcome: None,
-            reason: None,
-            distance_m: ep.distance_m,
-            reward_approach: 0.0,
-            reward_catch: 0.0,
-            reward_effort: 0.0,
-            action_clipped: false,
-            expert_action: None,
-            expert_command: None,
-            expert_phase: None,
-        }
+        GymInfo::running(
+            ep.seed,
+            ep.scenario.clone(),
+            ep.steps,
+            ep.sim.time_s(),
+            ep.distance_m,
+        )
     }
 
     fn expert_info(&self, ep: &Episode, info: &mut GymInfo) {

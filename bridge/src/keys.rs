@@ -177,22 +177,13 @@ impl KeysEnv {
     }
 
     fn info(&self, ep: &Episode) -> GymInfo {
-        GymInfo {
-            seed: ep.seed,
-            scenario: ep.scenario.clone(),
-            steps: ep.steps,
-            time_s: self.time_s(ep),
-            outcome: None,
-            reason: None,
-            distance_m: ep.distance_m.unwrap_or(0.0),
-            reward_approach: 0.0,
-            reward_catch: 0.0,
-            reward_effort: 0.0,
-            action_clipped: false,
-            expert_action: None,
-            expert_command: None,
-            expert_phase: None,
-        }
+        GymInfo::running(
+            ep.seed,
+            ep.scenario.clone(),
+            ep.steps,
+            self.time_s(ep),
+            ep.distance_m.unwrap_or(0.0),
+        )
     }
 
     fn time_s(&self, ep: &Episode) -> f64 {

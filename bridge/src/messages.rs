@@ -235,6 +235,29 @@ pub struct GymInfo {
     pub expert_phase: Option<Phase>,
 }
 
+impl GymInfo {
+    /// The info of an episode in progress, before the step's outcome and reward terms are
+    /// filled in: no outcome, zero reward terms, nothing clipped, no expert.
+    pub fn running(seed: u64, scenario: String, steps: u64, time_s: f64, distance_m: f64) -> Self {
+        Self {
+            seed,
+            scenario,
+            steps,
+            time_s,
+            outcome: None,
+            reason: None,
+            distance_m,
+            reward_approach: 0.0,
+            reward_catch: 0.0,
+            reward_effort: 0.0,
+            action_clipped: false,
+            expert_action: None,
+            expert_command: None,
+            expert_phase: None,
+        }
+    }
+}
+
 /// Server-side wall-clock figures of one request (not part of `info`, so that `info` stays
 /// deterministic).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
