@@ -179,6 +179,20 @@ class Client:
             f"start one with `catchds gym --listen {self.endpoints[0] if self.endpoints else 'tcp/0.0.0.0:7447'}`"
         )
 
+    def release(self, env: str, client_id: int, timeout: float) -> None:
+        """Gives env ``env`` back to the server (a ``GymReset`` with ``release``). Errors are
+        swallowed: the server may be gone, and its idle timeout frees the env anyway."""
+        msg = {
+            "version": PROTOCOL_VERSION,
+            "client": client_id,
+            "params": {"seed": None, "scenario": None, "action_mode": "joint", "expert": False},
+            "release": True,
+        }
+        try:
+            self.query(key_reset(env), pack(msg), timeout)
+        except Exception:  # noqa: BLE001 - see the docstring
+            pass
+
     def query(self, key: str, payload: bytes | None, timeout: float) -> Any:
         """Sends one query and returns the decoded reply, or raises the typed error."""
         started = time.monotonic()

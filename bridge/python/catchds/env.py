@@ -208,14 +208,5 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._closed:
             return
         self._closed = True
-        msg = {
-            "version": _client.PROTOCOL_VERSION,
-            "client": self.client_id,
-            "params": {"seed": None, "scenario": None, "action_mode": "joint", "expert": False},
-            "release": True,
-        }
-        try:
-            self._client.query(self._k_reset, _client.pack(msg), min(self.timeout, 2.0))
-        except Exception:  # noqa: BLE001 - the server may be gone; the idle timeout frees the env
-            pass
+        self._client.release(self.env_id, self.client_id, min(self.timeout, 2.0))
         super().close()

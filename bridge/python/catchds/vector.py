@@ -222,16 +222,7 @@ class CatchVectorEnv(VectorEnv):
     def close_extras(self, **kwargs: Any) -> None:
         """Gives the envs back to the server."""
         for e in self.env_ids:
-            msg = {
-                "version": _client.PROTOCOL_VERSION,
-                "client": self.client_id,
-                "params": {"seed": None, "scenario": None, "action_mode": "joint", "expert": False},
-                "release": True,
-            }
-            try:
-                self._client.query(_client.key_reset(e), _client.pack(msg), min(self.timeout, 2.0))
-            except Exception:  # noqa: BLE001 - the idle timeout frees it anyway
-                pass
+            self._client.release(e, self.client_id, min(self.timeout, 2.0))
 
 
 __all__ = ["CatchVectorEnv", "InvalidActionError"]
