@@ -15,12 +15,18 @@ fn main() {
     let proto = Catcher::new(models, CatcherConfig::default()).unwrap();
     let quiet = args.get(3).is_some_and(|a| a == "--ticks");
     let phases = args.get(3).is_some_and(|a| a == "--phases");
+    // One line per seed: where (palm frame) and when the ball left the hand.
+    let exits = args.get(3).is_some_and(|a| a == "--exits");
+    let quiet = quiet || exits;
     let mut times: Vec<(f64, String)> = Vec::new();
     for seed in 1..=seeds {
         let mut sim = Sim::new(&scen, seed).unwrap();
         let mut ex = Expert::new(&proto);
         let (mut balls, mut states, mut contacts) = (Vec::new(), Vec::new(), Vec::new());
         let mut touched = None;
+        let mut exit: Option<String> = None;
+        let mut ever_grasped = false;
+        let mut last_in_palm = (nalgebra::Vector3::zeros(), 0.0);
         let mut cmd = sim.hold_command();
         if !quiet {
             println!("== seed {seed}");
@@ -61,6 +67,42 @@ fn main() {
             w.hand_contacts(&mut contacts);
             if touched.is_none() && !contacts.is_empty() {
                 touched = Some(sim.time_s());
+                if !quiet {
+                    let (v, n) = last_in_palm;
+                    println!(
+                        "incoming v in palm frame ({:+.2},{:+.2},{:+.2}) |v| {:.2}, palm normal vs -v {:.1} deg",
+                        v.x,
+                        v.y,
+                        v.z,
+                        v.norm(),
+                        n
+                    );
+                }
+            }
+            {
+                let palm = w.palm_pose();
+                let v = w.ball_state().velocity_m_s;
+                let vp = palm.rotation.transpose() * v;
+                last_in_palm = (vp, (-vp.z / vp.norm()).acos().to_degrees());
+            }
+            if let Some(t0) = touched.filter(|_| exits) {
+                let palm = w.palm_pose();
+                let b = w.ball_state();
+                let p = palm.rotation.transpose() * (b.position_m - palm.position_m);
+                ever_grasped |= sim.grasped();
+                if p.norm() > 0.07 && exit.is_none() {
+                    let g = palm.rotation.transpose() * nalgebra::Vector3::new(0.0, 0.0, -1.0);
+                    exit = Some(format!(
+                        "left after {:.2} s at ({:+.3},{:+.3},{:+.3}) g ({:+.2},{:+.2},{:+.2}) grasped before {ever_grasped}",
+                        sim.time_s() - t0,
+                        p.x,
+                        p.y,
+                        p.z,
+                        g.x,
+                        g.y,
+                        g.z
+                    ));
+                }
             }
             if let Some(t0) = touched.filter(|_| !quiet) {
                 let palm = w.palm_pose();
@@ -77,9 +119,21 @@ fn main() {
                             HandPart::Palm => "palm".to_string(),
                             HandPart::Finger(k) => format!("f{k}"),
                         };
-                        format!("{name}({:+.2},{:+.2},{:+.2})", n.x, n.y, n.z)
+                        let t = if c.touching() { "*" } else { "" };
+                        format!(
+                            "{name}{t}({:+.2},{:+.2},{:+.2} gap {:.1}mm)",
+                            n.x,
+                            n.y,
+                            n.z,
+                            c.gap_m * 1e3
+                        )
                     })
                     .collect();
+                let closure = 1.0
+                    - catchds_controller::hand::Hand::icub(catchds_controller::hand::ClosedPreset::Real)
+                        .grasp_of(w.hand_q())
+                        .unwrap_or(1.0);
+                print!("closure {closure:.2} ");
                 println!(
                     "t {:.2} phase {:?} ball@palm ({:+.3},{:+.3},{:+.3}) v ({:+.2},{:+.2},{:+.2}) g ({:+.2},{:+.2},{:+.2}) hand_q0..3 {:.2} {:.2} {:.2} {:.2} grasped {} {}",
                     sim.time_s(),
@@ -105,6 +159,14 @@ fn main() {
                 }
             }
             if sim.outcome().is_some() {
+                if exits {
+                    let o = sim.outcome().map(|o| o.outcome);
+                    println!(
+                        "seed {seed} {o:?} touched {} {}",
+                        touched.is_some(),
+                        exit.clone().unwrap_or_default()
+                    );
+                }
                 if quiet {
                     break;
                 }

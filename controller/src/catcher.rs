@@ -52,7 +52,7 @@ use catchds_schemas::robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, RobotDe
 use nalgebra::{SVector, Vector3};
 
 use crate::ball::{
-    BallDynamics, BallFilter, BallModel, FilterConfig, Observation, ObservationError, PathPoint,
+    BallDynamics, BallFilter, BallModel, FilterConfig, GRAVITY_M_S2, Observation, ObservationError, PathPoint,
 };
 use crate::catchpoint::{Catch, CatchConfig, CatchPlanner, NotCatchable};
 use crate::hand::{ClosedPreset, Hand};
@@ -104,6 +104,13 @@ pub struct CatcherConfig {
     pub hold_s: f64,
     /// Joint speed of the return to rest [rad/s] (default: `1.0`).
     pub return_speed_rad_s: f64,
+    /// While reaching, the hand turns about the palm normal so that the fingers point where
+    /// a ball landing on the palm would roll in this time: along d = v τ + ½ g τ², v the
+    /// ball's predicted velocity at the catch, g gravity (an IK finger hint, in the null
+    /// space of the palm position and direction). The ball then rolls into the curled
+    /// fingers instead of off the open little-finger side or the heel. `0` leaves the roll
+    /// to the IK \[s\] (default: `0.15`).
+    pub roll_horizon_s: f64,
 }
 
 impl Default for CatcherConfig {
@@ -128,6 +135,7 @@ impl Default for CatcherConfig {
             cup_rho: 0.45,
             hold_s: 1.0,
             return_speed_rad_s: 1.0,
+            roll_horizon_s: 0.15,
         }
     }
 }
@@ -236,6 +244,8 @@ pub struct Catcher {
     wanted_s: f64,
     predicted_s: f64,
     planned_catch_s: Option<f64>,
+    /// The ball's predicted velocity at the planned catch \[m/s\].
+    ball_v_catch: Vector3<f64>,
     catchable: bool,
     misses: usize,
     phase_since_s: f64,
@@ -291,6 +301,12 @@ impl CatcherConfig {
             self.return_speed_rad_s,
             self.return_speed_rad_s > 0.0,
             "must be > 0",
+        )?;
+        check(
+            "roll_horizon_s",
+            self.roll_horizon_s,
+            (0.0..=1.0).contains(&self.roll_horizon_s),
+            "must lie within [0, 1] s",
         )?;
         self.timing
             .validate()
@@ -364,6 +380,7 @@ impl Catcher {
             wanted_s: 0.0,
             predicted_s: 0.0,
             planned_catch_s: None,
+            ball_v_catch: Vector3::zeros(),
             catchable: false,
             misses: 0,
             phase_since_s: 0.0,
@@ -535,6 +552,7 @@ impl Catcher {
 
     fn accept_plan(&mut self, c: &Catch, now_s: f64) {
         self.goal = Self::goal_of(c);
+        self.ball_v_catch = c.ball_velocity_m_s;
         self.wanted_s = (c.t_catch_s - self.onset_s).max(self.cfg.dt_s);
         self.planned_catch_s = Some(c.t_catch_s);
         self.catchable = true;
@@ -560,7 +578,12 @@ impl Catcher {
     fn track_xi(&mut self) {
         let p = [self.xi[0], self.xi[1], self.xi[2]];
         let o = [self.xi[3], self.xi[4], self.xi[5]];
-        if let Ok(target) = IkTarget::normalised(p, o) {
+        if let Ok(mut target) = IkTarget::normalised(p, o) {
+            let tau = self.cfg.roll_horizon_s;
+            if tau > 0.0 {
+                let d = self.ball_v_catch * tau + GRAVITY_M_S2 * (0.5 * tau * tau);
+                target = target.with_finger_hint(d.into()).unwrap_or(target);
+            }
             let sol = self.ik.solve(&target, &self.q_cmd);
             if sol.q.iter().all(|v| v.is_finite()) {
                 self.q_cmd = sol.q;

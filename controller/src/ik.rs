@@ -11,6 +11,18 @@
 //! a length ℓ ([`IkConfig::direction_weight_m`], 0.1 m: 1 rad counts as 10 cm), so that the
 //! task is homogeneous in metres.
 //!
+//! # Finger hint (secondary task)
+//! A target may carry a finger hint h ([`IkTarget::with_finger_hint`]): turn the finger axis
+//! x towards h projected on the palm plane, as far as the primary task leaves free. Each
+//! step adds dq₂ = N v (r − v·dq₁)/(vᵀ N v) to the primary step dq₁, with v the roll row
+//! (each joint's angular velocity about the palm normal o), N = I − J⁺J the projector onto
+//! the primary task's null space (J⁺ the damped pseudo-inverse above, joints stopped at a
+//! limit left out) and r the signed roll angle to the projected hint, weighted by that
+//! projection's length (a hint along o asks nothing) and clamped to
+//! [`IkConfig::roll_step_rad`] (task priority: Nakamura, Hanafusa & Yoshikawa 1987). Once the
+//! primary task is met, a solve goes on while the roll error shrinks, to
+//! [`IkConfig::roll_tolerance_rad`]; solutions are ranked by the primary error first.
+//!
 //! # Step
 //! Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e (Nakamura & Hanafusa 1986; Wampler 1986), J the 5×10 task
 //! Jacobian with the columns of blocked torso links zeroed. J Jᵀ is decomposed by a 5×5
@@ -131,6 +143,11 @@ pub struct IkConfig {
     pub max_direction_step_rad: f64,
     /// An attempt stops when its error has not decreased for this many steps (default: `6`).
     pub stall_iterations: usize,
+    /// Roll about the palm normal fed to one step at most, towards a target's finger hint
+    /// \[rad\] (default: `0.1`).
+    pub roll_step_rad: f64,
+    /// A finger hint counts as met within this roll error \[rad\] (default: `0.05`).
+    pub roll_tolerance_rad: f64,
 }
 
 impl Default for IkConfig {
@@ -152,6 +169,8 @@ impl Default for IkConfig {
             max_position_step_m: 0.1,
             max_direction_step_rad: 0.6,
             stall_iterations: 6,
+            roll_step_rad: 0.1,
+            roll_tolerance_rad: 0.05,
         }
     }
 }
@@ -169,6 +188,8 @@ impl IkConfig {
             ("singular_threshold", self.singular_threshold),
             ("max_position_step_m", self.max_position_step_m),
             ("max_direction_step_rad", self.max_direction_step_rad),
+            ("roll_step_rad", self.roll_step_rad),
+            ("roll_tolerance_rad", self.roll_tolerance_rad),
         ];
         for (field, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -254,6 +275,7 @@ pub enum IkError {
 pub struct IkTarget {
     position_m: Vector3<f64>,
     palm_direction: Vector3<f64>,
+    finger_hint: Option<Vector3<f64>>,
 }
 
 impl IkTarget {
@@ -266,6 +288,7 @@ impl IkTarget {
         Ok(Self {
             position_m: p,
             palm_direction: o / norm,
+            finger_hint: None,
         })
     }
 
@@ -275,7 +298,32 @@ impl IkTarget {
         Ok(Self {
             position_m: p,
             palm_direction: o / norm,
+            finger_hint: None,
         })
+    }
+
+    /// The same target with a secondary wish for the roll about the palm normal, which the
+    /// primary task leaves free: turn the finger axis (palm x) towards `direction` (any
+    /// finite nonzero vector, root frame; normalised), in the primary task's null space
+    /// (see the module docs). The catcher passes gravity, −z: fingers pointing downhill, so
+    /// a ball on a tilted palm rolls into the fingers instead of off an open edge.
+    pub fn with_finger_hint(mut self, direction: [f64; 3]) -> Result<Self, IkError> {
+        for (index, value) in direction.iter().enumerate() {
+            if !value.is_finite() {
+                return Err(IkError::NonFinite {
+                    what: "finger_hint",
+                    index,
+                    value: *value,
+                });
+            }
+        }
+        let d = Vector3::from(direction);
+        let norm = d.norm();
+        if norm < ZERO_NORM {
+            return Err(IkError::ZeroDirection { norm });
+        }
+        self.finger_hint = Some(d / norm);
+        Ok(self)
     }
 
     /// From slices of length 3 (for wire/CLI input).
@@ -292,6 +340,7 @@ impl IkTarget {
         Self {
             position_m: pose.position_m,
             palm_direction: o / o.norm(),
+            finger_hint: None,
         }
     }
 
@@ -303,6 +352,11 @@ impl IkTarget {
     /// Wanted palm direction (unit), root frame.
     pub fn palm_direction(&self) -> &Vector3<f64> {
         &self.palm_direction
+    }
+
+    /// The direction the finger axis should turn towards, if any (unit, root frame).
+    pub fn finger_hint(&self) -> Option<&Vector3<f64>> {
+        self.finger_hint.as_ref()
     }
 }
 
@@ -352,6 +406,8 @@ struct Attempt {
     perr: f64,
     derr: f64,
     cost: f64,
+    /// Weighted roll error towards the finger hint (0 without one).
+    roll: f64,
     iterations: usize,
 }
 
@@ -469,27 +525,40 @@ impl IkSolver {
             perr: f64::INFINITY,
             derr: f64::INFINITY,
             cost: f64::INFINITY,
+            roll: 0.0,
             iterations: 0,
         };
+        let within =
+            |perr: f64, derr: f64| perr <= cfg.position_tolerance_m && derr <= cfg.direction_tolerance_rad;
         let mut since_improved = 0;
         let mut iterations = 0;
         loop {
             let pose = self.kin.fk_jacobian(&q, &mut j6);
             let (ep, eo, perr, derr) = errors(&pose, target);
+            let (roll_angle, roll_weight) = roll_error(&pose, target);
+            let roll = roll_angle * roll_weight;
             let cost = perr * perr + (l * derr) * (l * derr);
-            if cost < best.cost * (1.0 - 1e-9) {
+            // Once the primary task is met, a smaller roll error is the improvement.
+            let better = if within(perr, derr) && within(best.perr, best.derr) {
+                roll.abs() < best.roll.abs() - 1e-6
+            } else {
+                cost < best.cost * (1.0 - 1e-9)
+            };
+            if better {
                 best = Attempt {
                     q,
                     perr,
                     derr,
                     cost,
+                    roll,
                     iterations,
                 };
                 since_improved = 0;
             } else {
                 since_improved += 1;
             }
-            let converged = perr <= cfg.position_tolerance_m && derr <= cfg.direction_tolerance_rad;
+            let converged =
+                within(perr, derr) && (roll.abs() <= cfg.roll_tolerance_rad || since_improved >= 2);
             if converged || iterations >= cap || since_improved >= cfg.stall_iterations {
                 break;
             }
@@ -516,7 +585,10 @@ impl IkSolver {
                 jt[(4, c)] = l * y.dot(&w);
             }
 
-            let dq = self.clamped_step(&q, jt, e);
+            let mut dq = self.clamped_step(&q, &mut jt, e);
+            if roll_weight > 0.0 {
+                dq += self.roll_step(&jt, &j6, &pose, &dq, roll_angle, roll_weight);
+            }
             let next = self.kin.project(&(q + dq));
             if next.iter().any(|v| !v.is_finite()) {
                 break; // cannot happen with finite input; never hand out NaN
@@ -532,6 +604,7 @@ impl IkSolver {
                 perr,
                 derr,
                 cost: f64::MAX,
+                roll: 0.0,
                 iterations,
             };
         }
@@ -539,13 +612,14 @@ impl IkSolver {
     }
 
     /// DLS step with the active-set joint-limit clamping described in the module doc.
-    fn clamped_step(&self, q: &JointVector, mut jt: TaskJacobian, mut e: TaskVector) -> JointVector {
+    /// `jt` is left with the columns of the joints it stopped at a limit zeroed.
+    fn clamped_step(&self, q: &JointVector, jt: &mut TaskJacobian, mut e: TaskVector) -> JointVector {
         let lo = self.kin.lower();
         let hi = self.kin.upper();
         let mut fixed = JointVector::zeros();
         let mut dq = JointVector::zeros();
         for pass in 0..3 {
-            dq = self.dls(&jt, &e);
+            dq = self.dls(jt, &e);
             let mut clamped_any = false;
             for i in 0..DOF {
                 if !self.kin.is_free(i) || jt.column(i).iter().all(|v| *v == 0.0) {
@@ -578,6 +652,44 @@ impl IkSolver {
             }
         }
         dq
+    }
+
+    /// The secondary roll step: dq₂ = N v (r − v·dq₁) / (vᵀ N v), v the roll row (the
+    /// palm normal's component of each joint's angular velocity), N = I − J⁺J the primary
+    /// task's null-space projector (J⁺ the damped pseudo-inverse, joints stopped at a limit
+    /// excluded), r the wanted roll this step (Nakamura, Hanafusa & Yoshikawa 1987).
+    fn roll_step(
+        &self,
+        jt: &TaskJacobian,
+        j6: &Jacobian,
+        pose: &PalmPose,
+        dq1: &JointVector,
+        angle: f64,
+        weight: f64,
+    ) -> JointVector {
+        let o = pose.palm_direction();
+        let mut v = JointVector::zeros();
+        for c in 0..DOF {
+            if jt.column(c).iter().any(|x| *x != 0.0) {
+                v[c] = o.dot(&Vector3::new(j6[(3, c)], j6[(4, c)], j6[(5, c)]));
+            }
+        }
+        let nv = v - self.dls(jt, &(*jt * v));
+        let denom = v.dot(&nv);
+        // The roll is (nearly) fixed by the primary task here: nothing to gain.
+        if denom < 1e-3 * v.norm_squared().max(1e-12) {
+            return JointVector::zeros();
+        }
+        let step = self.cfg.roll_step_rad;
+        let wanted = (angle * weight).clamp(-step, step);
+        let alpha = (wanted - v.dot(dq1)) / denom;
+        let dq2 = nv * alpha;
+        let big = dq2.amax();
+        if big > 2.0 * step {
+            dq2 * (2.0 * step / big)
+        } else {
+            dq2
+        }
     }
 
     /// Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e with singularity-dependent λ.
@@ -624,6 +736,23 @@ fn errors(pose: &PalmPose, target: &IkTarget) -> (Vector3<f64>, Vector3<f64>, f6
         pose.rotation.column(0) * std::f64::consts::PI
     };
     (ep, eo, ep.norm(), theta)
+}
+
+/// Signed angle about the palm normal from the finger axis to the target's finger hint
+/// projected on the palm plane, and the length of that projection (0 without a hint, or
+/// with the hint along the normal: then the roll does not matter).
+fn roll_error(pose: &PalmPose, target: &IkTarget) -> (f64, f64) {
+    let Some(h) = target.finger_hint() else {
+        return (0.0, 0.0);
+    };
+    let o = pose.palm_direction();
+    let proj = h - o * o.dot(h);
+    let s = proj.norm();
+    if s < 1e-6 {
+        return (0.0, 0.0);
+    }
+    let x = pose.rotation.column(0);
+    (x.cross(&proj).dot(&o).atan2(x.dot(&proj)), s)
 }
 
 fn clamp_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
@@ -722,6 +851,61 @@ mod tests {
         assert!(
             (derr - std::f64::consts::PI).abs() < 1e-9 && (eo.norm() - std::f64::consts::PI).abs() < 1e-9
         );
+    }
+
+    #[test]
+    fn a_finger_hint_turns_the_hand_about_the_palm_normal_only() {
+        let s = solver();
+        let kin = s.kinematics();
+        // A reachable palm pose in front of the chest, tilted 45° off vertical.
+        let target = IkTarget::normalised([-0.28, 0.12, 0.05], [-1.0, -0.2, 1.0]).expect("finite");
+        let plain = s.solve(&target, &kin.rest());
+        assert!(plain.reachable, "{plain:?}");
+        let pose = kin.fk(&plain.q);
+        // Hint: the finger axis downhill (gravity projected on the palm plane).
+        let hinted_target = target.with_finger_hint([0.0, 0.0, -1.0]).expect("finite");
+        let mut q = plain.q;
+        // Tracking: a few warm-started solves, as the catcher does tick after tick.
+        for _ in 0..10 {
+            q = s.solve(&hinted_target, &q).q;
+        }
+        let hinted = kin.fk(&q);
+        // The angle between the finger axis and gravity projected on the palm plane.
+        let off_downhill = |p: &PalmPose| {
+            let o = p.palm_direction();
+            let g = -Vector3::z();
+            let along = (g - o * o.dot(&g)).normalize();
+            p.finger_direction().dot(&along).clamp(-1.0, 1.0).acos()
+        };
+        assert!(
+            off_downhill(&pose) > 0.3,
+            "the plain solution is not downhill already"
+        );
+        assert!(
+            off_downhill(&hinted) < 0.1,
+            "{} rad off downhill",
+            off_downhill(&hinted)
+        );
+        // The primary task is still met.
+        let (perr, derr) = s.residual(&hinted_target, &q);
+        assert!(perr < 1e-3 && derr < 2f64.to_radians(), "{perr} {derr}");
+        // A hint along the palm normal asks nothing; bad hints are typed errors.
+        let along = target
+            .with_finger_hint(pose.palm_direction().into())
+            .expect("finite");
+        let sol = s.solve(&along, &plain.q);
+        assert!((sol.q - plain.q).amax() < 1e-9, "no roll wanted, no motion");
+        assert!(matches!(
+            target.with_finger_hint([f64::NAN, 0.0, 0.0]),
+            Err(IkError::NonFinite {
+                what: "finger_hint",
+                ..
+            })
+        ));
+        assert!(matches!(
+            target.with_finger_hint([0.0; 3]),
+            Err(IkError::ZeroDirection { .. })
+        ));
     }
 
     #[test]

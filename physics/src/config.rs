@@ -130,7 +130,7 @@ impl Default for MotorConfig {
 /// ball hitting the hand does not bounce off it: the contact is plastic, like a ball landing
 /// in a gloved hand) and their friction combined by `Max` (the grippy hand wins over the
 /// ball's own coefficient), so μ = `friction` for every ball–hand contact. These rules are
-/// what [`crate::EpisodeConfig::grasp_max_normal_dot`] is derived from.
+/// what the catch detector's force-closure test ([`crate::grasp`]) takes μ from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HandConfig {

@@ -45,6 +45,7 @@
 pub mod ball;
 pub mod bench;
 pub mod config;
+pub mod grasp;
 pub mod hand;
 pub mod scenario;
 pub mod scene;

@@ -319,12 +319,6 @@ pub struct EpisodeConfig {
     pub grasp_min_closure: f64,
     /// A grasped ball is let go when the closure falls below this (default: `0.3`).
     pub release_closure: f64,
-    /// A palm contact and a finger contact grasp the ball when the dot product of their
-    /// normals (directions they push the ball) is at most this (default: `0.0`). With the
-    /// hand's friction μ = 1 ([`crate::HandConfig`]) two contacts on a sphere hold it
-    /// against any force in their plane when the angle between their normals is at least
-    /// 180° − 2·atan μ = 90° (antipodal grasp with friction cones), i.e. dot ≤ 0.
-    pub grasp_max_normal_dot: f64,
     /// "Within the hand": ball centre within this distance of the palm origin \[m\]
     /// (default: `0.08`).
     pub hold_radius_m: f64,
@@ -345,7 +339,6 @@ impl Default for EpisodeConfig {
             hold_s: 0.5,
             grasp_min_closure: 0.5,
             release_closure: 0.3,
-            grasp_max_normal_dot: 0.0,
             hold_radius_m: 0.08,
             hold_speed_m_s: 0.5,
             bounds_min_m: [-4.5, -3.0, -1.0],
@@ -558,9 +551,6 @@ impl Scenario {
                 "episode.release_closure",
                 "must not exceed grasp_min_closure (else a grasp is let go at once)".into(),
             );
-        }
-        if !(e.grasp_max_normal_dot.is_finite() && (-1.0..=1.0).contains(&e.grasp_max_normal_dot)) {
-            return v.bad("episode.grasp_max_normal_dot", "must lie within [-1, 1]".into());
         }
         v.positive("episode.hold_radius_m", e.hold_radius_m)?;
         v.positive("episode.hold_speed_m_s", e.hold_speed_m_s)?;

@@ -15,12 +15,12 @@
 //!   (gap ≤ [`crate::TOUCH_DISTANCE_M`]) records its time, the ball's position, and the
 //!   ball's speed at the last step before Rapier had any contact for it, speculative ones
 //!   included (the speed it arrived with: speculative contacts already slow it).
-//! - **Grasp**: while the ball touches the palm *and* a finger segment whose contact normal
-//!   is roughly opposite to the palm's (the normals, i.e. the directions palm and finger
-//!   push the ball, have a dot product ≤ [`EpisodeConfig::grasp_max_normal_dot`], default 0:
-//!   at least 90° apart, the antipodal condition for friction μ = 1), and the hand is closed
-//!   at least [`EpisodeConfig::grasp_min_closure`] (closure 1 − ρ, ρ from
-//!   [`Hand::grasp_of`]), the ball is held: [`World::grasp_ball`] fixes it to the palm body
+//! - **Grasp**: while the hand is closed at least [`EpisodeConfig::grasp_min_closure`]
+//!   (closure 1 − ρ, ρ from [`Hand::grasp_of`]) and the parts that touch the ball (palm,
+//!   finger and thumb segments) hold it in force closure with the ball–hand friction μ
+//!   ([`crate::grasp`]: their friction cones can resist any force on the ball; μ is the
+//!   larger of [`crate::HandConfig::friction`] and the ball's, the combine rule of the hand
+//!   colliders), the ball is held: [`World::grasp_ball`] fixes it to the palm body
 //!   with an impulse joint at its current pose and switches ball–hand contacts off. The
 //!   joint is made only from those real contacts; it is a stand-in for the finger forces a
 //!   kinematic hand cannot apply. A wire scene lets go of the wire at that moment. If the
@@ -53,10 +53,11 @@ use catchds_schemas::robot::{BOARD_DOF, RIGHT_ARM_BOARD_ORDER};
 use nalgebra::Vector3;
 
 use crate::ball::BallState;
+use crate::grasp::{MAX_CONTACTS, force_closure};
 use crate::scenario::{EpisodeConfig, Scenario};
 use crate::scene::{SceneInit, SceneRuntime};
 use crate::sensors::Sensors;
-use crate::world::{HandContact, HandPart, PHYSICS_DT_S, PhysicsError, STEPS_PER_CONTROL, World};
+use crate::world::{HandContact, PHYSICS_DT_S, PhysicsError, STEPS_PER_CONTROL, World};
 
 /// The [`Rng::fork`] stream of the seed the scene draws from.
 pub const SCENE_STREAM: u64 = 1;
@@ -116,17 +117,19 @@ struct Detector {
     max_steps: u64,
     ground_z_m: f64,
     radius_m: f64,
+    /// Ball–hand friction μ of the grasp test.
+    friction: f64,
 }
 
-/// Whether a touching palm contact and a touching finger contact push the ball from
-/// roughly opposite sides.
-fn opposed(contacts: &[HandContact], max_dot: f64) -> bool {
-    let touching = || contacts.iter().filter(|c| c.touching());
-    touching().filter(|c| c.part == HandPart::Palm).any(|p| {
-        touching()
-            .filter(|c| matches!(c.part, HandPart::Finger(_)))
-            .any(|f| p.normal.dot(&f.normal) <= max_dot)
-    })
+/// Whether the touching contacts hold the ball in force closure with friction `mu`.
+fn holds(contacts: &[HandContact], mu: f64) -> bool {
+    let mut normals = [Vector3::zeros(); MAX_CONTACTS];
+    let mut n = 0;
+    for c in contacts.iter().filter(|c| c.touching()).take(MAX_CONTACTS) {
+        normals[n] = c.normal;
+        n += 1;
+    }
+    n >= 2 && force_closure(&normals[..n], mu)
 }
 
 /// One episode: world, scene, sensors and catch detector.
@@ -178,6 +181,7 @@ impl Sim {
             max_steps: (scenario.max_duration_s() / PHYSICS_DT_S).round() as u64,
             ground_z_m: scenario.world.ground_z_m,
             radius_m: scenario.world.ball.radius_m,
+            friction: scenario.world.hand.friction.max(scenario.world.ball.friction),
         };
         Ok(Sim {
             scenario: scenario.clone(),
@@ -364,7 +368,7 @@ impl Sim {
         let closure = 1.0 - d.hand.grasp_of(self.world.hand_q()).unwrap_or(1.0);
         let c = &d.config;
         if !self.world.ball_grasped() {
-            if closure >= c.grasp_min_closure && opposed(&d.contacts, c.grasp_max_normal_dot) {
+            if closure >= c.grasp_min_closure && holds(&d.contacts, d.friction) {
                 self.world.grasp_ball();
                 self.scene.on_grasp(&mut self.world);
                 self.detector.held_since = Some(k);
@@ -410,6 +414,7 @@ impl Sim {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::world::HandPart;
 
     fn contact(part: HandPart, n: [f64; 3], gap_m: f64) -> HandContact {
         HandContact {
@@ -420,24 +425,31 @@ mod tests {
     }
 
     #[test]
-    fn a_grasp_needs_touching_palm_and_finger_contacts_on_opposite_sides() {
+    fn a_grasp_needs_touching_contacts_in_force_closure() {
         let palm = contact(HandPart::Palm, [0.0, 0.0, 1.0], 0.0);
         let over = contact(HandPart::Finger(3), [-0.9, 0.0, -0.2], -0.0002);
         let beside = contact(HandPart::Finger(3), [-0.9, 0.0, 0.3], 0.0);
-        assert!(opposed(&[palm, over], 0.0));
+        let other_side = contact(HandPart::Finger(9), [-0.9, -0.4, 0.3], 0.0);
+        let this_side = contact(HandPart::Finger(5), [-0.9, 0.4, 0.1], 0.0);
+        assert!(holds(&[palm, over], 1.0));
         assert!(
-            !opposed(&[palm, beside], 0.0),
+            !holds(&[palm, beside], 1.0),
             "a finger pushing up with the palm is no grasp"
         );
-        assert!(opposed(&[palm, beside], 0.35));
-        assert!(!opposed(&[over], 0.0), "no palm contact");
         assert!(
-            !opposed(&[contact(HandPart::Finger(0), [0.0, 0.0, 1.0], 0.0), over], 0.0),
-            "two fingers"
+            !holds(&[palm, this_side, other_side], 1.0),
+            "all push it back: it rolls out"
         );
+        let thumb = contact(HandPart::Finger(1), [0.3, -0.9, 0.1], 0.0);
+        assert!(
+            holds(&[palm, this_side, beside, thumb], 1.0),
+            "the thumb from the side closes it"
+        );
+        assert!(!holds(&[over], 1.0), "one contact");
+        assert!(!holds(&[palm, over], 0.05), "slippery");
         let speculative = contact(HandPart::Finger(3), [-0.9, 0.0, -0.2], 0.0015);
         assert!(
-            !opposed(&[palm, speculative], 0.0),
+            !holds(&[palm, speculative], 1.0),
             "a finger 1.5 mm away does not touch"
         );
     }
