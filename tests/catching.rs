@@ -49,8 +49,12 @@ struct Episode {
 
 /// Runs one episode of `scene`/`seed` with the catcher in the loop, checking every command.
 fn run(scene: &str, seed: u64) -> Episode {
+    run_with(scene, seed, CatcherConfig::default())
+}
+
+fn run_with(scene: &str, seed: u64, cfg: CatcherConfig) -> Episode {
     let limits = RobotDescription::icub(ArmVersion::V2).board_limits();
-    let mut catcher = Catcher::new(models(), CatcherConfig::default()).unwrap();
+    let mut catcher = Catcher::new(models(), cfg).unwrap();
     let scenario = Scenario::builtin(scene).unwrap();
     let mut sim = Sim::new(&scenario, seed).unwrap();
     let (mut obs, mut js) = (Vec::new(), Vec::new());
@@ -105,6 +109,25 @@ fn a_throw_out_of_reach_is_rejected_and_the_arm_does_not_move() {
     assert!(e.rejected, "phases {:?}", e.phases);
     assert!(!e.phases.contains(&Phase::Reach));
     assert_eq!(e.outcome, Some(Outcome::Missed));
+}
+
+#[test]
+fn facing_the_ball_and_turning_the_fingers_downhill_catch_more() {
+    // The same twelve throws with the palm facing the ball as closely as the arm allows
+    // and the fingers turned where the ball will roll (the defaults), and without: the
+    // catch point taken with up to the planner's 20° of tilt, the roll left to the IK.
+    let plain = CatcherConfig {
+        facing_tilt_rad: CatcherConfig::default().catch.max_tilt_rad,
+        roll_horizon_s: 0.0,
+        ..CatcherConfig::default()
+    };
+    let caught = |cfg: CatcherConfig| {
+        (1..=12)
+            .filter(|&seed| run_with("throw", seed, cfg).outcome == Some(Outcome::Caught))
+            .count()
+    };
+    let (with, without) = (caught(CatcherConfig::default()), caught(plain));
+    assert!(with > without, "caught {with} with, {without} without");
 }
 
 /// Runs a throw until the catcher is reaching; returns the two identical catchers and sim.

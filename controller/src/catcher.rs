@@ -23,7 +23,12 @@
 //!   at the measured palm pose with ρ = 1). [`CatcherConfig::reject_ticks`] consecutive
 //!   "not catchable" verdicts → `return`, and the episode counts as a rejection (the paper:
 //!   "if the object is not catchable, the robot does not move").
-//! - `reach`: the timed DS toward ξᵍ. A tick whose plan fails (the ball lost for a moment,
+//! - Planning looks first for a catch point where the palm can face the ball within
+//!   [`CatcherConfig::facing_tilt_rad`] (3°), and only then allows the planner's tilt
+//!   (20°): a ball arriving off the palm normal keeps its sideways speed and rolls out.
+//! - `reach`: the timed DS toward ξᵍ; the IK turns the hand about the palm normal so the
+//!   fingers point where the ball would roll after landing
+//!   ([`CatcherConfig::roll_horizon_s`]). A tick whose plan fails (the ball lost for a moment,
 //!   or a bad prediction) keeps the last plan; [`CatcherConfig::abort_ticks`] failures in a
 //!   row → `return`. While reaching the hand is held cupped at [`CatcherConfig::cup_rho`]
 //!   (see below).
@@ -111,6 +116,11 @@ pub struct CatcherConfig {
     /// fingers instead of off the open little-finger side or the heel. `0` leaves the roll
     /// to the IK \[s\] (default: `0.15`).
     pub roll_horizon_s: f64,
+    /// Catch points are searched first with the palm within this angle of −v̂, and only
+    /// if none is found with the planner's [`CatchConfig::max_tilt_rad`]: a ball arriving
+    /// along the palm normal keeps no sideways speed to roll out with \[rad\] (default:
+    /// `0.05`, 3°).
+    pub facing_tilt_rad: f64,
 }
 
 impl Default for CatcherConfig {
@@ -136,6 +146,7 @@ impl Default for CatcherConfig {
             hold_s: 1.0,
             return_speed_rad_s: 1.0,
             roll_horizon_s: 0.15,
+            facing_tilt_rad: 0.05,
         }
     }
 }
@@ -229,6 +240,8 @@ pub struct Catcher {
     rest: JointVector,
     timing: TimingController,
     planner: CatchPlanner,
+    /// The same planner with the palm tilt bound [`CatcherConfig::facing_tilt_rad`].
+    facing: CatchPlanner,
     filter: BallFilter,
     path: Box<[PathPoint; MAX_PATH]>,
     path_len: usize,
@@ -303,6 +316,12 @@ impl CatcherConfig {
             "must be > 0",
         )?;
         check(
+            "facing_tilt_rad",
+            self.facing_tilt_rad,
+            self.facing_tilt_rad > 0.0 && self.facing_tilt_rad.is_finite(),
+            "must be a finite angle > 0",
+        )?;
+        check(
             "roll_horizon_s",
             self.roll_horizon_s,
             (0.0..=1.0).contains(&self.roll_horizon_s),
@@ -351,6 +370,11 @@ impl Catcher {
         let rest = kin.rest();
         let timing = TimingController::new(cfg.timing).map_err(|e| CatcherError::Build(e.to_string()))?;
         let planner = CatchPlanner::new(cfg.catch).map_err(|e| CatcherError::Build(e.to_string()))?;
+        let facing = CatchPlanner::new(CatchConfig {
+            max_tilt_rad: cfg.facing_tilt_rad.min(cfg.catch.max_tilt_rad),
+            ..cfg.catch
+        })
+        .map_err(|e| CatcherError::Build(e.to_string()))?;
         let filter = BallFilter::new(cfg.filter).map_err(|e| CatcherError::Build(e.to_string()))?;
         let hand_cmd = *hand.open();
         let command = board_command(&rest, &hand_cmd);
@@ -366,6 +390,7 @@ impl Catcher {
             rest,
             timing,
             planner,
+            facing,
             filter,
             path: Box::new([PathPoint::default(); MAX_PATH]),
             path_len: 0,
@@ -517,14 +542,18 @@ impl Catcher {
         // DS state is; at rest both agree.
         let q_from = if self.phase == Phase::Reach { self.q_cmd } else { q };
         let hand = self.kin.fk(&q_from).position_m;
-        Some(self.planner.plan(
-            &self.path[..self.path_len],
-            now_s,
-            &hand,
-            &q_from,
-            &self.reach,
-            &self.ik,
-        ))
+        let path = &self.path[..self.path_len];
+        if self.cfg.facing_tilt_rad < self.cfg.catch.max_tilt_rad
+            && let Ok(c) = self
+                .facing
+                .plan(path, now_s, &hand, &q_from, &self.reach, &self.ik)
+        {
+            return Some(Ok(c));
+        }
+        Some(
+            self.planner
+                .plan(path, now_s, &hand, &q_from, &self.reach, &self.ik),
+        )
     }
 
     fn goal_of(c: &Catch) -> Xi {
