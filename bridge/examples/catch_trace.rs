@@ -1,6 +1,10 @@
 //! Diagnostic: runs the catcher on the in-process physics (as the gym's expert does) and
 //! prints, after the first ball–hand contact, the ball in the palm frame every control
-//! period. `cargo run --release -p catchds-bridge --example catch_trace -- [scenario] [seeds]`
+//! period: its position and velocity, gravity, the hand closure and every contact (`*`:
+//! touching). `cargo run --release -p catchds-bridge --example catch_trace -- [scenario]
+//! [seeds] [--ticks | --phases | --exits]`: `--ticks` tick times by phase, `--phases` the
+//! catcher's phase every period, `--exits` one line per seed: where (palm frame) and when
+//! the ball left the hand.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
 use catchds_bridge::expert::Expert;

@@ -1014,8 +1014,8 @@ impl World {
     /// Holds the ball in the hand: a fixed impulse joint between the palm body and the ball
     /// at their current relative pose, and ball–hand contacts switched off (the joint is the
     /// grasp; the kinematic fingers would otherwise keep squeezing the ball out). Only
-    /// [`crate::Sim`]'s catch detector calls this, from real palm-and-finger contacts on
-    /// opposite sides of the ball. No-op if already held.
+    /// [`crate::Sim`]'s catch detector calls this, when the touching hand contacts hold the ball in
+    /// force closure ([`crate::grasp`]). No-op if already held.
     pub fn grasp_ball(&mut self) {
         if self.grasp.is_some() {
             return;
