@@ -130,6 +130,28 @@ fn facing_the_ball_and_turning_the_fingers_downhill_catch_more() {
     assert!(with > without, "caught {with} with, {without} without");
 }
 
+#[test]
+fn the_motion_starts_after_accept_ticks_agreeing_verdicts() {
+    let track_ticks = |accept: usize| {
+        let cfg = CatcherConfig {
+            accept_ticks: accept,
+            ..CatcherConfig::default()
+        };
+        let e = run_with("throw", 1, cfg);
+        assert!(e.phases.contains(&Phase::Reach), "accept {accept}: never reached");
+        e.phases
+            .iter()
+            .take_while(|p| **p != Phase::Reach)
+            .filter(|p| **p == Phase::Track)
+            .count()
+    };
+    let (prompt, patient) = (track_ticks(1), track_ticks(6));
+    assert!(
+        patient >= prompt + 5,
+        "{prompt} track ticks with 1, {patient} with 6"
+    );
+}
+
 /// Runs a throw until the catcher is reaching; returns the two identical catchers and sim.
 fn reaching_pair(seed: u64) -> (Catcher, Catcher, Sim) {
     let scenario = Scenario::builtin("throw").unwrap();

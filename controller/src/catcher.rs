@@ -19,8 +19,9 @@
 //! # Phases ([`Phase`])
 //! - `wait`: no recent ball. → `track` when the filter has
 //!   [`CatcherConfig::min_observations`] observations.
-//! - `track`: predicting and planning from rest. A catch → `reach` (motion onset: ξ starts
-//!   at the measured palm pose with ρ = 1). [`CatcherConfig::reject_ticks`] consecutive
+//! - `track`: predicting and planning from rest. [`CatcherConfig::accept_ticks`]
+//!   consecutive catches → `reach` (motion onset: ξ starts at the measured palm pose with
+//!   ρ = 1). [`CatcherConfig::reject_ticks`] consecutive
 //!   "not catchable" verdicts → `return`, and the episode counts as a rejection (the paper:
 //!   "if the object is not catchable, the robot does not move").
 //! - Planning looks first for a catch point where the palm can face the ball within
@@ -91,6 +92,13 @@ pub struct CatcherConfig {
     pub path_dt_s: f64,
     /// Consecutive "not catchable" verdicts in `track` before rejecting (default: `5`).
     pub reject_ticks: usize,
+    /// Consecutive "catchable" verdicts in `track` before the motion starts (default: `1`).
+    /// The first predictions, from a few noisy observations, call some balls catchable that
+    /// are not; waiting for more verdicts trades catches for correct rejections. Measured
+    /// with `catchds demo --scenario throw --trials 200`, seeds 1 / 500: `1` catches 47.7 % /
+    /// 52.8 % of the catchable throws and leaves 79 % / 79 % of the others alone; `5`
+    /// 48.5 % and 87 % (seed 1); `10` 44.6 % / 44.8 % and 96 % / 96 %.
+    pub accept_ticks: usize,
     /// Consecutive failed plans in `reach` before giving up (default: `15`, 0.3 s).
     pub abort_ticks: usize,
     /// The ball unseen this long ends tracking (`track` → `wait`, `return` → `wait`) \[s\]
@@ -138,6 +146,7 @@ impl Default for CatcherConfig {
             min_observations: 6,
             path_dt_s: 0.01,
             reject_ticks: 5,
+            accept_ticks: 1,
             abort_ticks: 15,
             lost_s: 0.5,
             stale_s: 0.15,
@@ -261,6 +270,8 @@ pub struct Catcher {
     ball_v_catch: Vector3<f64>,
     catchable: bool,
     misses: usize,
+    /// Consecutive "catchable" verdicts in `track`.
+    hits: usize,
     phase_since_s: f64,
     rho: f64,
     rejected: bool,
@@ -408,6 +419,7 @@ impl Catcher {
             ball_v_catch: Vector3::zeros(),
             catchable: false,
             misses: 0,
+            hits: 0,
             phase_since_s: 0.0,
             rho: 1.0,
             rejected: false,
@@ -459,6 +471,7 @@ impl Catcher {
         self.planned_catch_s = None;
         self.catchable = false;
         self.misses = 0;
+        self.hits = 0;
         self.wanted_s = 0.0;
         self.predicted_s = 0.0;
         self.goal = Xi::zeros();
@@ -503,6 +516,7 @@ impl Catcher {
             self.phase = phase;
             self.phase_since_s = now_s;
             self.misses = 0;
+            self.hits = 0;
         }
     }
 
@@ -715,11 +729,16 @@ impl Catcher {
         }
         match self.plan(now_s) {
             Some(Ok(c)) => {
-                self.rho = self.cfg.cup_rho;
-                self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
-                self.start_reach(&c, now_s)
+                self.hits += 1;
+                self.catchable = true;
+                if self.hits >= self.cfg.accept_ticks {
+                    self.rho = self.cfg.cup_rho;
+                    self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
+                    self.start_reach(&c, now_s)
+                }
             }
             Some(Err(_)) => {
+                self.hits = 0;
                 self.catchable = false;
                 self.misses += 1;
                 if self.misses >= self.cfg.reject_ticks {
