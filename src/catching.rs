@@ -29,6 +29,10 @@ pub struct ControllerArgs {
     /// shipped data and written there.
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
+    /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once; 10 leaves
+    /// about 96 % of the uncatchable throws alone instead of 79 %, but catches fewer.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    accept_ticks: usize,
 }
 
 /// Runs `catchds controller`.
@@ -42,7 +46,10 @@ pub fn controller(args: ControllerArgs) -> anyhow::Result<()> {
         let cfg = ControllerConfig {
             robot,
             models,
-            catcher: CatcherConfig::default(),
+            catcher: CatcherConfig {
+                accept_ticks: args.accept_ticks,
+                ..CatcherConfig::default()
+            },
         };
         controller_service::run(&session, cfg, stats.clone(), shutdown_signal()).await?;
         let s = stats.lock().unwrap_or_else(|p| p.into_inner()).clone();

@@ -84,6 +84,10 @@ pub struct DemoArgs {
     /// The `{robot}` key segment.
     #[arg(long, default_value = "icubSim")]
     robot: String,
+    /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once; 10 leaves
+    /// about 96 % of the uncatchable throws alone instead of 79 %, but catches fewer.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    accept_ticks: usize,
 }
 
 /// One trial's result.
@@ -536,7 +540,10 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
     }
     let scenes = scenes(&args.scenario)?;
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
-    let catcher_cfg = CatcherConfig::default();
+    let catcher_cfg = CatcherConfig {
+        accept_ticks: args.accept_ticks,
+        ..CatcherConfig::default()
+    };
     let judge = Judge::new(catcher_cfg.catch)?;
     let models = if args.attach {
         None
