@@ -71,9 +71,16 @@ pub struct Recorded {
     pub truth: Throw,
 }
 
+/// The right shoulder in the root frame \[m\] (ICUB.md) and a sphere around it that holds
+/// the arm at rest: a velocity jump of the ball inside it is a contact with the resting arm.
+pub(crate) const SHOULDER_M: Vector3<f64> = Vector3::new(-0.011, 0.110, 0.175);
+pub(crate) const ARM_SPAN_M: f64 = 0.5;
+
 /// Records one throw of `scenario` with the arm holding its rest posture: observations
-/// of the free flight, until the ball first touches anything (robot, ground, scene), or the
-/// episode ends.
+/// of the ball's motion, scene contacts included (the slope, its obstacles, the wire: they
+/// are the motion a per-scene model learns), until the ball first touches the robot or the
+/// ground, or the episode ends. A touch shows as a velocity the flight law cannot explain,
+/// near the resting arm (and not while the ball hangs on the wire) or near the ground.
 pub fn record_throw(scenario: &Scenario, seed: u64, id: &str) -> anyhow::Result<Recorded> {
     let mut sim = Sim::new(scenario, seed)?;
     let hold = sim.hold_command();
@@ -111,7 +118,10 @@ pub fn record_throw(scenario: &Scenario, seed: u64, id: &str) -> anyhow::Result<
         // miss most of them.
         let after = sim.true_ball();
         let free = law(before, &gravity, k, 0.001, catchds_physics::STEPS_PER_CONTROL);
-        if (after.velocity_m_s - free.velocity_m_s).norm() > 0.05 {
+        let jump = (after.velocity_m_s - free.velocity_m_s).norm() > 0.05;
+        let near_arm = (before.position_m - SHOULDER_M).norm() < ARM_SPAN_M && !sim.on_wire();
+        let near_ground = before.position_m.z.min(after.position_m.z) < ground + 0.05;
+        if jump && (near_arm || near_ground) {
             cut = cut.min(t_before);
             break;
         }

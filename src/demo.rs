@@ -169,10 +169,7 @@ pub struct Truth {
     pub catchable: bool,
 }
 
-/// The right shoulder in the root frame \[m\] (ICUB.md) and a sphere around it that holds
-/// the arm at rest: a velocity jump of the ball inside it is a contact with the resting arm.
-const SHOULDER_M: nalgebra::Vector3<f64> = nalgebra::Vector3::new(-0.011, 0.110, 0.175);
-const ARM_SPAN_M: f64 = 0.5;
+use crate::catching::{ARM_SPAN_M, SHOULDER_M};
 
 /// Judges catchability on the true path.
 pub struct Judge {
