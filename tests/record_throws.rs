@@ -4,20 +4,9 @@
 //! contacts kept (the motion a per-scene ball model learns), which `train ball` accepts.
 
 use std::path::PathBuf;
-use std::process::Command;
 
-fn catchds() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_catchds"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR"));
-    c.env("RUST_LOG", "warn");
-    c
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("catchds-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
-}
+mod common;
+use common::{catchds, scratch};
 
 fn record(scene: &str, count: &str, out: &std::path::Path) -> std::process::Output {
     catchds()

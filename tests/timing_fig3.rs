@@ -4,20 +4,9 @@
 //! miss the wanted time by more than 0.1 s and the path does not change with λ.
 
 use std::path::PathBuf;
-use std::process::Command;
 
-fn catchds() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_catchds"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR"));
-    c.env("RUST_LOG", "warn");
-    c
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("catchds-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
-}
+mod common;
+use common::{catchds, scratch};
 
 #[test]
 fn shipped_demonstrations_are_reproducible_from_their_seed() {
