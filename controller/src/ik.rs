@@ -585,9 +585,9 @@ impl IkSolver {
                 jt[(4, c)] = l * y.dot(&w);
             }
 
-            let mut dq = self.clamped_step(&q, &mut jt, e);
+            let (mut dq, inverse) = self.clamped_step(&q, &mut jt, e);
             if roll_weight > 0.0 {
-                dq += self.roll_step(&jt, &j6, &pose, &dq, roll_angle, roll_weight);
+                dq += self.roll_step(&jt, &inverse, &j6, &pose, &dq, roll_angle, roll_weight);
             }
             let next = self.kin.project(&(q + dq));
             if next.iter().any(|v| !v.is_finite()) {
@@ -612,14 +612,23 @@ impl IkSolver {
     }
 
     /// DLS step with the active-set joint-limit clamping described in the module doc.
-    /// `jt` is left with the columns of the joints it stopped at a limit zeroed.
-    fn clamped_step(&self, q: &JointVector, jt: &mut TaskJacobian, mut e: TaskVector) -> JointVector {
+    /// `jt` is left with the columns of the joints it stopped at a limit zeroed; the damped
+    /// inverse returned is that final `jt`'s.
+    fn clamped_step(
+        &self,
+        q: &JointVector,
+        jt: &mut TaskJacobian,
+        mut e: TaskVector,
+    ) -> (JointVector, DampedInverse) {
         let lo = self.kin.lower();
         let hi = self.kin.upper();
         let mut fixed = JointVector::zeros();
-        let mut dq = JointVector::zeros();
-        for pass in 0..3 {
-            dq = self.dls(jt, &e);
+        let mut dq;
+        let mut inverse;
+        let mut pass = 0;
+        loop {
+            inverse = self.damped_inverse(jt);
+            dq = inverse.apply(jt, &e);
             let mut clamped_any = false;
             for i in 0..DOF {
                 if !self.kin.is_free(i) || jt.column(i).iter().all(|v| *v == 0.0) {
@@ -642,7 +651,8 @@ impl IkSolver {
                 jt.column_mut(i).fill(0.0);
                 clamped_any = true;
             }
-            if !clamped_any {
+            pass += 1;
+            if !clamped_any || pass == 3 {
                 break;
             }
         }
@@ -651,16 +661,18 @@ impl IkSolver {
                 dq[i] = fixed[i];
             }
         }
-        dq
+        (dq, inverse)
     }
 
     /// The secondary roll step: dq₂ = N v (r − v·dq₁) / (vᵀ N v), v the roll row (the
     /// palm normal's component of each joint's angular velocity), N = I − J⁺J the primary
     /// task's null-space projector (J⁺ the damped pseudo-inverse, joints stopped at a limit
     /// excluded), r the wanted roll this step (Nakamura, Hanafusa & Yoshikawa 1987).
+    #[allow(clippy::too_many_arguments)]
     fn roll_step(
         &self,
         jt: &TaskJacobian,
+        inverse: &DampedInverse,
         j6: &Jacobian,
         pose: &PalmPose,
         dq1: &JointVector,
@@ -674,7 +686,7 @@ impl IkSolver {
                 v[c] = o.dot(&Vector3::new(j6[(3, c)], j6[(4, c)], j6[(5, c)]));
             }
         }
-        let nv = v - self.dls(jt, &(*jt * v));
+        let nv = v - inverse.apply(jt, &(*jt * v));
         let denom = v.dot(&nv);
         // The roll is (nearly) fixed by the primary task here: nothing to gain.
         if denom < 1e-3 * v.norm_squared().max(1e-12) {
@@ -692,8 +704,8 @@ impl IkSolver {
         }
     }
 
-    /// Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e with singularity-dependent λ.
-    fn dls(&self, jt: &TaskJacobian, e: &TaskVector) -> JointVector {
+    /// (J Jᵀ + λ² I)⁻¹ with singularity-dependent λ, from one 5×5 eigen decomposition.
+    fn damped_inverse(&self, jt: &TaskJacobian) -> DampedInverse {
         let cfg = &self.cfg;
         let a: Matrix5<f64> = jt * jt.transpose();
         let eig = a.symmetric_eigen();
@@ -709,12 +721,27 @@ impl IkSolver {
             let r = sigma_min / cfg.singular_threshold;
             lambda2 += cfg.max_damping * cfg.max_damping * (1.0 - r * r);
         }
-        let mut y = eig.eigenvectors.transpose() * e;
-        for (yi, s) in y.iter_mut().zip(eig.eigenvalues.iter()) {
-            *yi /= s.max(0.0) + lambda2;
+        DampedInverse {
+            vectors: eig.eigenvectors,
+            denominators: eig.eigenvalues.map(|s| s.max(0.0) + lambda2),
         }
-        let y = eig.eigenvectors * y;
-        jt.transpose() * y
+    }
+}
+
+/// (J Jᵀ + λ² I)⁻¹ as its eigenvectors and damped eigenvalues.
+struct DampedInverse {
+    vectors: Matrix5<f64>,
+    denominators: TaskVector,
+}
+
+impl DampedInverse {
+    /// Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e.
+    fn apply(&self, jt: &TaskJacobian, e: &TaskVector) -> JointVector {
+        let mut y = self.vectors.transpose() * e;
+        for (yi, d) in y.iter_mut().zip(self.denominators.iter()) {
+            *yi /= d;
+        }
+        jt.transpose() * (self.vectors * y)
     }
 }
 
