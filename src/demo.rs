@@ -335,18 +335,41 @@ pub struct Seen {
     pub states: Vec<JointState>,
 }
 
+/// Index ranges (first, last) of the runs of consecutive `reach` plans.
+fn reach_runs(plans: &[CatchPlan]) -> Vec<(usize, usize)> {
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for (i, p) in plans.iter().enumerate() {
+        if p.phase != Phase::Reach {
+            continue;
+        }
+        match runs.last_mut() {
+            Some(r) if r.1 + 1 == i => r.1 = i,
+            _ => runs.push((i, i)),
+        }
+    }
+    runs
+}
+
 fn trial_metrics(scenario: &str, seed: u64, truth: &Truth, seen: &Seen, end_s: f64) -> Trial {
     // The plans of this episode: from its first stamp-0 plan on.
     let start = seen.plans.iter().rposition(|p| p.stamp_s <= 1e-9).unwrap_or(0);
     let plans = &seen.plans[start..];
     let moving = |p: &CatchPlan| matches!(p.phase, Phase::Reach | Phase::Close | Phase::Hold);
-    let onset = plans.iter().find(|p| p.phase == Phase::Reach).map(|p| p.stamp_s);
-    let last_reach = plans.iter().rev().find(|p| p.phase == Phase::Reach);
-    let planned = onset.zip(last_reach).map(|(o, p)| o + p.duration_s);
     let (outcome, reason, contact, at) = match &seen.event {
         Some(e) => (e.outcome, e.reason.clone(), e.contact_time_s, e.catch_position_m),
         None => (Outcome::Missed, "no event received".to_string(), None, None),
     };
+    // The catcher may reach more than once (it re-plans after a rejection or a failed
+    // grasp): time the reach that led to the first contact, the last one begun before it.
+    let reaches = reach_runs(plans);
+    let run = reaches
+        .iter()
+        .rev()
+        .find(|r| contact.is_none_or(|c| plans[r.0].stamp_s <= c))
+        .or(reaches.first());
+    let onset = run.map(|r| plans[r.0].stamp_s);
+    let last_reach = run.map(|r| &plans[r.1]);
+    let planned = onset.zip(last_reach).map(|(o, p)| o + p.duration_s);
     let timing_error_s = planned.zip(contact).map(|(p, c)| c - p);
     let position_error_m = last_reach.zip(at).map(|(p, a)| {
         let d = [a[0] - p.target[0], a[1] - p.target[1], a[2] - p.target[2]];

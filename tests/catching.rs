@@ -1,7 +1,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 //! The catcher (Algorithm 1) against the physics, in-process and in lockstep: it catches a
 //! throw, rejects one out of reach, refuses bad observations without disturbing its plan,
-//! keeps its plan through a 100 ms loss of the ball, and never commands a non-finite or
+//! keeps its plan through a 100 ms loss of the ball, plans again after a miss, and never commands a non-finite or
 //! out-of-limit value. The models are trained once from the shipped data
 //! (data/catch_demos.csv, data/throws.csv), as `catchds controller` does.
 
@@ -150,6 +150,32 @@ fn the_motion_starts_after_accept_ticks_agreeing_verdicts() {
         patient >= prompt + 5,
         "{prompt} track ticks with 1, {patient} with 6"
     );
+}
+
+/// Number of separate runs of `reach` in an episode's phases.
+fn reaches(e: &Episode) -> usize {
+    e.phases
+        .windows(2)
+        .filter(|w| w[0] != Phase::Reach && w[1] == Phase::Reach)
+        .count()
+}
+
+#[test]
+fn after_a_miss_the_catcher_plans_again_and_reaches_once_more() {
+    // Seed 1 of the wire scene: the ball, jerked up by the wire, leaves the closing hand.
+    // Algorithm 1 judges catchability every tick, so the catcher reaches again; with
+    // re-planning off it stays at rest after the first attempt.
+    let once = run_with(
+        "wire",
+        1,
+        CatcherConfig {
+            replan_after_reject: false,
+            ..CatcherConfig::default()
+        },
+    );
+    assert_eq!(reaches(&once), 1, "phases {:?}", once.phases);
+    let again = run("wire", 1);
+    assert!(reaches(&again) >= 2, "phases {:?}", again.phases);
 }
 
 /// Runs a throw until the catcher is reaching; returns the two identical catchers and sim.

@@ -39,7 +39,10 @@
 //! - `hold`: the catch pose and the closed hand, for [`CatcherConfig::hold_s`]; then
 //!   `return` unless the ball is still in the hand (its estimate within 10 cm of the palm).
 //! - `return`: joints move to the rest posture at [`CatcherConfig::return_speed_rad_s`],
-//!   hand open; → `wait` once the ball is gone for [`CatcherConfig::lost_s`].
+//!   hand open; → `wait` once the ball is gone for [`CatcherConfig::lost_s`]. Prediction
+//!   and planning go on ([`CatcherConfig::replan_after_reject`]): `accept_ticks` catches in
+//!   a row → `reach` again, from the arm's current pose (the episode then no longer counts
+//!   as a rejection).
 //!
 //! # Deviation from the paper
 //! The paper's DS state includes ρ and closes the hand as ξ converges. With the timing
@@ -92,12 +95,13 @@ pub struct CatcherConfig {
     pub path_dt_s: f64,
     /// Consecutive "not catchable" verdicts in `track` before rejecting (default: `5`).
     pub reject_ticks: usize,
-    /// Consecutive "catchable" verdicts in `track` before the motion starts (default: `1`).
+    /// Consecutive "catchable" verdicts in `track` or `return` before the motion starts
+    /// (default: `1`).
     /// The first predictions, from a few noisy observations, call some balls catchable that
     /// are not; waiting for more verdicts trades catches for correct rejections. Measured
-    /// with `catchds demo --scenario throw --trials 200`, seeds 1 / 500: `1` catches 47.7 % /
-    /// 52.8 % of the catchable throws and leaves 79 % / 79 % of the others alone; `5`
-    /// 48.5 % and 87 % (seed 1); `10` 44.6 % / 44.8 % and 96 % / 96 %.
+    /// with `catchds demo --scenario throw --trials 200`, seeds 1 / 500: `1` catches 49.2 % /
+    /// 53.6 % of the catchable throws and leaves 77 % / 79 % of the others alone; `10`
+    /// 44.6 % / 45.6 % and 96 % / 96 %.
     pub accept_ticks: usize,
     /// Consecutive failed plans in `reach` before giving up (default: `15`, 0.3 s).
     pub abort_ticks: usize,
@@ -113,7 +117,8 @@ pub struct CatcherConfig {
     /// fingers half curled over the palm so the arriving ball meets palm and fingers.
     pub cup_rho: f64,
     /// Time in `hold` before checking whether the ball is still in the hand \[s\]
-    /// (default: `1.0`).
+    /// (default: `0.3`: a ball that escaped is gone from the hand by then, and a
+    /// [`Self::replan_after_reject`] retry has the rest of the episode).
     pub hold_s: f64,
     /// Joint speed of the return to rest [rad/s] (default: `1.0`).
     pub return_speed_rad_s: f64,
@@ -129,6 +134,15 @@ pub struct CatcherConfig {
     /// along the palm normal keeps no sideways speed to roll out with \[rad\] (default:
     /// `0.05`, 3°).
     pub facing_tilt_rad: f64,
+    /// Whether the catcher keeps predicting in `return` (after it judged the ball not
+    /// catchable, gave up a reach, or the ball left the hand) and starts a new reach from
+    /// wherever the arm is once [`Self::accept_ticks`] predictions in a row find a catch.
+    /// Algorithm 1 decides catchability every tick: a ball jerked by a wire or rolling off
+    /// a slope may become catchable only after its motion changes, and a ball that escaped
+    /// the fingers may be caught again. Measured with `catchds demo --trials 200 --seed 1`
+    /// (with [`Self::hold_s`] 0.3 s): wire 2 → 15 catches, throw 64 → 64 of the catchable
+    /// throws (default: `true`).
+    pub replan_after_reject: bool,
 }
 
 impl Default for CatcherConfig {
@@ -152,10 +166,11 @@ impl Default for CatcherConfig {
             stale_s: 0.15,
             close_lead_s: 0.04,
             cup_rho: 0.45,
-            hold_s: 1.0,
+            hold_s: 0.3,
             return_speed_rad_s: 1.0,
             roll_horizon_s: 0.15,
             facing_tilt_rad: 0.05,
+            replan_after_reject: true,
         }
     }
 }
@@ -700,6 +715,9 @@ impl Catcher {
                 }
             }
             Phase::Return => {
+                if self.replan_from_return(now_s) {
+                    return self.emit();
+                }
                 self.move_to_rest();
                 if self.ball_gone(now_s) && (self.q_cmd - self.rest).amax() < 1e-6 {
                     self.set_phase(Phase::Wait, now_s);
@@ -708,6 +726,31 @@ impl Catcher {
             }
         }
         self.emit()
+    }
+
+    /// In `return`, one more prediction ([`CatcherConfig::replan_after_reject`]); true if a
+    /// new reach started.
+    fn replan_from_return(&mut self, now_s: f64) -> bool {
+        if !self.cfg.replan_after_reject || self.ball_gone(now_s) {
+            return false;
+        }
+        match self.plan(now_s) {
+            Some(Ok(c)) => {
+                self.hits += 1;
+                if self.hits < self.cfg.accept_ticks {
+                    return false;
+                }
+                self.rejected = false;
+                self.rho = self.cfg.cup_rho;
+                self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
+                self.start_reach(&c, now_s);
+                true
+            }
+            Some(Err(_)) | None => {
+                self.hits = 0;
+                false
+            }
+        }
     }
 
     fn ball_in_hand(&self, now_s: f64) -> bool {
