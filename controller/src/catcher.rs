@@ -593,7 +593,10 @@ impl Catcher {
         g
     }
 
+    /// Motion onset: ξ from the measured palm pose, the hand cupped, the plan accepted.
     fn start_reach(&mut self, c: &Catch, now_s: f64) {
+        self.rho = self.cfg.cup_rho;
+        self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
         let q = self.measured_q.unwrap_or(self.q_cmd);
         let pose = self.kin.fk(&q);
         let mut xi = Xi::zeros();
@@ -741,8 +744,6 @@ impl Catcher {
                     return false;
                 }
                 self.rejected = false;
-                self.rho = self.cfg.cup_rho;
-                self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
                 self.start_reach(&c, now_s);
                 true
             }
@@ -775,8 +776,6 @@ impl Catcher {
                 self.hits += 1;
                 self.catchable = true;
                 if self.hits >= self.cfg.accept_ticks {
-                    self.rho = self.cfg.cup_rho;
-                    self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
                     self.start_reach(&c, now_s)
                 }
             }
