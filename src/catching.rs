@@ -30,7 +30,7 @@ pub struct ControllerArgs {
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once; 10 leaves
-    /// about 96 % of the uncatchable throws alone instead of 79 %, but catches fewer.
+    /// about 96 % of the uncatchable throws alone instead of 77–79 %, but catches fewer.
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }

@@ -85,7 +85,7 @@ pub struct DemoArgs {
     #[arg(long, default_value = "icubSim")]
     robot: String,
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once; 10 leaves
-    /// about 96 % of the uncatchable throws alone instead of 79 %, but catches fewer.
+    /// about 96 % of the uncatchable throws alone instead of 77–79 %, but catches fewer.
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }
