@@ -4,8 +4,10 @@
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
-use anyhow::bail;
-use catchds_controller::ball::{BallEvalConfig, BallModel, BallModelConfig, Throw, Throws, evaluate};
+use anyhow::{Context as _, bail};
+use catchds_controller::ball::{
+    BallEvalConfig, BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throw, Throws, evaluate,
+};
 use catchds_controller::catcher::CatcherConfig;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
@@ -255,6 +257,57 @@ pub fn train_ball(args: TrainBallArgs) -> anyhow::Result<()> {
         None => eprintln!("ball model: K = {} → {}", model.k(), args.out.display()),
     }
     Ok(())
+}
+
+/// Arguments of `catchds train surfaces`.
+#[derive(Debug, clap::Args)]
+pub struct TrainSurfacesArgs {
+    /// Recordings CSV `throw,t,x,y,z` of a scene where the ball rolls (from `catchds record
+    /// throws --scenario slope`).
+    #[arg(long, value_name = "FILE")]
+    throws: PathBuf,
+    /// The flight model the rolling is told apart from (from `catchds train ball`).
+    #[arg(long, value_name = "FILE")]
+    ball: PathBuf,
+    /// Surface file to write.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+/// Runs `catchds train surfaces`.
+pub fn train_surfaces(args: TrainSurfacesArgs) -> anyhow::Result<()> {
+    let throws = Throws::load(&args.throws)?;
+    let flight = BallModel::load(&args.ball)?;
+    let surfaces = Surfaces::fit(&throws, &flight, &SurfaceConfig::default())
+        .with_context(|| format!("learning the surfaces of {}", args.throws.display()))?;
+    surfaces.save(&args.out)?;
+    eprintln!("{} → {}", describe_surfaces(&surfaces), args.out.display());
+    Ok(())
+}
+
+/// One line on learned surfaces.
+pub fn describe_surfaces(surfaces: &Surfaces) -> String {
+    let mut out = String::new();
+    for s in surfaces.as_slice() {
+        let [lo, edge] = s.downhill_m();
+        out += &format!(
+            "surface: {:.1}° plane, {:.2} m long to its edge, rolling model K = {}",
+            s.angle_deg(),
+            edge - lo,
+            s.roll().k()
+        );
+        if let Some(r) = surfaces.report() {
+            out += &format!(
+                " ({} rolling samples of {} recordings, plane RMS {:.1} mm, edge from {} departures ± {:.1} mm)",
+                r.rolling_samples,
+                r.throws,
+                r.plane_rms_m * 1e3,
+                r.edge_estimates,
+                r.edge_mad_m * 1e3
+            );
+        }
+    }
+    out
 }
 
 /// `--object radius=R,mass=M,drag=C`.

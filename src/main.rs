@@ -70,6 +70,8 @@ enum TrainCommand {
     Ds(train::TrainDsArgs),
     /// Learn the ball's dynamics ẍ = f(ẋ) (Eq. 10) from recorded throws.
     Ball(catching::TrainBallArgs),
+    /// Learn the surfaces a ball rolls on (plane, edge, rolling dynamics) from recordings.
+    Surfaces(catching::TrainSurfacesArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -130,6 +132,7 @@ fn main() -> std::process::ExitCode {
         Command::Demo(a) => demo::demo(a),
         Command::Controller(a) => catching::controller(a),
         Command::Train(TrainCommand::Ball(a)) => catching::train_ball(a),
+        Command::Train(TrainCommand::Surfaces(a)) => catching::train_surfaces(a),
         Command::Record(RecordCommand::Throws(a)) => catching::record_throws(a),
         Command::Bench(BenchCommand::Ball(a)) => catching::bench_ball(a),
         Command::Sim(a) => physics_cmd::sim(a),

@@ -1,14 +1,15 @@
-//! The catcher's models on disk: `ds.json` (the 7-D SEDS DS of ξ = [x; o; ρ]) and
-//! `ball.json` (the learned ball model, Eq. 10) in one directory (default
-//! `target/models`). Missing files are trained from the shipped data
-//! (`data/catch_demos.csv`, `data/throws.csv`) with a progress spinner and written there;
-//! a corrupt file is refused with the loader's message, never silently replaced.
+//! The catcher's models on disk: `ds.json` (the 7-D SEDS DS of ξ = [x; o; ρ]),
+//! `ball.json` (the learned ball model, Eq. 10) and `surfaces.json` (the learned surfaces
+//! the ball rolls on) in one directory (default `target/models`). Missing files are
+//! trained from the shipped data (`data/catch_demos.csv`, `data/throws.csv`,
+//! `data/slope_throws.csv`) with a progress spinner and written there; a corrupt file is
+//! refused with the loader's message, never silently replaced.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context as _, bail};
-use catchds_controller::ball::{BallModel, BallModelConfig, Throws};
+use catchds_controller::ball::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
 use catchds_controller::catcher::CatcherModels;
 use catchds_controller::data::Demos;
 use catchds_controller::model::{load_ds, save_ds};
@@ -21,6 +22,8 @@ pub const DEFAULT_DIR: &str = "target/models";
 pub const DEMOS: &str = "data/catch_demos.csv";
 /// Shipped ball throws (`catchds record throws --scenario throw --count 6 --seed 2010`).
 pub const THROWS: &str = "data/throws.csv";
+/// Shipped rolls down the slope (`catchds record throws --scenario slope --count 6 --seed 2010`).
+pub const ROLLS: &str = "data/slope_throws.csv";
 /// Components of the catching DS.
 pub const DS_K: usize = 6;
 
@@ -88,9 +91,31 @@ pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
         pb.finish_with_message(format!("trained the ball model → {}", ball_path.display()));
         model
     };
+    let surfaces_path = dir.join("surfaces.json");
+    let surfaces = if surfaces_path.exists() {
+        Surfaces::load(&surfaces_path).with_context(|| {
+            format!(
+                "refusing the surface model {} (delete it to retrain from {ROLLS})",
+                surfaces_path.display()
+            )
+        })?
+    } else {
+        let pb = spinner(&format!("learning the slope's surface from {ROLLS}"));
+        let rolls = Throws::load(Path::new(ROLLS))?;
+        let surfaces = Surfaces::fit(&rolls, &ball, &SurfaceConfig::default())
+            .with_context(|| format!("learning the surfaces of {ROLLS}"))?;
+        surfaces.save(&surfaces_path)?;
+        pb.finish_with_message(format!(
+            "{} → {}",
+            crate::catching::describe_surfaces(&surfaces),
+            surfaces_path.display()
+        ));
+        surfaces
+    };
     Ok(CatcherModels {
         ds: TimedDs::new(&ds)?,
         ball,
+        surfaces,
     })
 }
 

@@ -7,7 +7,7 @@
 
 use std::sync::OnceLock;
 
-use catchds_controller::ball::{BallModel, BallModelConfig, Throws};
+use catchds_controller::ball::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
 use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
 use catchds_controller::data::Demos;
 use catchds_controller::seds::{Components, SedsParams, fit};
@@ -33,9 +33,12 @@ fn models() -> CatcherModels {
             let (ds, _) = fit(&demos.relative_to_end(), &params).unwrap();
             let throws = Throws::load(std::path::Path::new(&format!("{root}/data/throws.csv"))).unwrap();
             let ball = BallModel::fit(&throws, &BallModelConfig::default()).unwrap();
+            let rolls = Throws::load(std::path::Path::new(&format!("{root}/data/slope_throws.csv"))).unwrap();
+            let surfaces = Surfaces::fit(&rolls, &ball, &SurfaceConfig::default()).unwrap();
             CatcherModels {
                 ds: TimedDs::new(&ds).unwrap(),
                 ball,
+                surfaces,
             }
         })
         .clone()
@@ -45,6 +48,8 @@ struct Episode {
     outcome: Option<Outcome>,
     phases: Vec<Phase>,
     rejected: bool,
+    /// The true ball position when the first reach began.
+    ball_at_first_reach: Option<nalgebra::Vector3<f64>>,
 }
 
 /// Runs one episode of `scene`/`seed` with the catcher in the loop, checking every command.
@@ -53,13 +58,18 @@ fn run(scene: &str, seed: u64) -> Episode {
 }
 
 fn run_with(scene: &str, seed: u64, cfg: CatcherConfig) -> Episode {
+    run_models(scene, seed, cfg, models())
+}
+
+fn run_models(scene: &str, seed: u64, cfg: CatcherConfig, models: CatcherModels) -> Episode {
     let limits = RobotDescription::icub(ArmVersion::V2).board_limits();
-    let mut catcher = Catcher::new(models(), cfg).unwrap();
+    let mut catcher = Catcher::new(models, cfg).unwrap();
     let scenario = Scenario::builtin(scene).unwrap();
     let mut sim = Sim::new(&scenario, seed).unwrap();
     let (mut obs, mut js) = (Vec::new(), Vec::new());
     let mut phases = Vec::new();
     let mut rejected = false;
+    let mut ball_at_first_reach = None;
     for _ in 0..(scenario.max_duration_s() / 0.02) as usize + 1 {
         sim.drain_ball_observations(&mut obs);
         sim.drain_joint_states(&mut js);
@@ -80,6 +90,9 @@ fn run_with(scene: &str, seed: u64, cfg: CatcherConfig) -> Episode {
                 lim.max_rad
             );
         }
+        if out.phase == Phase::Reach && ball_at_first_reach.is_none() {
+            ball_at_first_reach = Some(sim.true_ball().position_m);
+        }
         phases.push(out.phase);
         rejected |= out.rejected;
         if sim.outcome().is_some() {
@@ -91,6 +104,7 @@ fn run_with(scene: &str, seed: u64, cfg: CatcherConfig) -> Episode {
         outcome: sim.outcome().map(|e| e.outcome),
         phases,
         rejected,
+        ball_at_first_reach,
     }
 }
 
@@ -128,6 +142,36 @@ fn facing_the_ball_and_turning_the_fingers_downhill_catch_more() {
     };
     let (with, without) = (caught(CatcherConfig::default()), caught(plain));
     assert!(with > without, "caught {with} with, {without} without");
+}
+
+#[test]
+fn the_learned_slope_lets_the_catcher_reach_before_the_ball_falls_off_the_edge() {
+    // The slope scene's lower edge is at x = −0.55 m (physics/scenarios/slope.toml). With
+    // the surface learned from data/slope_throws.csv the catcher predicts the roll and the
+    // fall, so it sets off while the ball still rolls and catches some; with the flight
+    // model alone it sees a catch only after the ball has left the edge, too late.
+    let without = CatcherModels {
+        surfaces: Surfaces::none(),
+        ..models()
+    };
+    let (mut early, mut caught, mut caught_without) = (0, 0, 0);
+    for seed in 11..=20 {
+        let e = run_models("slope", seed, CatcherConfig::default(), models());
+        early += e.ball_at_first_reach.is_some_and(|p| p.x < -0.55) as usize;
+        caught += (e.outcome == Some(Outcome::Caught)) as usize;
+        let e = run_models("slope", seed, CatcherConfig::default(), without.clone());
+        assert!(
+            e.ball_at_first_reach.is_none_or(|p| p.x > -0.55),
+            "seed {seed}: reached with the ball at {:?} without the surface",
+            e.ball_at_first_reach
+        );
+        caught_without += (e.outcome == Some(Outcome::Caught)) as usize;
+    }
+    assert!(early >= 5, "{early} of 10 reaches began on the slope");
+    assert!(
+        caught >= 2 && caught_without == 0,
+        "caught {caught} with the surface, {caught_without} without"
+    );
 }
 
 #[test]

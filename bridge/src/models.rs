@@ -1,11 +1,12 @@
 //! Loading the catcher's models from a directory (`ds.json`, the 7-D SEDS DS of
-//! ξ = [x; o; ρ], and `ball.json`, the learned ball model of Eq. 10). Only loading: training
+//! ξ = [x; o; ρ], `ball.json`, the learned ball model of Eq. 10, and `surfaces.json`, the
+//! learned surfaces the ball rolls on, optional: none means the ball only flies). Only loading: training
 //! missing models is the CLI's job (`catchds gym` calls its `load_or_train` and passes the
 //! models in).
 
 use std::path::{Path, PathBuf};
 
-use catchds_controller::ball::BallModel;
+use catchds_controller::ball::{BallModel, Surfaces};
 use catchds_controller::catcher::CatcherModels;
 use catchds_controller::model::load_ds;
 use catchds_controller::timing::TimedDs;
@@ -29,7 +30,7 @@ pub enum ModelsError {
     },
 }
 
-/// Loads `dir/ds.json` and `dir/ball.json`.
+/// Loads `dir/ds.json`, `dir/ball.json` and, if it is there, `dir/surfaces.json`.
 pub fn load(dir: &Path) -> Result<CatcherModels, ModelsError> {
     let ds_path = dir.join("ds.json");
     let ball_path = dir.join("ball.json");
@@ -48,5 +49,11 @@ pub fn load(dir: &Path) -> Result<CatcherModels, ModelsError> {
     let ds = load_ds(&ds_path).map_err(|e| refused(&ds_path)(&e))?;
     let ball = BallModel::load(&ball_path).map_err(|e| refused(&ball_path)(&e))?;
     let ds = TimedDs::new(&ds).map_err(|e| refused(&ds_path)(&e))?;
-    Ok(CatcherModels { ds, ball })
+    let surfaces_path = dir.join("surfaces.json");
+    let surfaces = if surfaces_path.exists() {
+        Surfaces::load(&surfaces_path).map_err(|e| refused(&surfaces_path)(&e))?
+    } else {
+        Surfaces::none()
+    };
+    Ok(CatcherModels { ds, ball, surfaces })
 }

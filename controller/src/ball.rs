@@ -54,6 +54,7 @@ mod filter;
 mod model;
 mod parabola;
 pub mod smoother;
+mod surface;
 pub mod synthetic;
 mod throws;
 
@@ -63,6 +64,7 @@ pub use filter::{BallFilter, FilterConfig, Fit, MAX_WINDOW, ObservationError, fi
 pub use model::{BallFile, BallModel, BallModelConfig, BallTrainReport, KIND_BALL};
 pub use parabola::Parabola;
 pub use smoother::{Smoothed, SmootherConfig, Smoothing, smooth};
+pub use surface::{KIND_SURFACES, Surface, SurfaceBall, SurfaceConfig, SurfaceFile, Surfaces};
 pub use throws::{Throw, Throws};
 
 /// Longest RK4 step used to integrate a [`BallDynamics`] \[s\]; longer output steps are
@@ -165,9 +167,21 @@ pub enum BallError {
 }
 
 /// Object dynamics ẍ = f(ẋ), autonomous in the velocity (Eq. 10), and their integration.
+///
+/// A model that also knows where the ball is supported (a learned surface it rolls on,
+/// [`SurfaceBall`]) overrides [`BallDynamics::acceleration_at`]; integration and the state
+/// fit always call that one.
 pub trait BallDynamics {
-    /// Acceleration \[m/s²\] at velocity `velocity_m_s` \[m/s\].
+    /// Acceleration \[m/s²\] at velocity `velocity_m_s` \[m/s\] in free flight.
     fn acceleration(&self, velocity_m_s: &Vector3<f64>) -> Vector3<f64>;
+
+    /// Acceleration \[m/s²\] at position `position_m` \[m\] and velocity `velocity_m_s`
+    /// (default: [`BallDynamics::acceleration`], the same everywhere).
+    #[inline]
+    fn acceleration_at(&self, position_m: &Vector3<f64>, velocity_m_s: &Vector3<f64>) -> Vector3<f64> {
+        let _ = position_m;
+        self.acceleration(velocity_m_s)
+    }
 
     /// The acceleration if it does not depend on the velocity (a parabola), which lets
     /// [`fit_state`] solve in closed form (default: `None`).
@@ -180,20 +194,7 @@ pub trait BallDynamics {
     /// allocates nothing. Errors (leaving `out` untouched) if `dt_s` is not a positive
     /// finite number or `start` is not finite.
     fn predict_into(&self, start: &PathPoint, dt_s: f64, out: &mut [PathPoint]) -> Result<(), BallError> {
-        check_start(start, dt_s)?;
-        let sub = substeps(dt_s);
-        let h = dt_s / sub as f64;
-        let mut s = *start;
-        for (i, o) in out.iter_mut().enumerate() {
-            if i > 0 {
-                for _ in 0..sub {
-                    s = rk4_step(self, &s, h);
-                }
-                s.t_s = start.t_s + i as f64 * dt_s;
-            }
-            *o = s;
-        }
-        Ok(())
+        integrate_into(self, start, dt_s, out)
     }
 
     /// The state at time `t_s` (before or after `start.t_s`), by RK4 in steps of at most
@@ -214,7 +215,30 @@ pub trait BallDynamics {
     }
 }
 
-fn check_start(start: &PathPoint, dt_s: f64) -> Result<(), BallError> {
+/// The default [`BallDynamics::predict_into`]: RK4 of `d` from `start`.
+pub(crate) fn integrate_into<D: BallDynamics + ?Sized>(
+    d: &D,
+    start: &PathPoint,
+    dt_s: f64,
+    out: &mut [PathPoint],
+) -> Result<(), BallError> {
+    check_start(start, dt_s)?;
+    let sub = substeps(dt_s);
+    let h = dt_s / sub as f64;
+    let mut s = *start;
+    for (i, o) in out.iter_mut().enumerate() {
+        if i > 0 {
+            for _ in 0..sub {
+                s = rk4_step(d, &s, h);
+            }
+            s.t_s = start.t_s + i as f64 * dt_s;
+        }
+        *o = s;
+    }
+    Ok(())
+}
+
+pub(crate) fn check_start(start: &PathPoint, dt_s: f64) -> Result<(), BallError> {
     if !(dt_s.is_finite() && dt_s > 0.0) {
         return Err(BallError::InvalidParam {
             name: "predict_into.dt_s",
@@ -235,22 +259,22 @@ fn check_start(start: &PathPoint, dt_s: f64) -> Result<(), BallError> {
     Ok(())
 }
 
-fn substeps(span_s: f64) -> usize {
+pub(crate) fn substeps(span_s: f64) -> usize {
     // The tolerance keeps a span of exactly MAX_STEP_S (up to rounding) one step.
     ((span_s / MAX_STEP_S - 1e-9).ceil() as usize).max(1)
 }
 
-/// One RK4 step of ẋ = v, v̇ = f(v).
+/// One RK4 step of ẋ = v, v̇ = f(x, v).
 #[inline]
-fn rk4_step<D: BallDynamics + ?Sized>(d: &D, s: &PathPoint, h: f64) -> PathPoint {
-    let v = s.velocity_m_s;
-    let k1 = d.acceleration(&v);
+pub(crate) fn rk4_step<D: BallDynamics + ?Sized>(d: &D, s: &PathPoint, h: f64) -> PathPoint {
+    let (x, v) = (s.position_m, s.velocity_m_s);
+    let k1 = d.acceleration_at(&x, &v);
     let v2 = v + k1 * (0.5 * h);
-    let k2 = d.acceleration(&v2);
+    let k2 = d.acceleration_at(&(x + v * (0.5 * h)), &v2);
     let v3 = v + k2 * (0.5 * h);
-    let k3 = d.acceleration(&v3);
+    let k3 = d.acceleration_at(&(x + v2 * (0.5 * h)), &v3);
     let v4 = v + k3 * h;
-    let k4 = d.acceleration(&v4);
+    let k4 = d.acceleration_at(&(x + v3 * h), &v4);
     PathPoint {
         t_s: s.t_s + h,
         position_m: s.position_m + (v + v2 * 2.0 + v3 * 2.0 + v4) * (h / 6.0),

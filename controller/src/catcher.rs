@@ -61,7 +61,8 @@ use catchds_schemas::robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, RobotDe
 use nalgebra::{SVector, Vector3};
 
 use crate::ball::{
-    BallDynamics, BallFilter, BallModel, FilterConfig, GRAVITY_M_S2, Observation, ObservationError, PathPoint,
+    BallDynamics, BallFilter, BallModel, FilterConfig, GRAVITY_M_S2, Observation, ObservationError,
+    PathPoint, SurfaceBall, Surfaces,
 };
 use crate::catchpoint::{Catch, CatchConfig, CatchPlanner, NotCatchable};
 use crate::hand::{ClosedPreset, Hand};
@@ -209,6 +210,8 @@ pub struct CatcherModels {
     pub ds: TimedDs<XI_DIM>,
     /// The learned ball model (Eq. 10).
     pub ball: BallModel,
+    /// The learned surfaces the ball can roll on ([`Surfaces::none`] where it only flies).
+    pub surfaces: Surfaces,
 }
 
 /// One tick's output.
@@ -255,7 +258,7 @@ impl TickOutput {
 pub struct Catcher {
     cfg: CatcherConfig,
     ds: TimedDs<XI_DIM>,
-    ball: BallModel,
+    ball: SurfaceBall,
     kin: ArmKinematics,
     ik: IkSolver,
     reach: ReachModel,
@@ -407,7 +410,7 @@ impl Catcher {
         Ok(Self {
             cfg,
             ds: models.ds,
-            ball: models.ball,
+            ball: SurfaceBall::new(models.ball, models.surfaces),
             kin,
             ik,
             reach,
@@ -546,14 +549,19 @@ impl Catcher {
         if now_s - last > self.cfg.stale_s {
             return false;
         }
-        let Some(est) = self.filter.estimate(now_s, &self.ball) else {
+        let Some((est, rolls)) = self.ball.estimate(&self.filter, now_s) else {
             return false;
         };
         let n = ((self.cfg.catch.max_catch_time_s / self.cfg.path_dt_s).ceil() as usize + 1).min(MAX_PATH);
-        match self
-            .ball
-            .predict_into(&est.state, self.cfg.path_dt_s, &mut self.path[..n])
-        {
+        let out = &mut self.path[..n];
+        let predicted = if rolls {
+            self.ball.predict_into(&est.state, self.cfg.path_dt_s, out)
+        } else {
+            self.ball
+                .flight()
+                .predict_into(&est.state, self.cfg.path_dt_s, out)
+        };
+        match predicted {
             Ok(()) => {
                 self.path_len = n;
                 true
@@ -854,8 +862,13 @@ impl Catcher {
         &self.ds
     }
 
-    /// The learned ball model.
+    /// The learned flight model.
     pub fn ball_model(&self) -> &BallModel {
+        self.ball.flight()
+    }
+
+    /// The learned flight model with the learned surfaces: what the catcher predicts with.
+    pub fn ball_dynamics(&self) -> &SurfaceBall {
         &self.ball
     }
 

@@ -347,7 +347,7 @@ pub fn fit_state<D: BallDynamics + ?Sized>(
         }
     } else {
         let (_, v_line) = solve(&|_| Vector3::zeros());
-        let a0 = dynamics.acceleration(&v_line);
+        let a0 = dynamics.acceleration_at(&last.position_m, &v_line);
         (p, v) = solve(&|j| a0 * (0.5 * (obs[j].t_s - t_r).powi(2)));
         let mut pos = [Vector3::zeros(); MAX_WINDOW];
         for _ in 0..iterations {
@@ -363,7 +363,7 @@ pub fn fit_state<D: BallDynamics + ?Sized>(
             }
             // Gauss–Newton on r_j ≈ δp + G_j δv with G_j = τ_j I + ½ τ_j² ∂f/∂v: the
             // sensitivity of x(t_j) to v, to second order in τ.
-            let jac = jacobian(dynamics, &v);
+            let jac = jacobian(dynamics, &p, &v);
             let mut m = Matrix6::<f64>::zeros();
             let mut rhs = Vector6::<f64>::zeros();
             for (j, o) in obs.iter().enumerate() {
@@ -407,15 +407,15 @@ pub fn fit_state<D: BallDynamics + ?Sized>(
     })
 }
 
-/// ∂f/∂v by forward differences.
-fn jacobian<D: BallDynamics + ?Sized>(d: &D, v: &Vector3<f64>) -> Matrix3<f64> {
-    let f0 = d.acceleration(v);
+/// ∂f/∂v at position `x` by forward differences.
+fn jacobian<D: BallDynamics + ?Sized>(d: &D, x: &Vector3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
+    let f0 = d.acceleration_at(x, v);
     let h = 1e-4 * (1.0 + v.norm());
     let mut jac = Matrix3::zeros();
     for c in 0..3 {
         let mut vc = *v;
         vc[c] += h;
-        jac.set_column(c, &((d.acceleration(&vc) - f0) / h));
+        jac.set_column(c, &((d.acceleration_at(x, &vc) - f0) / h));
     }
     jac
 }

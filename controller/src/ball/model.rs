@@ -187,14 +187,7 @@ impl BallModel {
                 ),
             });
         }
-        let params = GmmParams::new(cfg.k.unwrap_or(1))
-            .seed(cfg.seed)
-            .reg_covar(cfg.reg_covar);
-        let gmm = match cfg.k {
-            Some(_) => params.fit(&table)?,
-            None => select_k_effective_bic(&params, &table, cfg.k_max, overlap)?,
-        };
-        let mut model = Self::from_gmm(gmm)?;
+        let mut model = Self::fit_rows(&table, overlap, cfg)?;
         let mut s2 = 0.0;
         for r in table.rows() {
             let a = model.acceleration(&Vector3::new(r[0], r[1], r[2]));
@@ -212,6 +205,19 @@ impl BallModel {
             effective_samples: Some(sm.effective_samples),
         });
         Ok(model)
+    }
+
+    /// A model fitted to rows [ẋ; ẍ] worth `overlap` rows per effective sample (K given
+    /// or by the effective-sample BIC), without a report.
+    pub(crate) fn fit_rows(table: &Table, overlap: f64, cfg: &BallModelConfig) -> Result<Self, BallError> {
+        let params = GmmParams::new(cfg.k.unwrap_or(1))
+            .seed(cfg.seed)
+            .reg_covar(cfg.reg_covar);
+        let gmm = match cfg.k {
+            Some(_) => params.fit(table)?,
+            None => select_k_effective_bic(&params, table, cfg.k_max, overlap)?,
+        };
+        Self::from_gmm(gmm)
     }
 
     /// A model from a 6-D mixture over [ẋ; ẍ].
