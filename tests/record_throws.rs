@@ -1,7 +1,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 //! `catchds record throws` through the binary: the shipped throws are what their seed
 //! records, and the slope and wire scenes record their ball's motion with the scene's
-//! contacts kept (the motion a per-scene ball model learns), which `train ball` accepts.
+//! contacts kept (the motion a per-scene ball model learns), which `train ball` accepts, and
+//! the shipped slope recordings train the slope's surface (`train surfaces`).
 
 use std::path::PathBuf;
 
@@ -82,5 +83,57 @@ fn slope_and_wire_motions_are_recorded_with_their_scene_contacts() {
         );
         assert!(model.exists());
     }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_shipped_rolls_reproduce_and_train_the_slopes_surface_and_free_flight_has_none() {
+    let dir = scratch("rolls");
+    let rolls = dir.join("slope_throws.csv");
+    let r = record("slope", "6", &rolls);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let shipped =
+        std::fs::read(root.join("data/slope_throws.csv")).expect("data/slope_throws.csv is shipped");
+    assert!(
+        std::fs::read(&rolls).expect("written") == shipped,
+        "data/slope_throws.csv differs from `record throws --scenario slope --seed 2010`"
+    );
+    let ball = dir.join("ball.json");
+    let t = catchds()
+        .args(["train", "ball", "--throws"])
+        .arg(root.join("data/throws.csv"))
+        .arg("--out")
+        .arg(&ball)
+        .output()
+        .expect("runs");
+    assert!(t.status.success(), "{}", String::from_utf8_lossy(&t.stderr));
+    let surfaces = |throws: &std::path::Path, out: &std::path::Path| {
+        catchds()
+            .args(["train", "surfaces", "--throws"])
+            .arg(throws)
+            .arg("--ball")
+            .arg(&ball)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .expect("runs")
+    };
+    // The slope scene is a 20° plane (physics/scenarios/slope.toml).
+    let out = dir.join("surfaces.json");
+    let t = surfaces(&rolls, &out);
+    let said = String::from_utf8_lossy(&t.stderr);
+    assert!(t.status.success(), "{said}");
+    assert!(said.contains("20.0° plane"), "{said}");
+    assert!(out.exists());
+    // Free-flight throws have nothing to roll on: a clear error, no file.
+    let none = dir.join("none.json");
+    let t = surfaces(&root.join("data/throws.csv"), &none);
+    let said = String::from_utf8_lossy(&t.stderr);
+    assert!(
+        !t.status.success() && said.contains("record a scene where the ball rolls"),
+        "{said}"
+    );
+    assert!(!none.exists());
     std::fs::remove_dir_all(&dir).ok();
 }
