@@ -27,7 +27,7 @@ pub struct ControllerArgs {
     /// The `{robot}` key segment: `icubSim` (simulation) or `icub` (hardware).
     #[arg(long, default_value = "icubSim")]
     robot: String,
-    /// Model directory (`ds.json`, `ball.json`); missing models are trained from the
+    /// Model directory (`ds.json`, `ball.json`, `surfaces.json`); missing models are trained from the
     /// shipped data and written there.
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
