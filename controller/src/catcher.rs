@@ -3,7 +3,9 @@
 //!
 //! Every tick, from the ball observations and joint states it has been given:
 //! 1. **predict**: the [`BallFilter`] estimate (latency-compensated, extrapolated to now)
-//!    integrated forward by the learned ball model (Eq. 10) over the planning horizon;
+//!    integrated forward by the learned ball model (Eq. 10) over the planning horizon; a
+//!    ball rolling on a learned surface ([`SurfaceBall`], [`CatcherModels::surfaces`]) is
+//!    predicted to roll to the surface's edge and fall from there;
 //! 2. **plan**: the [`CatchPlanner`] picks the catch point ξᵍ = [x; o; ρ = 0] and its time,
 //!    so T (the wanted duration from the motion's onset) is re-estimated every tick as the
 //!    prediction improves;
