@@ -35,7 +35,9 @@
 //!   or a bad prediction) keeps the last plan; [`CatcherConfig::abort_ticks`] failures in a
 //!   row → `return`. While reaching the hand is held cupped at [`CatcherConfig::cup_rho`]
 //!   (see below).
-//! - `close`: from [`CatcherConfig::close_lead_s`] before the planned catch, the hand
+//! - `close`: when the ball is [`CatcherConfig::close_lead_m`] from the catch point (at
+//!   its predicted speed; between [`CatcherConfig::close_lead_s`] and
+//!   [`CatcherConfig::close_lead_max_s`] before the planned catch), the hand
 //!   follows the learned ρ: the DS's ρ row is integrated on from the cup's ρ at the goal's
 //!   position and direction, at max(λ, 1) (at least the demonstrated closing speed).
 //! - `hold`: the catch pose and the closed hand, for [`CatcherConfig::hold_s`]; then
@@ -51,7 +53,7 @@
 //! controller the hand would then be (nearly) closed when the ball arrives and would knock
 //! it away, and an open hand is too slow to close around a ball that bounces off the palm
 //! (the iCub's fingers move at about 80°/s), so the fingers are cupped from the motion's
-//! onset and follow the learned ρ from `close_lead_s` before the catch.
+//! onset and follow the learned ρ from `close_lead_m` before the catch.
 //!
 //! # Allocation
 //! [`Catcher::tick`] allocates nothing: the path buffer, the planner's scratch and the
@@ -114,8 +116,19 @@ pub struct CatcherConfig {
     /// An estimate older than this is not used to re-plan; the last plan is kept \[s\]
     /// (default: `0.15`).
     pub stale_s: f64,
-    /// The hand starts to close this long before the planned catch \[s\] (default: `0.04`).
+    /// The hand starts to close when the ball is [`Self::close_lead_m`] from the catch
+    /// point at its predicted speed there, but no less than this long before the planned
+    /// catch \[s\] (default: `0.04`).
     pub close_lead_s: f64,
+    /// Distance the ball still has to fly when the hand starts to close \[m\] (default:
+    /// `0.35`: 0.07 s for a 5 m/s throw, 0.12 s for a ball off the slope). Measured with
+    /// `catchds demo --scenario all --trials 200 --seed 1`: with a fixed 0.04 s lead,
+    /// throw 49.2 %, slope 30.0 %, wire 7.5 %; with this, 54.6 %, 60.0 %, 15.0 %. Closing
+    /// earlier gets the fingers round the ball before it rolls off the palm.
+    pub close_lead_m: f64,
+    /// Longest lead \[s\] (default: `0.12`; a slow ball would have the hand closed before it
+    /// arrives).
+    pub close_lead_max_s: f64,
     /// Grasp ρ of the cupped hand held while reaching (1 open, 0 closed; default: `0.45`):
     /// fingers half curled over the palm so the arriving ball meets palm and fingers.
     pub cup_rho: f64,
@@ -168,6 +181,8 @@ impl Default for CatcherConfig {
             lost_s: 0.5,
             stale_s: 0.15,
             close_lead_s: 0.04,
+            close_lead_m: 0.35,
+            close_lead_max_s: 0.12,
             cup_rho: 0.45,
             hold_s: 0.3,
             return_speed_rad_s: 1.0,
@@ -332,6 +347,18 @@ impl CatcherConfig {
             self.close_lead_s,
             self.close_lead_s >= 0.0,
             "must be ≥ 0 s",
+        )?;
+        check(
+            "close_lead_m",
+            self.close_lead_m,
+            self.close_lead_m >= 0.0 && self.close_lead_m.is_finite(),
+            "must be a finite distance ≥ 0",
+        )?;
+        check(
+            "close_lead_max_s",
+            self.close_lead_max_s,
+            self.close_lead_max_s >= self.close_lead_s && self.close_lead_max_s.is_finite(),
+            "must be finite and at least close_lead_s",
         )?;
         check("hold_s", self.hold_s, self.hold_s >= 0.0, "must be ≥ 0 s")?;
         check(
@@ -680,6 +707,20 @@ impl Catcher {
         }
     }
 
+    /// How long before the planned catch the hand starts to close.
+    fn close_lead_s(&self) -> f64 {
+        let speed = self.ball_v_catch.norm();
+        let lead = if speed > 1e-6 {
+            self.cfg.close_lead_m / speed
+        } else {
+            self.cfg.close_lead_max_s
+        };
+        lead.clamp(
+            self.cfg.close_lead_s,
+            self.cfg.close_lead_max_s.max(self.cfg.close_lead_s),
+        )
+    }
+
     fn move_to_rest(&mut self) {
         let max = self.cfg.return_speed_rad_s * self.cfg.dt_s;
         for i in 0..self.q_cmd.len() {
@@ -823,7 +864,7 @@ impl Catcher {
         self.rho = self.cfg.cup_rho;
         self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
         let catch_at = self.planned_catch_s.unwrap_or(now_s);
-        if now_s + self.cfg.dt_s * 0.5 >= catch_at - self.cfg.close_lead_s {
+        if now_s + self.cfg.dt_s * 0.5 >= catch_at - self.close_lead_s() {
             self.set_phase(Phase::Close, now_s);
         }
     }
