@@ -104,9 +104,9 @@ pub struct CatcherConfig {
     /// (default: `1`).
     /// The first predictions, from a few noisy observations, call some balls catchable that
     /// are not; waiting for more verdicts trades catches for correct rejections. Measured
-    /// with `catchds demo --scenario throw --trials 200`, seeds 1 / 500: `1` catches 49.2 % /
-    /// 53.6 % of the catchable throws and leaves 77 % / 79 % of the others alone; `10`
-    /// 44.6 % / 45.6 % and 96 % / 96 %.
+    /// with `catchds demo --scenario throw --trials 200`, seeds 1 / 500: `1` catches 54.6 % /
+    /// 60.8 % of the catchable throws and leaves 77 % / 79 % of the others alone; `10`
+    /// 46.9 % / 45.6 % and 96 % / 96 %.
     pub accept_ticks: usize,
     /// Consecutive failed plans in `reach` before giving up (default: `15`, 0.3 s).
     pub abort_ticks: usize,
