@@ -135,18 +135,7 @@ impl DsFile {
             field,
             reason,
         };
-        if self.format_version != FORMAT_VERSION {
-            return Err(ModelError::Version {
-                path: path.to_string(),
-                got: self.format_version,
-            });
-        }
-        if self.kind != KIND_DS {
-            return Err(field(
-                "kind".into(),
-                format!("{:?}, expected {KIND_DS:?}", self.kind),
-            ));
-        }
+        check_header(path, self.format_version, &self.kind, KIND_DS)?;
         let (d, k) = (self.dim, self.k);
         if d == 0 {
             return Err(field("dim".into(), "must be at least 1".into()));
@@ -268,6 +257,29 @@ pub fn load_ds(path: &Path) -> Result<Ds, ModelError> {
 }
 
 /// Reads a model file's text.
+/// Checks a model file's `format_version` and `kind` (`path` names it in errors).
+pub(crate) fn check_header(
+    path: &str,
+    format_version: u32,
+    kind: &str,
+    expected: &str,
+) -> Result<(), ModelError> {
+    if format_version != FORMAT_VERSION {
+        return Err(ModelError::Version {
+            path: path.to_string(),
+            got: format_version,
+        });
+    }
+    if kind != expected {
+        return Err(ModelError::Field {
+            path: path.to_string(),
+            field: "kind".into(),
+            reason: format!("{kind:?}, expected {expected:?}"),
+        });
+    }
+    Ok(())
+}
+
 pub(crate) fn read_text(path: &Path) -> Result<String, ModelError> {
     std::fs::read_to_string(path).map_err(|source| ModelError::Io {
         path: path.display().to_string(),

@@ -327,18 +327,7 @@ impl BallFile {
             field,
             reason,
         };
-        if self.format_version != FORMAT_VERSION {
-            return Err(ModelError::Version {
-                path: path.to_string(),
-                got: self.format_version,
-            });
-        }
-        if self.kind != KIND_BALL {
-            return Err(field(
-                "kind".into(),
-                format!("{:?}, expected {KIND_BALL:?}", self.kind),
-            ));
-        }
+        crate::model::check_header(path, self.format_version, &self.kind, KIND_BALL)?;
         if self.columns != COLUMNS {
             return Err(field(
                 "columns".into(),

@@ -705,18 +705,7 @@ impl SurfaceFile {
             field,
             reason,
         };
-        if self.format_version != FORMAT_VERSION {
-            return Err(ModelError::Version {
-                path: path.to_string(),
-                got: self.format_version,
-            });
-        }
-        if self.kind != KIND_SURFACES {
-            return Err(field(
-                "kind".into(),
-                format!("{:?}, expected {KIND_SURFACES:?}", self.kind),
-            ));
-        }
+        crate::model::check_header(path, self.format_version, &self.kind, KIND_SURFACES)?;
         let mut surfaces = Vec::with_capacity(self.surfaces.len());
         for (i, e) in self.surfaces.into_iter().enumerate() {
             let at = |name: &str| format!("surfaces[{i}].{name}");
