@@ -910,11 +910,6 @@ impl Catcher {
         self.ball.flight()
     }
 
-    /// The learned flight model with the learned surfaces: what the catcher predicts with.
-    pub fn ball_dynamics(&self) -> &SurfaceBall {
-        &self.ball
-    }
-
     /// FK of the commanded arm: where the palm is being driven.
     pub fn commanded_palm(&self) -> Vector3<f64> {
         self.kin.fk(&self.q_cmd).position_m
