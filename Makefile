@@ -4,9 +4,9 @@ PY     := $(VENV)/bin/python
 LASA   := target/lasa
 CARGO  ?= cargo
 
-.PHONY: test venv lasa fmt-check clippy rust-test py-test netns bench bench-peers bench-gym demo clean-venv
+.PHONY: test venv lasa fmt-check clippy rust-test py-test release-check netns bench bench-peers bench-gym demo clean-venv
 
-test: fmt-check clippy lasa rust-test py-test netns
+test: fmt-check clippy lasa rust-test py-test release-check netns
 
 # Python side (data export, peers, Python tests) in a venv under target/.
 venv: $(VENV)/.installed
@@ -33,13 +33,21 @@ rust-test: lasa
 py-test: venv
 	$(PY) -m pytest -q tests/python
 
+# The release binary as users run it: models trained afresh, `bench ball` and a 40-trial
+# `demo` per scene checked against the issue's figures with margins for seed noise
+# (scripts/release_check.py). The tests above build the debug profile only, and the
+# release profile has been miscompiled once where the debug one was right.
+release-check: venv
+	$(CARGO) build --release --locked
+	$(PY) scripts/release_check.py --bin target/release/catchds --work target/release-check
+
 # catchds across machines, simulated by Linux network namespaces (deploy/netns_demo.sh):
 # router, physics and controller each in a namespace of their own, `demo --attach` from a
 # fourth, the in-process run of the same seeds beside it; fails if the rates differ by more
 # than 5 points. Needs root (CI runs as root); CATCHDS_NETNS_OPTIONAL=1 skips it elsewhere.
-# The debug binary is the one `rust-test` builds, so `make test` compiles nothing more;
-# NETNS_PROFILE=release runs the release binary.
-NETNS_PROFILE ?= debug
+# It runs the release binary that `release-check` builds; NETNS_PROFILE=debug runs the one
+# `rust-test` builds instead.
+NETNS_PROFILE ?= release
 NETNS_TRIALS  ?= 30
 netns:
 ifeq ($(NETNS_PROFILE),release)

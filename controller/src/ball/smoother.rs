@@ -326,6 +326,23 @@ impl Likelihood {
     }
 }
 
+/// (M + Mᵀ)/2, written out element by element. `(p + p.transpose()) * 0.5` on a `Matrix3`
+/// here was miscompiled by the release profile (rustc 1.95, thin LTO, opt-level 3): the
+/// filtered covariance came out with off-diagonal terms 10⁵ times too large, the smoother
+/// then interpolated the observations and the ball model learned gravity pointing up.
+/// `make test` now trains and checks the ball model with the release binary as well.
+fn symmetrised(m: &Matrix3<f64>) -> Matrix3<f64> {
+    let mut out = *m;
+    for r in 0..3 {
+        for c in r + 1..3 {
+            let mean = 0.5 * (m[(r, c)] + m[(c, r)]);
+            out[(r, c)] = mean;
+            out[(c, r)] = mean;
+        }
+    }
+    out
+}
+
 /// The Kalman filter of the white-jerk model with ratio `lambda` over one segment.
 fn forward(t: &[f64], z: &[Vector3<f64>], lambda: f64) -> Forward {
     let mut x = Matrix3::zeros();
@@ -361,8 +378,7 @@ fn forward(t: &[f64], z: &[Vector3<f64>], lambda: f64) -> Forward {
         let gain = pp.column(0) / s;
         let e = z[i].transpose() - xp.row(0);
         x = xp + gain * e;
-        p = pp - gain * pp.row(0);
-        p = (p + p.transpose()) * 0.5;
+        p = symmetrised(&(pp - gain * pp.row(0)));
         if i >= DIFFUSE_STEPS {
             out.weighted_sq += e.norm_squared() / s;
             out.log_s += 3.0 * s.ln();
@@ -395,7 +411,7 @@ fn backward(f: &Forward) -> Vec<(Matrix3<f64>, Matrix3<f64>)> {
         let (xs, ps) = out[i + 1];
         let x = cur.filtered + c * (xs - next.predicted);
         let p = cur.filtered_cov + c * (ps - next.predicted_cov) * c.transpose();
-        out[i] = (x, (p + p.transpose()) * 0.5);
+        out[i] = (x, symmetrised(&p));
     }
     out
 }

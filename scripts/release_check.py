@@ -1,0 +1,96 @@
+"""The release binary, checked the way a user runs it (`make release-check`, part of `make test`).
+
+`cargo test` builds the debug profile, but `cargo run --release -- demo` is the main job, and
+the release profile has once been miscompiled where the debug one was right (the ball
+smoother's covariance symmetrisation; see controller/src/ball/smoother.rs). So this trains
+every model afresh with the release binary and checks the figures the issue asks of it,
+with margins wide enough for seed noise but not for a broken build:
+
+* `bench ball`, default ball: the learned model's 0.4 s error <= 2 cm, and below the parabola's;
+* `bench ball`, beach ball: the learned model beats the parabola at 0.4 s by >= 2x;
+* `demo` (seed 1) throw / slope / wire: at least a third of the catchable throws caught, half
+  of the uncatchable ones rejected, a third of the catchable slope balls and one wire ball
+  caught; every trial reported and timing p95 <= 40 ms on the throw scene.
+
+Usage: python scripts/release_check.py --bin target/release/catchds [--work target/release-check]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+BEACH = "radius=0.2,mass=0.1,drag=0.47"
+
+
+def run_json(cmd: list[str]) -> dict:
+    print("$", " ".join(cmd), flush=True)
+    out = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, text=True)
+    return json.loads(out.stdout)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--bin", type=Path, default=Path("target/release/catchds"))
+    ap.add_argument("--work", type=Path, default=Path("target/release-check"))
+    ap.add_argument("--trials", type=int, default=40)
+    args = ap.parse_args()
+    if not args.bin.is_file():
+        print(f"release_check: no binary at {args.bin}; run `cargo build --release` first", file=sys.stderr)
+        return 2
+    models = args.work / "models"
+    shutil.rmtree(models, ignore_errors=True)
+    models.mkdir(parents=True)
+    quiet = ["--log", "warn"]
+    failures: list[str] = []
+
+    def check(ok: bool, what: str) -> None:
+        print(("  ok    " if ok else "  FAIL  ") + what, flush=True)
+        if not ok:
+            failures.append(what)
+
+    tennis = run_json([str(args.bin), "bench", "ball", "--json", *quiet])
+    lt, pt = tennis["learned"]["err_m_0.4"], tennis["parabola"]["err_m_0.4"]
+    check(lt <= 0.02, f"tennis ball: learned 0.4 s error {lt * 1e3:.1f} mm <= 20 mm")
+    check(lt < pt, f"tennis ball: learned {lt * 1e3:.1f} mm < parabola {pt * 1e3:.1f} mm")
+
+    beach = run_json([str(args.bin), "bench", "ball", "--object", BEACH, "--json", *quiet])
+    lb, pb = beach["learned"]["err_m_0.4"], beach["parabola"]["err_m_0.4"]
+    check(pb >= 2.0 * lb, f"beach ball: parabola {pb * 1e3:.0f} mm >= 2 x learned {lb * 1e3:.0f} mm")
+
+    demo = run_json(
+        [str(args.bin), "demo", "--scenario", "all", "--trials", str(args.trials), "--seed", "1"]
+        + ["--models", str(models), "--json", *quiet]
+    )["scenarios"]
+    for scene in ("throw", "slope", "wire"):
+        s = demo[scene]
+        check(s["trials"] == args.trials, f"{scene}: {s['trials']} of {args.trials} trials reported")
+    t = demo["throw"]
+    uncatchable = t["trials"] - t["catchable"]
+    check(t["caught"] * 3 >= t["catchable"], f"throw: caught {t['caught']} of {t['catchable']} catchable (>= 1/3)")
+    check(
+        t["rejected_correctly"] * 2 >= uncatchable,
+        f"throw: rejected {t['rejected_correctly']} of {uncatchable} uncatchable (>= 1/2)",
+    )
+    check(
+        t["timing_error_ms_p95"] is not None and t["timing_error_ms_p95"] <= 40.0,
+        f"throw: timing error p95 {t['timing_error_ms_p95']} ms <= 40 ms",
+    )
+    s = demo["slope"]
+    check(s["caught"] * 3 >= s["catchable"], f"slope: caught {s['caught']} of {s['catchable']} catchable (>= 1/3)")
+    w = demo["wire"]
+    check(w["caught"] >= 1, f"wire: caught {w['caught']} of {w['catchable']} (>= 1)")
+
+    if failures:
+        print(f"release_check: {len(failures)} check(s) failed", file=sys.stderr)
+        return 1
+    print("release_check: the release binary trains and catches as it should")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
