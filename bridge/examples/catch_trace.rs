@@ -33,6 +33,7 @@ fn main() {
         let mut exit: Option<String> = None;
         let mut ever_grasped = false;
         let mut last_in_palm = (nalgebra::Vector3::zeros(), 0.0);
+        let mut last_surface = nalgebra::Vector3::zeros();
         let mut cmd = sim.hold_command();
         if !quiet {
             println!("== seed {seed}");
@@ -76,12 +77,15 @@ fn main() {
                 if !quiet {
                     let (v, n) = last_in_palm;
                     println!(
-                        "incoming v in palm frame ({:+.2},{:+.2},{:+.2}) |v| {:.2}, palm normal vs -v {:.1} deg",
+                        "incoming v in palm frame ({:+.2},{:+.2},{:+.2}) |v| {:.2}, palm normal vs -v {:.1} deg; palm centre moving ({:+.2},{:+.2},{:+.2})",
                         v.x,
                         v.y,
                         v.z,
                         v.norm(),
-                        n
+                        n,
+                        last_surface.x,
+                        last_surface.y,
+                        last_surface.z
                     );
                 }
             }
@@ -90,6 +94,7 @@ fn main() {
                 let v = w.ball_state().velocity_m_s;
                 let vp = palm.rotation.transpose() * v;
                 last_in_palm = (vp, (-vp.z / vp.norm()).acos().to_degrees());
+                last_surface = palm.rotation.transpose() * w.palm_point_velocity(&palm.position_m);
             }
             if let Some(t0) = touched.filter(|_| exits) {
                 let palm = w.palm_pose();
