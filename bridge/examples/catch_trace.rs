@@ -1,7 +1,6 @@
 //! Diagnostic: runs the catcher on the in-process physics (as the gym's expert does) and
 //! prints, after the first ball–hand contact, the ball in the palm frame every control
-//! period: the palm's velocity (of its origin, finite-differenced, and of its surface under
-//! the ball), the ball's position and velocity, gravity, the hand closure and every contact
+//! period: the palm surface's velocity under the ball, the ball's position and velocity, gravity, the hand closure and every contact
 //! (`*`: touching). `cargo run --release -p catchds-bridge --example catch_trace -- [scenario]
 //! [seeds] [--ticks | --phases | --exits]`: `--ticks` tick times by phase, `--phases` the
 //! catcher's phase every period, `--exits` one line per seed: where (palm frame) and when
@@ -24,7 +23,6 @@ fn main() {
     let exits = args.get(3).is_some_and(|a| a == "--exits");
     let quiet = quiet || exits;
     let mut times: Vec<(f64, String)> = Vec::new();
-    let mut last_palm: Option<nalgebra::Vector3<f64>> = None;
     for seed in 1..=seeds {
         let mut sim = Sim::new(&scen, seed).unwrap();
         let mut ex = Expert::new(&proto);
@@ -140,14 +138,9 @@ fn main() {
                         )
                     })
                     .collect();
-                let palm_v =
-                    last_palm.map_or(nalgebra::Vector3::zeros(), |l| rt * (palm.position_m - l) / 0.02);
                 let under = palm.position_m + palm.rotation * nalgebra::Vector3::new(p.x, p.y, 0.0);
                 let pv = rt * w.palm_point_velocity(&under);
-                print!(
-                    "palm v ({:+.2},{:+.2},{:+.2}) under ball ({:+.2},{:+.2},{:+.2}) ",
-                    palm_v.x, palm_v.y, palm_v.z, pv.x, pv.y, pv.z
-                );
+                print!("palm under ball moving ({:+.2},{:+.2},{:+.2}) ", pv.x, pv.y, pv.z);
                 let closure = 1.0
                     - catchds_controller::hand::Hand::icub(catchds_controller::hand::ClosedPreset::Real)
                         .grasp_of(w.hand_q())
@@ -177,7 +170,6 @@ fn main() {
                     break;
                 }
             }
-            last_palm = Some(w.palm_pose().position_m);
             if sim.outcome().is_some() {
                 if exits {
                     let o = sim.outcome().map(|o| o.outcome);

@@ -326,9 +326,10 @@ impl Likelihood {
     }
 }
 
-/// (M + Mᵀ)/2, written out element by element. `(p + p.transpose()) * 0.5` on a `Matrix3`
-/// here was miscompiled by the release profile (rustc 1.95, thin LTO, opt-level 3): the
-/// filtered covariance came out with off-diagonal terms 10⁵ times too large, the smoother
+/// (M + Mᵀ)/2, written out element by element. With `(p + p.transpose()) * 0.5` on a
+/// `Matrix3` here the release profile (rustc 1.95, thin LTO, opt-level 3) computed wrong
+/// values where the debug profile was right (a miscompile, or undefined behaviour below our
+/// safe code; not isolated): filtered covariance terms 5 × 10⁵ times too large, the smoother
 /// then interpolated the observations and the ball model learned gravity pointing up.
 /// `make test` now trains and checks the ball model with the release binary as well.
 fn symmetrised(m: &Matrix3<f64>) -> Matrix3<f64> {
