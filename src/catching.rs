@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 
 use anyhow::{Context as _, bail};
 use catchds_controller::ball::{
-    BallEvalConfig, BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throw, Throws, evaluate,
+    BallEvalConfig, BallModel, BallModelConfig, PathPoint, SurfaceConfig, Surfaces, Throw, Throws, evaluate,
 };
 use catchds_controller::catcher::CatcherConfig;
 use catchds_physics::scenario::Scenario;
@@ -127,12 +127,15 @@ pub fn record_throw(scenario: &Scenario, seed: u64, id: &str) -> anyhow::Result<
             cut = cut.min(t_before);
             break;
         }
-        let h = sim.time_s() - t_before;
-        truth.t_s.push(t_before + 0.5 * h);
-        truth.position_m.push(
-            (before.position_m + after.position_m) * 0.5
-                + (before.velocity_m_s - after.velocity_m_s) * (h / 8.0),
-        );
+        let at = |t_s: f64, b: &catchds_physics::BallState| PathPoint {
+            t_s,
+            position_m: b.position_m,
+            velocity_m_s: b.velocity_m_s,
+        };
+        let (a, b) = (at(t_before, &before), at(sim.time_s(), &after));
+        let mid = a.hermite(&b, 0.5 * (a.t_s + b.t_s));
+        truth.t_s.push(mid.t_s);
+        truth.position_m.push(mid.position_m);
         if sim.outcome().is_some() || sim.true_ball().position_m.z < ground {
             break;
         }

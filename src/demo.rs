@@ -84,8 +84,9 @@ pub struct DemoArgs {
     /// The `{robot}` key segment.
     #[arg(long, default_value = "icubSim")]
     robot: String,
-    /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once; 10 leaves
-    /// about 96 % of the uncatchable throws alone instead of 77–79 %, but catches fewer.
+    /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
+    /// with the palm tilted beyond 11° waits for 10 anyway); 10 leaves all 60 uncatchable
+    /// throws of seed 1 alone instead of 58, but catches 61 of 140 instead of 72.
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }
@@ -171,6 +172,13 @@ pub struct Truth {
 
 use crate::catching::{ARM_SPAN_M, SHOULDER_M};
 
+/// Step of the true path the judge plans on \[s\] (the simulated path, every control
+/// period, refined on the Hermite interpolant of each period's two states).
+const JUDGE_PATH_STEP_S: f64 = 0.005;
+
+/// IK solves the judge may spend on one path (the catcher's planner: 3).
+const JUDGE_IK_ATTEMPTS: usize = 200;
+
 /// Judges catchability on the true path.
 pub struct Judge {
     kin: ArmKinematics,
@@ -235,15 +243,42 @@ impl Judge {
         let rest = self.kin.rest();
         let hand = self.kin.fk(&rest).position_m;
         // The whole episode is the horizon: the question is whether the path is catchable
-        // at all from rest, not within the catcher's planning window.
+        // at all from rest, not within the catcher's planning window. And the truth is not
+        // held to the catcher's real-time budget: every point of the path every 5 ms is a
+        // candidate, with as many IK solves as it takes. A throw that crosses a corner of
+        // the workspace is in reach for only 20–40 ms, and with the periods' points and the
+        // catcher's three solves the judge called 10 of 200 throws (seed 1) uncatchable
+        // that the catcher then reached and touched, two of them caught.
         let mut cfg = self.cfg;
         cfg.max_catch_time_s = scenario.max_duration_s() + 1.0;
+        cfg.direction_checks = usize::MAX;
+        cfg.ik_attempts = JUDGE_IK_ATTEMPTS;
         let mut planner = CatchPlanner::new(cfg)?;
         let catchable = planner
-            .plan(&path, 0.0, &hand, &rest, &self.reach, &self.ik)
+            .plan(
+                &refined(&path, JUDGE_PATH_STEP_S),
+                0.0,
+                &hand,
+                &rest,
+                &self.reach,
+                &self.ik,
+            )
             .is_ok();
         Ok(Truth { path, catchable })
     }
+}
+
+/// `path` with points every `step_s` in between its own, on the Hermite interpolant of
+/// each pair (a contact inside a period shows as a smooth turn instead of a kink).
+fn refined(path: &[PathPoint], step_s: f64) -> Vec<PathPoint> {
+    let mut out = Vec::with_capacity(path.len() * 4);
+    for pair in path.windows(2) {
+        let (a, b) = (&pair[0], &pair[1]);
+        let n = ((b.t_s - a.t_s) / step_s).round().max(1.0) as usize;
+        out.extend((0..n).map(|i| a.hermite(b, a.t_s + (b.t_s - a.t_s) * i as f64 / n as f64)));
+    }
+    out.extend(path.last().copied());
+    out
 }
 
 fn embedded_config() -> anyhow::Result<zenoh::Config> {

@@ -94,6 +94,37 @@ pub struct PathPoint {
     pub velocity_m_s: Vector3<f64>,
 }
 
+impl PathPoint {
+    /// The cubic Hermite interpolant of `self` and `next` (a later point) at `t_s`: the cubic
+    /// through both positions with both velocities. Between two states of a smooth flight
+    /// h apart it is off by about h⁴/384·|x⁗| in position (well under a micrometre for a
+    /// ball over 20 ms); its velocity is the interpolant's derivative.
+    pub fn hermite(&self, next: &PathPoint, t_s: f64) -> PathPoint {
+        let h = next.t_s - self.t_s;
+        if h <= 0.0 || !h.is_finite() {
+            return *self;
+        }
+        let s = (t_s - self.t_s) / h;
+        let (s2, s3) = (s * s, s * s * s);
+        let (p0, p1) = (&self.position_m, &next.position_m);
+        let (m0, m1) = (self.velocity_m_s * h, next.velocity_m_s * h);
+        let position_m = p0 * (2.0 * s3 - 3.0 * s2 + 1.0)
+            + m0 * (s3 - 2.0 * s2 + s)
+            + p1 * (3.0 * s2 - 2.0 * s3)
+            + m1 * (s3 - s2);
+        let velocity_m_s = (p0 * (6.0 * s2 - 6.0 * s)
+            + m0 * (3.0 * s2 - 4.0 * s + 1.0)
+            + p1 * (6.0 * s - 6.0 * s2)
+            + m1 * (3.0 * s2 - 2.0 * s))
+            / h;
+        PathPoint {
+            t_s,
+            position_m,
+            velocity_m_s,
+        }
+    }
+}
+
 /// The filtered ball state at a time, with what backs it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BallEstimate {
@@ -302,6 +333,32 @@ impl BallDynamics for DragLaw {
 mod tests {
     use super::*;
     use nalgebra::vector;
+
+    #[test]
+    fn hermite_reproduces_a_cubic_and_both_ends() {
+        // x(t) = a + b t + c t² + d t³ per axis: the Hermite interpolant of two of its states
+        // is x itself.
+        let (a, b) = (vector![0.3, -1.0, 2.0], vector![4.0, 0.5, -2.0]);
+        let (c, d) = (vector![0.0, 1.5, -4.9], vector![2.0, -3.0, 0.7]);
+        let at = |t: f64| PathPoint {
+            t_s: t,
+            position_m: a + b * t + c * (t * t) + d * (t * t * t),
+            velocity_m_s: b + c * (2.0 * t) + d * (3.0 * t * t),
+        };
+        let (p0, p1) = (at(0.2), at(0.45));
+        for t in [0.2, 0.25, 0.3125, 0.4, 0.45] {
+            let h = p0.hermite(&p1, t);
+            let want = at(t);
+            assert!((h.position_m - want.position_m).norm() < 1e-12, "t {t}: {h:?}");
+            assert!(
+                (h.velocity_m_s - want.velocity_m_s).norm() < 1e-12,
+                "t {t}: {h:?}"
+            );
+            assert_eq!(h.t_s, t);
+        }
+        // A degenerate pair (no time between) gives the first point back.
+        assert_eq!(p0.hermite(&p0, 0.3), p0);
+    }
 
     #[test]
     fn rk4_matches_the_closed_form_of_vertical_fall_with_drag() {
