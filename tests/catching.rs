@@ -196,6 +196,45 @@ fn the_motion_starts_after_accept_ticks_agreeing_verdicts() {
     );
 }
 
+#[test]
+fn a_plan_with_a_tilted_palm_waits_for_more_verdicts() {
+    // These throws (seeds 13, 31, 48, 73, 81) can be faced at first only with the palm
+    // tilted beyond onset_tilt_rad.
+    // Without the wait (π) the motion starts on the first catchable verdict; with it, only
+    // once tilted_accept_ticks verdicts agree (or a plan needs less tilt). Until the first
+    // onset both catchers see the same ball, so the wait can delay the motion, never
+    // hasten it.
+    let track_ticks = |seed: u64, onset_tilt_rad: f64| {
+        let cfg = CatcherConfig {
+            onset_tilt_rad,
+            ..CatcherConfig::default()
+        };
+        let e = run_with("throw", seed, cfg);
+        e.phases
+            .iter()
+            .position(|p| *p == Phase::Reach)
+            .map(|_| e.phases.iter().take_while(|p| **p != Phase::Reach).count())
+    };
+    let mut delayed = 0;
+    for seed in [13, 31, 48, 73, 81] {
+        let prompt = track_ticks(seed, std::f64::consts::PI);
+        let patient = track_ticks(seed, CatcherConfig::default().onset_tilt_rad);
+        match (prompt, patient) {
+            (Some(a), Some(b)) => {
+                assert!(
+                    b >= a,
+                    "seed {seed}: reached after {b} ticks with the wait, {a} without"
+                );
+                delayed += (b > a) as usize;
+            }
+            (Some(_), None) => delayed += 1,
+            (None, Some(b)) => panic!("seed {seed}: reached after {b} ticks only with the wait"),
+            (None, None) => {}
+        }
+    }
+    assert!(delayed >= 3, "{delayed} of 5 throws waited for a tilted plan");
+}
+
 /// Number of separate runs of `reach` in an episode's phases.
 fn reaches(e: &Episode) -> usize {
     e.phases

@@ -22,7 +22,8 @@
 //! - `wait`: no recent ball. → `track` when the filter has
 //!   [`CatcherConfig::min_observations`] observations.
 //! - `track`: predicting and planning from rest. [`CatcherConfig::accept_ticks`]
-//!   consecutive catches → `reach` (motion onset: ξ starts at the measured palm pose with
+//!   consecutive catches (or [`CatcherConfig::tilted_accept_ticks`] when the plan's palm
+//!   is tilted beyond [`CatcherConfig::onset_tilt_rad`]) → `reach` (motion onset: ξ starts at the measured palm pose with
 //!   ρ = 1). [`CatcherConfig::reject_ticks`] consecutive
 //!   "not catchable" verdicts → `return`, and the episode counts as a rejection (the paper:
 //!   "if the object is not catchable, the robot does not move").
@@ -101,13 +102,26 @@ pub struct CatcherConfig {
     /// Consecutive "not catchable" verdicts in `track` before rejecting (default: `5`).
     pub reject_ticks: usize,
     /// Consecutive "catchable" verdicts in `track` or `return` before the motion starts
-    /// (default: `1`).
+    /// (default: `1`; a plan with a tilted palm waits longer, see
+    /// [`Self::onset_tilt_rad`]).
     /// The first predictions, from a few noisy observations, call some balls catchable that
-    /// are not; waiting for more verdicts trades catches for correct rejections. Measured
-    /// with `catchds demo --scenario throw --trials 200`, seeds 1 / 500: `1` catches 54.6 % /
-    /// 60.8 % of the catchable throws and leaves 77 % / 79 % of the others alone; `10`
-    /// 46.9 % / 45.6 % and 96 % / 96 %.
+    /// are not; waiting for more verdicts trades catches for correct rejections.
     pub accept_ticks: usize,
+    /// A plan whose palm is tilted more than this from −v̂ starts the motion only after
+    /// [`Self::tilted_accept_ticks`] catchable verdicts in a row \[rad\] (default: `0.2`,
+    /// 11°). A throw that the palm can face only at the edge of the planner's tilt bound
+    /// ([`CatchConfig::max_tilt_rad`], 20°) is often one the palm cannot face at all on the
+    /// true path: the early prediction's direction is a few degrees off. Waiting lets the
+    /// prediction settle; the verdict usually turns to "not catchable" within a few ticks.
+    /// Measured with `catchds demo --trials 200 --seed 1` (judged on the thorough truth,
+    /// see `catchds demo`): with `0.2` the catcher leaves 58 of 60 uncatchable throws
+    /// alone and catches 72 of 140 catchable; with no such wait (`π`) 54 of 60 and 73 (seed
+    /// 500: 63 / 67 and 79 against 59 / 67 and 80). It costs the wire scene catches of a
+    /// falling ball (24 against 30 of 200), which is far from its target either way.
+    pub onset_tilt_rad: f64,
+    /// Catchable verdicts in a row before a plan tilted beyond [`Self::onset_tilt_rad`]
+    /// starts the motion (default: `10`, 0.2 s; [`Self::accept_ticks`] if that is more).
+    pub tilted_accept_ticks: usize,
     /// Consecutive failed plans in `reach` before giving up (default: `15`, 0.3 s).
     pub abort_ticks: usize,
     /// The ball unseen this long ends tracking (`track` → `wait`, `return` → `wait`) \[s\]
@@ -177,6 +191,8 @@ impl Default for CatcherConfig {
             path_dt_s: 0.01,
             reject_ticks: 5,
             accept_ticks: 1,
+            onset_tilt_rad: 0.2,
+            tilted_accept_ticks: 10,
             abort_ticks: 15,
             lost_s: 0.5,
             stale_s: 0.15,
@@ -378,6 +394,12 @@ impl CatcherConfig {
             self.facing_tilt_rad,
             self.facing_tilt_rad > 0.0 && self.facing_tilt_rad.is_finite(),
             "must be a finite angle > 0",
+        )?;
+        check(
+            "onset_tilt_rad",
+            self.onset_tilt_rad,
+            self.onset_tilt_rad >= 0.0 && !self.onset_tilt_rad.is_nan(),
+            "must be an angle ≥ 0 (π or more: no wait for tilted plans)",
         )?;
         check(
             "roll_horizon_s",
@@ -791,7 +813,7 @@ impl Catcher {
         match self.plan(now_s) {
             Some(Ok(c)) => {
                 self.hits += 1;
-                if self.hits < self.cfg.accept_ticks {
+                if !self.onset_ready(&c) {
                     return false;
                 }
                 self.rejected = false;
@@ -803,6 +825,17 @@ impl Catcher {
                 false
             }
         }
+    }
+
+    /// Whether `c`, the latest of `hits` catchable verdicts in a row, starts the
+    /// motion ([`CatcherConfig::accept_ticks`], [`CatcherConfig::onset_tilt_rad`]).
+    fn onset_ready(&self, c: &Catch) -> bool {
+        let needed = if c.tilt_rad > self.cfg.onset_tilt_rad {
+            self.cfg.tilted_accept_ticks.max(self.cfg.accept_ticks)
+        } else {
+            self.cfg.accept_ticks
+        };
+        self.hits >= needed
     }
 
     fn ball_in_hand(&self, now_s: f64) -> bool {
@@ -826,7 +859,7 @@ impl Catcher {
             Some(Ok(c)) => {
                 self.hits += 1;
                 self.catchable = true;
-                if self.hits >= self.cfg.accept_ticks {
+                if self.onset_ready(&c) {
                     self.start_reach(&c, now_s)
                 }
             }
