@@ -247,17 +247,24 @@ fn reaches(e: &Episode) -> usize {
 fn after_a_miss_the_catcher_plans_again_and_reaches_once_more() {
     // Seed 1 of the wire scene: the ball, jerked up by the wire, leaves the closing hand.
     // Algorithm 1 judges catchability every tick, so the catcher reaches again; with
-    // re-planning off it stays at rest after the first attempt.
+    // re-planning off it stays at rest after the first attempt. The wait for tilted plans
+    // is off in both runs: with it the second reach of this seed, for the falling ball,
+    // would come too late to start (the wire scene's cost of that wait, see
+    // CatcherConfig::onset_tilt_rad).
+    let prompt = CatcherConfig {
+        onset_tilt_rad: std::f64::consts::PI,
+        ..CatcherConfig::default()
+    };
     let once = run_with(
         "wire",
         1,
         CatcherConfig {
             replan_after_reject: false,
-            ..CatcherConfig::default()
+            ..prompt
         },
     );
     assert_eq!(reaches(&once), 1, "phases {:?}", once.phases);
-    let again = run("wire", 1);
+    let again = run_with("wire", 1, prompt);
     assert!(reaches(&again) >= 2, "phases {:?}", again.phases);
 }
 
