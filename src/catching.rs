@@ -31,8 +31,9 @@ pub struct ControllerArgs {
     /// shipped data and written there.
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
-    /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once; 10 leaves
-    /// about 96 % of the uncatchable throws alone instead of 77–79 %, but catches fewer.
+    /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
+    /// with the palm tilted beyond 11° waits for 10 anyway); 10 leaves all 60 uncatchable
+    /// throws of seed 1 alone instead of 58, but catches 61 of 140 instead of 72.
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }

@@ -23,8 +23,8 @@
 //!   [`CatcherConfig::min_observations`] observations.
 //! - `track`: predicting and planning from rest. [`CatcherConfig::accept_ticks`]
 //!   consecutive catches (or [`CatcherConfig::tilted_accept_ticks`] when the plan's palm
-//!   is tilted beyond [`CatcherConfig::onset_tilt_rad`]) → `reach` (motion onset: ξ starts at the measured palm pose with
-//!   ρ = 1). [`CatcherConfig::reject_ticks`] consecutive
+//!   is tilted beyond [`CatcherConfig::onset_tilt_rad`]) → `reach` (motion onset: ξ starts
+//!   at the measured palm pose with ρ = 1). [`CatcherConfig::reject_ticks`] consecutive
 //!   "not catchable" verdicts → `return`, and the episode counts as a rejection (the paper:
 //!   "if the object is not catchable, the robot does not move").
 //! - Planning looks first for a catch point where the palm can face the ball within
@@ -112,7 +112,7 @@ pub struct CatcherConfig {
     /// 11°). A throw that the palm can face only at the edge of the planner's tilt bound
     /// ([`CatchConfig::max_tilt_rad`], 20°) is often one the palm cannot face at all on the
     /// true path: the early prediction's direction is a few degrees off. Waiting lets the
-    /// prediction settle; the verdict usually turns to "not catchable" within a few ticks.
+    /// prediction settle: within a few ticks it finds a catch that needs less tilt, or none.
     /// Measured with `catchds demo --trials 200 --seed 1` (judged on the thorough truth,
     /// see `catchds demo`): with `0.2` the catcher leaves 58 of 60 uncatchable throws
     /// alone and catches 72 of 140 catchable; with no such wait (`π`) 54 of 60 and 73 (seed
