@@ -32,7 +32,9 @@
 //!   (20°): a ball arriving off the palm normal keeps its sideways speed and rolls out.
 //! - `reach`: the timed DS toward ξᵍ; the IK turns the hand about the palm normal so the
 //!   fingers point where the ball would roll after landing
-//!   ([`CatcherConfig::roll_horizon_s`]). A tick whose plan fails (the ball lost for a moment,
+//!   ([`CatcherConfig::roll_horizon_s`]), and turns it about the finger axis to lift the
+//!   little-finger edge where gravity would roll the ball off it
+//!   ([`CatcherConfig::edge_lift_rad`]). A tick whose plan fails (the ball lost for a moment,
 //!   or a bad prediction) keeps the last plan; [`CatcherConfig::abort_ticks`] failures in a
 //!   row → `return`. While reaching the hand is held cupped at [`CatcherConfig::cup_rho`]
 //!   (see below).
@@ -78,6 +80,9 @@ use crate::timing::{TimedDs, TimingController, TimingLaw, TimingParams};
 
 /// The catching state ξ = [x; o; ρ].
 pub type Xi = SVector<f64, XI_DIM>;
+
+/// Largest [`CatcherConfig::edge_lift_rad`] \[rad\] (29°, beyond the planner's 20° tilt).
+pub const MAX_EDGE_LIFT_RAD: f64 = 0.5;
 
 /// Longest predicted path \[points\].
 pub const MAX_PATH: usize = 256;
@@ -159,6 +164,17 @@ pub struct CatcherConfig {
     /// fingers instead of off the open little-finger side or the heel. `0` leaves the roll
     /// to the IK \[s\] (default: `0.15`).
     pub roll_horizon_s: f64,
+    /// While reaching, the palm direction the IK is given is turned about the palm's finger
+    /// axis x by `edge_lift_rad · max(0, ĝ·y)` (ĝ the unit gravity direction, y the palm's y
+    /// axis, towards the little finger, both from the previous tick's command), lifting
+    /// the little-finger edge when the palm slopes down towards it. The fingers curl along
+    /// x, so nothing walls that edge: a ball landing on such a palm rolls off it before
+    /// they close, where the roll of [`Self::roll_horizon_s`] cannot turn the fingers
+    /// downhill within the wrist's limits. The ball then arrives up to that angle off the
+    /// palm normal. Measured with `catchds demo --trials 200 --seed 1` (`0` → `0.3`):
+    /// throw 72 → 94 of 140 catchable throws caught, slope 63 → 78, wire 24 → 24
+    /// \[rad\] (default: `0.3`; `0` leaves the palm direction as planned).
+    pub edge_lift_rad: f64,
     /// Catch points are searched first with the palm within this angle of −v̂, and only
     /// if none is found with the planner's [`CatchConfig::max_tilt_rad`]: a ball arriving
     /// along the palm normal keeps no sideways speed to roll out with \[rad\] (default:
@@ -203,6 +219,7 @@ impl Default for CatcherConfig {
             hold_s: 0.3,
             return_speed_rad_s: 1.0,
             roll_horizon_s: 0.15,
+            edge_lift_rad: 0.3,
             facing_tilt_rad: 0.05,
             replan_after_reject: true,
         }
@@ -406,6 +423,12 @@ impl CatcherConfig {
             self.roll_horizon_s,
             (0.0..=1.0).contains(&self.roll_horizon_s),
             "must lie within [0, 1] s",
+        )?;
+        check(
+            "edge_lift_rad",
+            self.edge_lift_rad,
+            (0.0..=MAX_EDGE_LIFT_RAD).contains(&self.edge_lift_rad),
+            "must lie within [0, 0.5] rad",
         )?;
         self.timing
             .validate()
@@ -697,8 +720,8 @@ impl Catcher {
 
     fn track_xi(&mut self) {
         let p = [self.xi[0], self.xi[1], self.xi[2]];
-        let o = [self.xi[3], self.xi[4], self.xi[5]];
-        if let Ok(mut target) = IkTarget::normalised(p, o) {
+        let o = self.lift_little_finger_edge(Vector3::new(self.xi[3], self.xi[4], self.xi[5]));
+        if let Ok(mut target) = IkTarget::normalised(p, o.into()) {
             let tau = self.cfg.roll_horizon_s;
             if tau > 0.0 {
                 let d = self.ball_v_catch * tau + GRAVITY_M_S2 * (0.5 * tau * tau);
@@ -709,6 +732,25 @@ impl Catcher {
                 self.q_cmd = sol.q;
             }
         }
+    }
+
+    /// The palm direction `o` turned about the commanded palm's finger axis to lift its
+    /// little-finger edge ([`CatcherConfig::edge_lift_rad`]); `o` itself when that edge is
+    /// not downhill or `o` is not a direction.
+    fn lift_little_finger_edge(&self, o: Vector3<f64>) -> Vector3<f64> {
+        let norm = o.norm();
+        if self.cfg.edge_lift_rad <= 0.0 || !(norm.is_finite() && norm > 1e-9) {
+            return o;
+        }
+        let palm = self.ik.kinematics().fk(&self.q_cmd);
+        let down = GRAVITY_M_S2.normalize();
+        let towards_edge = palm.rotation.column(1).dot(&down);
+        if towards_edge <= 0.0 {
+            return o;
+        }
+        let x = nalgebra::Unit::new_normalize(palm.rotation.column(0).into_owned());
+        // A positive turn about x takes z towards −y: the +y (little-finger) edge rises.
+        nalgebra::Rotation3::from_axis_angle(&x, self.cfg.edge_lift_rad * towards_edge) * (o / norm)
     }
 
     /// Integrates the learned ρ row at the goal pose: the closing motion of Eq. 11.
