@@ -145,6 +145,27 @@ fn facing_the_ball_and_turning_the_fingers_downhill_catch_more() {
 }
 
 #[test]
+fn lifting_the_little_finger_edge_keeps_more_balls_in_the_hand() {
+    // Throws 61–80 land on a palm sloping down towards its open little-finger side, where
+    // the fingers cannot be turned downhill within the wrist's limits; with the edge
+    // lifted (the default) more of them stay in the hand than with the palm as planned.
+    let flat = CatcherConfig {
+        edge_lift_rad: 0.0,
+        ..CatcherConfig::default()
+    };
+    let caught = |cfg: CatcherConfig| {
+        (61..=80)
+            .filter(|&seed| run_with("throw", seed, cfg).outcome == Some(Outcome::Caught))
+            .count()
+    };
+    let (lifted, planned) = (caught(CatcherConfig::default()), caught(flat));
+    assert!(
+        lifted >= planned + 4,
+        "caught {lifted} with the edge lifted, {planned} without"
+    );
+}
+
+#[test]
 fn the_learned_slope_lets_the_catcher_reach_before_the_ball_falls_off_the_edge() {
     // The slope scene's lower edge is at x = −0.55 m (physics/scenarios/slope.toml). With
     // the surface learned from data/slope_throws.csv the catcher predicts the roll and the

@@ -140,10 +140,13 @@ pub struct CatcherConfig {
     /// catch \[s\] (default: `0.04`).
     pub close_lead_s: f64,
     /// Distance the ball still has to fly when the hand starts to close \[m\] (default:
-    /// `0.35`: 0.07 s for a 5 m/s throw, 0.12 s for a ball off the slope). Measured with
-    /// `catchds demo --scenario all --trials 200 --seed 1`: with a fixed 0.04 s lead,
-    /// throw 49.2 %, slope 30.0 %, wire 7.5 %; with this, 54.6 %, 60.0 %, 15.0 %. Closing
-    /// earlier gets the fingers round the ball before it rolls off the palm.
+    /// `0.5`: 0.1 s for a 5 m/s throw, [`Self::close_lead_max_s`] for a ball off the
+    /// slope). Measured with `catchds demo --scenario all --trials 200 --seed 1`: with a
+    /// fixed 0.04 s lead, throw 49.2 %, slope 30.0 %, wire 7.5 %; with 0.35 m, 54.6 %,
+    /// 60.0 %, 15.0 % (an earlier catcher). With [`Self::edge_lift_rad`], 0.35 → 0.5 m
+    /// took the throw from 94 to 98 catches of 140 (seed 500: 93 → 96 of 133), slope and
+    /// wire unchanged. Closing earlier gets the fingers round the ball before it rolls off
+    /// the palm.
     pub close_lead_m: f64,
     /// Longest lead \[s\] (default: `0.12`; a slow ball would have the hand closed before it
     /// arrives).
@@ -171,7 +174,8 @@ pub struct CatcherConfig {
     /// x, so nothing walls that edge: a ball landing on such a palm rolls off it before
     /// they close, where the roll of [`Self::roll_horizon_s`] cannot turn the fingers
     /// downhill within the wrist's limits. The ball then arrives up to that angle off the
-    /// palm normal. Measured with `catchds demo --trials 200 --seed 1` (`0` → `0.3`):
+    /// palm normal. Measured with `catchds demo --trials 200 --seed 1` (`0` → `0.3`, with
+    /// a 0.35 m [`Self::close_lead_m`]):
     /// throw 72 → 94 of 140 catchable throws caught, slope 63 → 78, wire 24 → 24
     /// \[rad\] (default: `0.3`; `0` leaves the palm direction as planned).
     pub edge_lift_rad: f64,
@@ -213,7 +217,7 @@ impl Default for CatcherConfig {
             lost_s: 0.5,
             stale_s: 0.15,
             close_lead_s: 0.04,
-            close_lead_m: 0.35,
+            close_lead_m: 0.5,
             close_lead_max_s: 0.12,
             cup_rho: 0.45,
             hold_s: 0.3,
