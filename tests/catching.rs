@@ -125,6 +125,13 @@ fn a_throw_out_of_reach_is_rejected_and_the_arm_does_not_move() {
     assert_eq!(e.outcome, Some(Outcome::Missed));
 }
 
+/// How many of the throw scene's `seeds` the catcher with `cfg` catches.
+fn throws_caught(seeds: std::ops::RangeInclusive<u64>, cfg: CatcherConfig) -> usize {
+    seeds
+        .filter(|&seed| run_with("throw", seed, cfg).outcome == Some(Outcome::Caught))
+        .count()
+}
+
 #[test]
 fn facing_the_ball_and_turning_the_fingers_downhill_catch_more() {
     // The same twelve throws with the palm facing the ball as closely as the arm allows
@@ -135,29 +142,22 @@ fn facing_the_ball_and_turning_the_fingers_downhill_catch_more() {
         roll_horizon_s: 0.0,
         ..CatcherConfig::default()
     };
-    let caught = |cfg: CatcherConfig| {
-        (1..=12)
-            .filter(|&seed| run_with("throw", seed, cfg).outcome == Some(Outcome::Caught))
-            .count()
-    };
+    let caught = |cfg| throws_caught(1..=12, cfg);
     let (with, without) = (caught(CatcherConfig::default()), caught(plain));
     assert!(with > without, "caught {with} with, {without} without");
 }
 
 #[test]
 fn lifting_the_little_finger_edge_keeps_more_balls_in_the_hand() {
-    // Throws 61–80 land on a palm sloping down towards its open little-finger side, where
-    // the fingers cannot be turned downhill within the wrist's limits; with the edge
-    // lifted (the default) more of them stay in the hand than with the palm as planned.
+    // Many of throws 61–80 land on a palm sloping down towards its open little-finger
+    // side, where the fingers cannot be turned downhill within the wrist's limits; with
+    // the edge lifted (the default) more of them stay in the hand than with the palm as
+    // planned.
     let flat = CatcherConfig {
         edge_lift_rad: 0.0,
         ..CatcherConfig::default()
     };
-    let caught = |cfg: CatcherConfig| {
-        (61..=80)
-            .filter(|&seed| run_with("throw", seed, cfg).outcome == Some(Outcome::Caught))
-            .count()
-    };
+    let caught = |cfg| throws_caught(61..=80, cfg);
     let (lifted, planned) = (caught(CatcherConfig::default()), caught(flat));
     assert!(
         lifted >= planned + 4,
