@@ -8,7 +8,7 @@
 use std::sync::OnceLock;
 
 use catchds_controller::ball::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
-use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
+use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherError, CatcherModels};
 use catchds_controller::data::Demos;
 use catchds_controller::seds::{Components, SedsParams, fit};
 use catchds_controller::timing::TimedDs;
@@ -125,11 +125,16 @@ fn a_throw_out_of_reach_is_rejected_and_the_arm_does_not_move() {
     assert_eq!(e.outcome, Some(Outcome::Missed));
 }
 
+/// How many of `scene`'s `seeds` the catcher with `cfg` catches.
+fn caught_in(scene: &str, seeds: std::ops::RangeInclusive<u64>, cfg: CatcherConfig) -> usize {
+    seeds
+        .filter(|&seed| run_with(scene, seed, cfg).outcome == Some(Outcome::Caught))
+        .count()
+}
+
 /// How many of the throw scene's `seeds` the catcher with `cfg` catches.
 fn throws_caught(seeds: std::ops::RangeInclusive<u64>, cfg: CatcherConfig) -> usize {
-    seeds
-        .filter(|&seed| run_with("throw", seed, cfg).outcome == Some(Outcome::Caught))
-        .count()
+    caught_in("throw", seeds, cfg)
 }
 
 #[test]
@@ -163,6 +168,49 @@ fn lifting_the_little_finger_edge_keeps_more_balls_in_the_hand() {
         lifted >= planned + 4,
         "caught {lifted} with the edge lifted, {planned} without"
     );
+}
+
+#[test]
+fn more_solves_for_a_facing_palm_catch_more_of_the_wire_s_slow_balls() {
+    // The facing search gives up on a candidate point whose IK solve leaves the palm more
+    // than 3° off the ball's velocity; with six solves instead of three it looks further
+    // along the slow ball's path and finds a point the palm can face more often.
+    let three = CatcherConfig {
+        facing_ik_attempts: 3,
+        ..CatcherConfig::default()
+    };
+    let caught = |cfg| caught_in("wire", 1..=45, cfg);
+    let (six, three) = (caught(CatcherConfig::default()), caught(three));
+    assert!(
+        six > three,
+        "caught {six} with six facing solves, {three} with three"
+    );
+}
+
+#[test]
+fn settings_out_of_range_are_refused_by_name() {
+    for (cfg, field) in [
+        (
+            CatcherConfig {
+                facing_ik_attempts: 0,
+                ..CatcherConfig::default()
+            },
+            "facing_ik_attempts",
+        ),
+        (
+            CatcherConfig {
+                edge_lift_rad: 0.6,
+                ..CatcherConfig::default()
+            },
+            "edge_lift_rad",
+        ),
+    ] {
+        let err = Catcher::new(models(), cfg).unwrap_err();
+        assert!(
+            matches!(err, CatcherError::Config { field: f, .. } if f == field),
+            "{field}: {err}"
+        );
+    }
 }
 
 #[test]

@@ -28,8 +28,9 @@
 //!   "not catchable" verdicts → `return`, and the episode counts as a rejection (the paper:
 //!   "if the object is not catchable, the robot does not move").
 //! - Planning looks first for a catch point where the palm can face the ball within
-//!   [`CatcherConfig::facing_tilt_rad`] (3°), and only then allows the planner's tilt
-//!   (20°): a ball arriving off the palm normal keeps its sideways speed and rolls out.
+//!   [`CatcherConfig::facing_tilt_rad`] (3°), with up to
+//!   [`CatcherConfig::facing_ik_attempts`] IK solves, and only then allows the planner's
+//!   tilt (20°): a ball arriving off the palm normal keeps its sideways speed and rolls out.
 //! - `reach`: the timed DS toward ξᵍ; the IK turns the hand about the palm normal so the
 //!   fingers point where the ball would roll after landing
 //!   ([`CatcherConfig::roll_horizon_s`]), and turns it about the finger axis to lift the
@@ -184,6 +185,15 @@ pub struct CatcherConfig {
     /// along the palm normal keeps no sideways speed to roll out with \[rad\] (default:
     /// `0.05`, 3°).
     pub facing_tilt_rad: f64,
+    /// IK solves the first, facing search ([`Self::facing_tilt_rad`]) may run, at most (the
+    /// tilted search keeps [`CatchConfig::ik_attempts`]). A solve that ends with the palm
+    /// more than the facing tilt off −v̂ moves the search on to the next candidate point,
+    /// so more solves look further along the path for a point the palm can face. Most
+    /// useful for slow balls, whose direction the wrist reaches at fewer points of their
+    /// path. Measured with `catchds demo --trials 200` (`3` → `6`, seeds 1 and 500): wire
+    /// 24 → 36 and 28 → 34 catches, throw 98 → 97 and 96 → 96 of the catchable throws,
+    /// slope 78 → 78 and 77 → 78; `10` caught no more (default: `6`).
+    pub facing_ik_attempts: usize,
     /// Whether the catcher keeps predicting in `return` (after it judged the ball not
     /// catchable, gave up a reach, or the ball left the hand) and starts a new reach from
     /// wherever the arm is once [`Self::accept_ticks`] predictions in a row find a catch.
@@ -225,6 +235,7 @@ impl Default for CatcherConfig {
             roll_horizon_s: 0.15,
             edge_lift_rad: 0.3,
             facing_tilt_rad: 0.05,
+            facing_ik_attempts: 6,
             replan_after_reject: true,
         }
     }
@@ -417,6 +428,12 @@ impl CatcherConfig {
             "must be a finite angle > 0",
         )?;
         check(
+            "facing_ik_attempts",
+            self.facing_ik_attempts as f64,
+            self.facing_ik_attempts >= 1,
+            "must be ≥ 1",
+        )?;
+        check(
             "onset_tilt_rad",
             self.onset_tilt_rad,
             self.onset_tilt_rad >= 0.0 && !self.onset_tilt_rad.is_nan(),
@@ -479,6 +496,7 @@ impl Catcher {
         let planner = CatchPlanner::new(cfg.catch).map_err(|e| CatcherError::Build(e.to_string()))?;
         let facing = CatchPlanner::new(CatchConfig {
             max_tilt_rad: cfg.facing_tilt_rad.min(cfg.catch.max_tilt_rad),
+            ik_attempts: cfg.facing_ik_attempts,
             ..cfg.catch
         })
         .map_err(|e| CatcherError::Build(e.to_string()))?;
