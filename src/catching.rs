@@ -33,7 +33,7 @@ pub struct ControllerArgs {
     models: Option<PathBuf>,
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
     /// with the palm tilted beyond 11° waits for 10 anyway); 10 leaves all 60 uncatchable
-    /// throws of seed 1 alone instead of 58, but catches 71 of 140 instead of 98.
+    /// throws of seed 1 alone instead of 58, but catches 73 of 140 instead of 97.
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }
