@@ -271,10 +271,12 @@ impl Judge {
 /// `path` with points every `step_s` in between its own, on the Hermite interpolant of
 /// each pair (a contact inside a period shows as a smooth turn instead of a kink).
 fn refined(path: &[PathPoint], step_s: f64) -> Vec<PathPoint> {
-    let mut out = Vec::with_capacity(path.len() * 4);
+    let pieces = |a: &PathPoint, b: &PathPoint| ((b.t_s - a.t_s) / step_s).round().max(1.0) as usize;
+    let len = path.windows(2).map(|p| pieces(&p[0], &p[1])).sum::<usize>() + 1;
+    let mut out = Vec::with_capacity(len);
     for pair in path.windows(2) {
         let (a, b) = (&pair[0], &pair[1]);
-        let n = ((b.t_s - a.t_s) / step_s).round().max(1.0) as usize;
+        let n = pieces(a, b);
         out.extend((0..n).map(|i| a.hermite(b, a.t_s + (b.t_s - a.t_s) * i as f64 / n as f64)));
     }
     out.extend(path.last().copied());
@@ -842,4 +844,29 @@ pub fn views(rows: &[(Trial, Truth, Seen)]) -> Vec<TrialView<'_>> {
             states: &seen.states,
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn refined_puts_a_point_every_step_on_the_interpolant() {
+        // Two 20 ms periods and one of 10 ms, refined to 5 ms: 4 + 4 + 2 pieces, 11 points.
+        let at = |t: f64| PathPoint {
+            t_s: t,
+            position_m: Vector3::new(t, 0.0, -4.905 * t * t),
+            velocity_m_s: Vector3::new(1.0, 0.0, -9.81 * t),
+        };
+        let path = [at(0.0), at(0.02), at(0.04), at(0.05)];
+        let out = refined(&path, 0.005);
+        assert_eq!(out.len(), 11);
+        for (i, p) in out.iter().enumerate() {
+            assert!((p.t_s - 0.005 * i as f64).abs() < 1e-12, "point {i} at {}", p.t_s);
+            // A parabola is a cubic: the interpolant is exact.
+            assert!((p.position_m - at(p.t_s).position_m).norm() < 1e-12, "point {i}");
+        }
+    }
 }
