@@ -132,11 +132,6 @@ fn caught_in(scene: &str, seeds: std::ops::RangeInclusive<u64>, cfg: CatcherConf
         .count()
 }
 
-/// How many of the throw scene's `seeds` the catcher with `cfg` catches.
-fn throws_caught(seeds: std::ops::RangeInclusive<u64>, cfg: CatcherConfig) -> usize {
-    caught_in("throw", seeds, cfg)
-}
-
 #[test]
 fn facing_the_ball_and_turning_the_fingers_downhill_catch_more() {
     // The same twelve throws with the palm facing the ball as closely as the arm allows
@@ -147,7 +142,7 @@ fn facing_the_ball_and_turning_the_fingers_downhill_catch_more() {
         roll_horizon_s: 0.0,
         ..CatcherConfig::default()
     };
-    let caught = |cfg| throws_caught(1..=12, cfg);
+    let caught = |cfg| caught_in("throw", 1..=12, cfg);
     let (with, without) = (caught(CatcherConfig::default()), caught(plain));
     assert!(with > without, "caught {with} with, {without} without");
 }
@@ -162,7 +157,7 @@ fn lifting_the_little_finger_edge_keeps_more_balls_in_the_hand() {
         edge_lift_rad: 0.0,
         ..CatcherConfig::default()
     };
-    let caught = |cfg| throws_caught(61..=80, cfg);
+    let caught = |cfg| caught_in("throw", 61..=80, cfg);
     let (lifted, planned) = (caught(CatcherConfig::default()), caught(flat));
     assert!(
         lifted >= planned + 4,
