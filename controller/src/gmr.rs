@@ -299,28 +299,42 @@ impl<const I: usize, const O: usize> FixedGmr<I, O> {
     }
 
     /// E[y | x]; allocation-free.
+    ///
+    /// With one component this is the linear regression alone. Otherwise a component
+    /// whose gate is below e⁻⁴⁰ (4 × 10⁻¹⁸) of the largest one is left out of
+    /// the sum: its share is below f64 rounding, and most of a DS's components are that far
+    /// from any one state, so this skips most of the output products and exponentials.
     #[inline]
     pub fn predict(&self, x: &SVector<f64, I>) -> SVector<f64, O> {
+        // One component (the ball model's usual fit): the gate is 1, the regression linear.
+        if let [only] = self.comps.as_slice() {
+            return only.a * x + only.b;
+        }
         let mut lp = [0.0f64; MAX_COMPONENTS];
-        let k = self.comps.len();
         let mut max = f64::NEG_INFINITY;
         for (c, comp) in self.comps.iter().enumerate() {
-            let y = comp.prec * (x - comp.mean);
-            let v = comp.log_norm - 0.5 * y.norm_squared();
+            let v = comp.log_norm - 0.5 * (comp.prec * (x - comp.mean)).norm_squared();
             lp[c] = v;
             max = max.max(v);
         }
         let mut sum = 0.0;
         let mut out = SVector::<f64, O>::zeros();
-        for (c, comp) in self.comps.iter().enumerate() {
-            let h = (lp[c] - max).exp();
+        for (comp, &v) in self.comps.iter().zip(&lp) {
+            let rel = v - max;
+            // Written so that a NaN gate is kept (and propagates) rather than skipped.
+            if rel < NEGLIGIBLE_LOG_GATE {
+                continue;
+            }
+            let h = rel.exp();
             sum += h;
             out += (comp.a * x + comp.b) * h;
         }
-        let _ = k;
         out / sum
     }
 }
+
+/// Gates this far (in log) below the largest are left out of [`FixedGmr::predict`].
+const NEGLIGIBLE_LOG_GATE: f64 = -40.0;
 
 #[cfg(test)]
 mod tests {
@@ -412,6 +426,45 @@ mod tests {
             FixedGmr::<6, 7>::from_gmr(&r),
             Err(GmrError::Dimension { .. })
         ));
+    }
+
+    #[test]
+    fn the_fixed_path_skips_only_what_rounding_would_lose() {
+        // Two far-apart components: at a point near one, the other's gate is e^-1250.
+        let g = Gmm {
+            weights: vec![0.3, 0.7],
+            means: vec![dvector![0.0, 0.0, 1.0], dvector![50.0, 50.0, -2.0]],
+            covariances: vec![
+                dmatrix![1.0, 0.2, 0.5; 0.2, 1.0, 0.1; 0.5, 0.1, 2.0],
+                dmatrix![2.0, 0.0, -0.4; 0.0, 2.0, 0.3; -0.4, 0.3, 1.0],
+            ],
+            report: Default::default(),
+        };
+        let r = Gmr::new(&g, &[0, 1], &[2]).unwrap();
+        let f = FixedGmr::<2, 1>::from_gmr(&r).unwrap();
+        for x in [[0.3, -0.2], [49.0, 51.0], [25.0, 25.0], [24.9, 25.2]] {
+            let want = r.predict(&x)[0];
+            let got = f.predict(&SVector::<f64, 2>::from(x))[0];
+            assert!(
+                (want - got).abs() < 1e-12 * (1.0 + want.abs()),
+                "{x:?}: {got} vs {want}"
+            );
+        }
+        // Near the first component the result is its regression alone: 1 + Σyx Σxx⁻¹ x.
+        let one = Gmm {
+            weights: vec![1.0],
+            means: vec![g.means[0].clone()],
+            covariances: vec![g.covariances[0].clone()],
+            report: Default::default(),
+        };
+        let single = FixedGmr::<2, 1>::from_gmr(&Gmr::new(&one, &[0, 1], &[2]).unwrap()).unwrap();
+        let x = SVector::<f64, 2>::new(0.3, -0.2);
+        assert_eq!(single.k(), 1);
+        assert!((single.predict(&x)[0] - f.predict(&x)[0]).abs() < 1e-12);
+        // A non-finite input gives a non-finite output on both paths, never a silent number.
+        let nan = SVector::<f64, 2>::new(f64::NAN, 0.0);
+        assert!(!f.predict(&nan)[0].is_finite());
+        assert!(!single.predict(&nan)[0].is_finite());
     }
 
     #[test]
