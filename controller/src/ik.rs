@@ -25,10 +25,13 @@
 //!
 //! # Step
 //! Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e (Nakamura & Hanafusa 1986; Wampler 1986), J the 5×10 task
-//! Jacobian with the columns of blocked torso links zeroed. J Jᵀ is decomposed by a 5×5
-//! symmetric eigen-solver, which gives both the solve and σ_min, the smallest singular value
-//! of J. The damping grows as the arm nears a singularity (Maciejewski & Klein 1988):
-//! λ² = λ_min² + λ_max² (1 − (σ_min/ε)²) when σ_min < ε, else λ_min². The error fed to a step
+//! Jacobian with the columns of blocked torso links zeroed. The damping grows as the arm
+//! nears a singularity (Maciejewski & Klein 1988): λ² = λ_min² + λ_max² (1 − (σ_min/ε)²)
+//! when σ_min, the smallest singular value of J, is below ε, else λ_min². Away from a
+//! singularity (J Jᵀ − ε² I has a Cholesky factor, so σ_min ≥ ε) the step is solved by a
+//! Cholesky factor of J Jᵀ + λ_min² I; only near one is J Jᵀ decomposed by a 5×5 symmetric
+//! eigen-solver for σ_min (the same step, at a quarter of the cost where it is not needed).
+//! The error fed to a step
 //! is clamped (position to [`IkConfig::max_position_step_m`], direction to
 //! [`IkConfig::max_direction_step_rad`]; Buss & Kim 2005), so far targets are approached in
 //! bounded steps and the linearisation stays valid.
@@ -89,7 +92,7 @@
 //! assert!(!sol.reachable && sol.q.iter().all(|v| v.is_finite()));
 //! ```
 
-use nalgebra::{Matrix5, SMatrix, SVector, Vector3};
+use nalgebra::{Cholesky, Matrix5, SMatrix, SVector, U5, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::kinematics::{ArmKinematics, DOF, Jacobian, JointVector, KinematicsError, PalmPose};
@@ -704,10 +707,25 @@ impl IkSolver {
         }
     }
 
-    /// (J Jᵀ + λ² I)⁻¹ with singularity-dependent λ, from one 5×5 eigen decomposition.
+    /// (J Jᵀ + λ² I)⁻¹ with singularity-dependent λ (module docs: a Cholesky factor away
+    /// from a singularity, a 5×5 eigen decomposition near one).
     fn damped_inverse(&self, jt: &TaskJacobian) -> DampedInverse {
         let cfg = &self.cfg;
         let a: Matrix5<f64> = jt * jt.transpose();
+        let min2 = cfg.min_damping * cfg.min_damping;
+        let eps2 = cfg.singular_threshold * cfg.singular_threshold;
+        // σ_min ≥ ε exactly when J Jᵀ − ε² I is positive definite.
+        if (a - Matrix5::identity() * eps2).cholesky().is_some()
+            && let Some(f) = (a + Matrix5::identity() * min2).cholesky()
+        {
+            return DampedInverse::Factored(f);
+        }
+        self.eigen_inverse(&a)
+    }
+
+    /// (J Jᵀ + λ² I)⁻¹ from the eigen decomposition of `a` = J Jᵀ, with λ from its σ_min.
+    fn eigen_inverse(&self, a: &Matrix5<f64>) -> DampedInverse {
+        let cfg = &self.cfg;
         let eig = a.symmetric_eigen();
         let smin = eig
             .eigenvalues
@@ -721,27 +739,38 @@ impl IkSolver {
             let r = sigma_min / cfg.singular_threshold;
             lambda2 += cfg.max_damping * cfg.max_damping * (1.0 - r * r);
         }
-        DampedInverse {
+        DampedInverse::Eigen {
             vectors: eig.eigenvectors,
             denominators: eig.eigenvalues.map(|s| s.max(0.0) + lambda2),
         }
     }
 }
 
-/// (J Jᵀ + λ² I)⁻¹ as its eigenvectors and damped eigenvalues.
-struct DampedInverse {
-    vectors: Matrix5<f64>,
-    denominators: TaskVector,
+/// (J Jᵀ + λ² I)⁻¹, as a Cholesky factor or as eigenvectors and damped eigenvalues.
+enum DampedInverse {
+    Factored(Cholesky<f64, U5>),
+    Eigen {
+        vectors: Matrix5<f64>,
+        denominators: TaskVector,
+    },
 }
 
 impl DampedInverse {
     /// Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e.
     fn apply(&self, jt: &TaskJacobian, e: &TaskVector) -> JointVector {
-        let mut y = self.vectors.transpose() * e;
-        for (yi, d) in y.iter_mut().zip(self.denominators.iter()) {
-            *yi /= d;
+        match self {
+            Self::Factored(f) => jt.transpose() * f.solve(e),
+            Self::Eigen {
+                vectors,
+                denominators,
+            } => {
+                let mut y = vectors.transpose() * e;
+                for (yi, d) in y.iter_mut().zip(denominators.iter()) {
+                    *yi /= d;
+                }
+                jt.transpose() * (vectors * y)
+            }
         }
-        jt.transpose() * (self.vectors * y)
     }
 }
 
@@ -1005,6 +1034,40 @@ mod tests {
             ..IkConfig::default()
         };
         assert!(IkSolver::new(kin, cfg).is_err());
+    }
+
+    #[test]
+    fn the_cholesky_step_is_the_eigen_step_away_from_a_singularity() {
+        let s = solver();
+        let mut rng = Rng::new(11);
+        let (mut factored, mut decomposed) = (0, 0);
+        for trial in 0..200 {
+            let mut jt = TaskJacobian::from_fn(|_, _| rng.normal() * 0.3);
+            if trial % 4 == 0 {
+                // Rank 4: a singular task, which must take the eigen path and its damping.
+                let row = jt.row(0).clone_owned();
+                jt.set_row(1, &row);
+            }
+            let e = TaskVector::from_fn(|_, _| rng.normal());
+            let a: Matrix5<f64> = jt * jt.transpose();
+            let reference = s.eigen_inverse(&a).apply(&jt, &e);
+            let got = s.damped_inverse(&jt);
+            match got {
+                DampedInverse::Factored(_) => factored += 1,
+                DampedInverse::Eigen { .. } => decomposed += 1,
+            }
+            let step = got.apply(&jt, &e);
+            assert!(
+                (step - reference).norm() <= 1e-9 * (1.0 + reference.norm()),
+                "trial {trial}: {step} vs {reference}"
+            );
+        }
+        // Both paths ran: every singular task and some badly conditioned random ones
+        // decomposed, the rest factored.
+        assert!(
+            factored > 100 && decomposed >= 50,
+            "{factored} factored, {decomposed} decomposed"
+        );
     }
 
     /// Arm with a fully stretchable elbow, so q = 0 (elbow 0) is exactly singular.
