@@ -27,10 +27,9 @@
 //! Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e (Nakamura & Hanafusa 1986; Wampler 1986), J the 5×10 task
 //! Jacobian with the columns of blocked torso links zeroed. The damping grows as the arm
 //! nears a singularity (Maciejewski & Klein 1988): λ² = λ_min² + λ_max² (1 − (σ_min/ε)²)
-//! when σ_min, the smallest singular value of J, is below ε, else λ_min². Away from a
-//! singularity (J Jᵀ − ε² I has a Cholesky factor, so σ_min ≥ ε) the step is solved by a
-//! Cholesky factor of J Jᵀ + λ_min² I; only near one is J Jᵀ decomposed by a 5×5 symmetric
-//! eigen-solver for σ_min (the same step, at a quarter of the cost where it is not needed).
+//! when σ_min, the smallest singular value of J, is below ε, else λ_min². The step is
+//! solved by a Cholesky factor of J Jᵀ + λ² I. Whether σ_min ≥ ε is itself a Cholesky
+//! test (of J Jᵀ − ε² I); only when it is not are J Jᵀ's eigenvalues computed for σ_min.
 //! The error fed to a step
 //! is clamped (position to [`IkConfig::max_position_step_m`], direction to
 //! [`IkConfig::max_direction_step_rad`]; Buss & Kim 2005), so far targets are approached in
@@ -710,66 +709,44 @@ impl IkSolver {
     /// (J Jᵀ + λ² I)⁻¹ with singularity-dependent λ (module docs: a Cholesky factor away
     /// from a singularity, a 5×5 eigen decomposition near one).
     fn damped_inverse(&self, jt: &TaskJacobian) -> DampedInverse {
-        let cfg = &self.cfg;
         let a: Matrix5<f64> = jt * jt.transpose();
-        let min2 = cfg.min_damping * cfg.min_damping;
-        let eps2 = cfg.singular_threshold * cfg.singular_threshold;
-        // σ_min ≥ ε exactly when J Jᵀ − ε² I is positive definite.
-        if (a - Matrix5::identity() * eps2).cholesky().is_some()
-            && let Some(f) = (a + Matrix5::identity() * min2).cholesky()
-        {
-            return DampedInverse::Factored(f);
+        if a.iter().any(|v| !v.is_finite()) {
+            return DampedInverse(None); // never iterate an eigen-solver on NaN
         }
-        self.eigen_inverse(&a)
+        let eps2 = self.cfg.singular_threshold * self.cfg.singular_threshold;
+        // σ_min ≥ ε exactly when J Jᵀ − ε² I is positive definite; only below that does
+        // the damping need σ_min itself (the eigenvalues alone, no eigenvectors).
+        let lambda2 = if (a - Matrix5::identity() * eps2).cholesky().is_some() {
+            self.damping(eps2)
+        } else {
+            self.damping(a.symmetric_eigenvalues().min())
+        };
+        // λ² ≥ λ_min² > 0 (validated), so the factor exists.
+        DampedInverse((a + Matrix5::identity() * lambda2).cholesky())
     }
 
-    /// (J Jᵀ + λ² I)⁻¹ from the eigen decomposition of `a` = J Jᵀ, with λ from its σ_min.
-    fn eigen_inverse(&self, a: &Matrix5<f64>) -> DampedInverse {
+    /// λ² for J Jᵀ's smallest eigenvalue σ_min² (module docs).
+    fn damping(&self, smallest_eigenvalue: f64) -> f64 {
         let cfg = &self.cfg;
-        let eig = a.symmetric_eigen();
-        let smin = eig
-            .eigenvalues
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min)
-            .max(0.0);
-        let sigma_min = smin.sqrt();
+        let sigma_min = smallest_eigenvalue.max(0.0).sqrt();
         let mut lambda2 = cfg.min_damping * cfg.min_damping;
         if sigma_min < cfg.singular_threshold {
             let r = sigma_min / cfg.singular_threshold;
             lambda2 += cfg.max_damping * cfg.max_damping * (1.0 - r * r);
         }
-        DampedInverse::Eigen {
-            vectors: eig.eigenvectors,
-            denominators: eig.eigenvalues.map(|s| s.max(0.0) + lambda2),
-        }
+        lambda2
     }
 }
 
-/// (J Jᵀ + λ² I)⁻¹, as a Cholesky factor or as eigenvectors and damped eigenvalues.
-enum DampedInverse {
-    Factored(Cholesky<f64, U5>),
-    Eigen {
-        vectors: Matrix5<f64>,
-        denominators: TaskVector,
-    },
-}
+/// (J Jᵀ + λ² I)⁻¹ as its Cholesky factor; `None` (no step) only for a non-finite J.
+struct DampedInverse(Option<Cholesky<f64, U5>>);
 
 impl DampedInverse {
     /// Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e.
     fn apply(&self, jt: &TaskJacobian, e: &TaskVector) -> JointVector {
-        match self {
-            Self::Factored(f) => jt.transpose() * f.solve(e),
-            Self::Eigen {
-                vectors,
-                denominators,
-            } => {
-                let mut y = vectors.transpose() * e;
-                for (yi, d) in y.iter_mut().zip(denominators.iter()) {
-                    *yi /= d;
-                }
-                jt.transpose() * (vectors * y)
-            }
+        match &self.0 {
+            Some(f) => jt.transpose() * f.solve(e),
+            None => JointVector::zeros(),
         }
     }
 }
@@ -1037,37 +1014,45 @@ mod tests {
     }
 
     #[test]
-    fn the_cholesky_step_is_the_eigen_step_away_from_a_singularity() {
+    fn the_step_is_the_damped_least_squares_step_of_the_module_docs() {
         let s = solver();
+        let cfg = s.config();
         let mut rng = Rng::new(11);
-        let (mut factored, mut decomposed) = (0, 0);
+        let (mut damped, mut undamped) = (0, 0);
         for trial in 0..200 {
             let mut jt = TaskJacobian::from_fn(|_, _| rng.normal() * 0.3);
             if trial % 4 == 0 {
-                // Rank 4: a singular task, which must take the eigen path and its damping.
+                // Rank 4: a singular task, which must get the largest damping.
                 let row = jt.row(0).clone_owned();
                 jt.set_row(1, &row);
             }
             let e = TaskVector::from_fn(|_, _| rng.normal());
+            // Reference: σ_min from a full eigen decomposition, an explicit inverse.
             let a: Matrix5<f64> = jt * jt.transpose();
-            let reference = s.eigen_inverse(&a).apply(&jt, &e);
-            let got = s.damped_inverse(&jt);
-            match got {
-                DampedInverse::Factored(_) => factored += 1,
-                DampedInverse::Eigen { .. } => decomposed += 1,
+            let sigma_min = a.symmetric_eigen().eigenvalues.min().max(0.0).sqrt();
+            let mut lambda2 = cfg.min_damping.powi(2);
+            if sigma_min < cfg.singular_threshold {
+                let r = sigma_min / cfg.singular_threshold;
+                lambda2 += cfg.max_damping.powi(2) * (1.0 - r * r);
+                damped += 1;
+            } else {
+                undamped += 1;
             }
-            let step = got.apply(&jt, &e);
+            let inverse = (a + Matrix5::identity() * lambda2).try_inverse().expect("SPD");
+            let reference = jt.transpose() * (inverse * e);
+            let step = s.damped_inverse(&jt).apply(&jt, &e);
             assert!(
-                (step - reference).norm() <= 1e-9 * (1.0 + reference.norm()),
+                (step - reference).norm() <= 1e-8 * (1.0 + reference.norm()),
                 "trial {trial}: {step} vs {reference}"
             );
         }
-        // Both paths ran: every singular task and some badly conditioned random ones
-        // decomposed, the rest factored.
-        assert!(
-            factored > 100 && decomposed >= 50,
-            "{factored} factored, {decomposed} decomposed"
-        );
+        // Both cases ran: the 50 singular tasks (and any badly conditioned one) damped.
+        assert!(damped >= 50 && undamped > 100, "{damped} damped, {undamped} not");
+        // A non-finite Jacobian gives no step rather than a non-finite one.
+        let mut bad = TaskJacobian::zeros();
+        bad[(0, 0)] = f64::NAN;
+        let e = TaskVector::from_element(1.0);
+        assert_eq!(s.damped_inverse(&bad).apply(&bad, &e), JointVector::zeros());
     }
 
     /// Arm with a fully stretchable elbow, so q = 0 (elbow 0) is exactly singular.
