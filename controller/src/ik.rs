@@ -706,8 +706,8 @@ impl IkSolver {
         }
     }
 
-    /// (J Jᵀ + λ² I)⁻¹ with singularity-dependent λ (module docs: a Cholesky factor away
-    /// from a singularity, a 5×5 eigen decomposition near one).
+    /// (J Jᵀ + λ² I)⁻¹ with singularity-dependent λ, as a Cholesky factor (module docs: J Jᵀ's
+    /// eigenvalues are computed only near a singularity).
     fn damped_inverse(&self, jt: &TaskJacobian) -> DampedInverse {
         let a: Matrix5<f64> = jt * jt.transpose();
         if a.iter().any(|v| !v.is_finite()) {
