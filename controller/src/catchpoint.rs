@@ -38,7 +38,7 @@
 //! # Cost
 //! One reach margin per path point (~50 ns), a sort of the candidates, then a few direction
 //! checks (~1.5 µs each) and at most `ik_attempts` IK solves of at most 25 iterations
-//! (~2.5 µs each; a reachable target takes 2–4 from the seed). [`CatchPlanner`] keeps its
+//! (~1.5–2 µs each; a reachable target takes 2–4 from the seed). [`CatchPlanner`] keeps its
 //! own planning solver and its candidate buffer between calls: after the first call no
 //! allocation, unless a path longer than every earlier one arrives.
 //!

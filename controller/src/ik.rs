@@ -63,15 +63,17 @@
 //! upstream. [`IkTarget::normalised`] accepts any finite nonzero direction and normalises it,
 //! for callers (like a DS integrating o) that know their vector drifts off the sphere.
 //!
-//! Per-call work is allocation-free: fixed-size nalgebra types on the stack (the 5×5 eigen
-//! decomposition included); the restart pool is drawn once in [`IkSolver::new`].
+//! Per-call work is allocation-free: fixed-size nalgebra types on the stack (the 5×5
+//! Cholesky factors and eigenvalues included); the restart pool is drawn once in
+//! [`IkSolver::new`].
 //!
 //! # Measured
 //! `catchds bench ik --targets 10000 --seed 1` (FK targets of random in-limit
 //! configurations, torso blocked): from a warm start 0.3 rad away 100% success (≤ 1 mm,
 //! ≤ 2°), 3 iterations median, 4 at p95, no restart in practice; from the rest posture 100%,
-//! 7 iterations median, 34 at p95, with restarts in ~12% of the solves; 1.8–3.4 µs per
-//! DLS iteration on one core of the 2-core dev machine.
+//! 7 iterations median, 34 at p95, with restarts in ~12% of the solves; 1.35 µs (warm) and
+//! 2.14 µs (rest) per DLS iteration on one core of the 2-core dev machine, against 2.33 and
+//! 3.31 µs with an eigen decomposition for every step, in the same run.
 //!
 //! ```
 //! use catchds_controller::ik::{IkConfig, IkSolver, IkTarget};
