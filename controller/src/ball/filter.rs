@@ -289,6 +289,68 @@ impl BallFilter {
     }
 }
 
+impl BallFilter {
+    /// The state at `now_s` from a free quadratic in time (position, velocity and
+    /// acceleration all fitted) over the newest `span_s` of the window, extrapolated with
+    /// that acceleration: for a ball the dynamics do not explain (pulled by a wire, just
+    /// deflected). `None` as [`BallFilter::estimate`], or with fewer than 4 observations.
+    pub fn estimate_free(&self, now_s: f64, span_s: f64) -> Option<BallEstimate> {
+        let w = self.window();
+        let last = w.last()?;
+        let from = w.iter().position(|o| last.t_s - o.t_s <= span_s)?;
+        let obs = &w[from..];
+        let n = obs.len();
+        if n < 4.max(self.cfg.min_observations.min(6))
+            || last.t_s - obs[0].t_s < self.cfg.min_span_s
+            || !now_s.is_finite()
+            || (now_s - last.t_s).abs() > self.cfg.max_extrapolation_s
+        {
+            return None;
+        }
+        let t_r = last.t_s;
+        let mut m = Matrix3::<f64>::zeros();
+        let mut b = Matrix3::<f64>::zeros(); // row k: basis k, columns: axes
+        for o in obs {
+            let tau = o.t_s - t_r;
+            let phi = Vector3::new(1.0, tau, 0.5 * tau * tau);
+            m += phi * phi.transpose();
+            b += phi * o.position_m.transpose();
+        }
+        let chol = m.cholesky()?;
+        let coef = chol.solve(&b);
+        let p: Vector3<f64> = coef.row(0).transpose();
+        let v: Vector3<f64> = coef.row(1).transpose();
+        let a: Vector3<f64> = coef.row(2).transpose();
+        let mut r2 = 0.0;
+        for o in obs {
+            let tau = o.t_s - t_r;
+            r2 += (o.position_m - p - v * tau - a * (0.5 * tau * tau)).norm_squared();
+        }
+        let dt = now_s - t_r;
+        let inv = chol.inverse();
+        let state = PathPoint {
+            t_s: now_s,
+            position_m: p + v * dt + a * (0.5 * dt * dt),
+            velocity_m_s: v + a * dt,
+        };
+        if !(state
+            .position_m
+            .iter()
+            .chain(state.velocity_m_s.iter())
+            .all(|x| x.is_finite()))
+        {
+            return None;
+        }
+        Some(BallEstimate {
+            state,
+            observations: n,
+            last_observation_s: t_r,
+            residual_rms_m: (r2 / (3 * (n - 3).max(1)) as f64).sqrt(),
+            velocity_std_m_s: self.cfg.noise_m * inv[(1, 1)].max(0.0).sqrt(),
+        })
+    }
+}
+
 /// A fitted state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fit {
@@ -468,6 +530,68 @@ mod tests {
             // 1.1 cm/s per axis predicted: about 1.9 cm/s as a 3-D norm.
             assert!(rms < 0.035, "k = {}: {errs:?}", cfg.drag_per_m);
         }
+    }
+
+    #[test]
+    fn the_free_fit_follows_a_ball_the_dynamics_do_not_explain() {
+        // A falling ball braked by a pull the flight model does not know (a wire going
+        // taut): a = (0.5, 0, +6) m/s² instead of gravity. The gravity fit bends the window
+        // into free fall and is centimetres off; the free quadratic is exact without noise
+        // and within the noise with 3 mm of it.
+        let (p0, v0, a) = (
+            Vector3::new(-0.3, 0.2, 0.3),
+            Vector3::new(0.1, 0.0, -1.2),
+            Vector3::new(0.5, 0.0, 6.0),
+        );
+        let at = |t: f64| (p0 + v0 * t + a * (0.5 * t * t), v0 + a * t);
+        let mut rng = Rng::new(9);
+        for noise in [0.0, 0.003] {
+            let mut f = BallFilter::new(FilterConfig::default()).unwrap();
+            for k in 0..=20 {
+                let t = 0.01 * k as f64;
+                let n = Vector3::from_fn(|_, _| rng.normal() * noise);
+                f.push(
+                    Observation {
+                        t_s: t,
+                        position_m: at(t).0 + n,
+                    },
+                    t,
+                )
+                .unwrap();
+            }
+            let (p, v) = at(0.22);
+            let free = f.estimate_free(0.22, 0.2).unwrap();
+            let model = f.estimate(0.22, &Parabola::gravity()).unwrap();
+            assert_eq!(free.observations, 21);
+            let tol = if noise == 0.0 { 1e-9 } else { 0.006 };
+            assert!(
+                (free.state.position_m - p).norm() < tol,
+                "{:?}",
+                free.state.position_m - p
+            );
+            let vtol = if noise == 0.0 { 1e-8 } else { 0.15 };
+            assert!(
+                (free.state.velocity_m_s - v).norm() < vtol,
+                "{:?}",
+                free.state.velocity_m_s - v
+            );
+            assert!((model.state.position_m - p).norm() > 0.02);
+            assert!(model.residual_rms_m > 2.0 * free.residual_rms_m.max(0.003));
+        }
+        // Too few observations in the span: none.
+        let mut f = BallFilter::new(FilterConfig::default()).unwrap();
+        for k in 0..3 {
+            let t = 0.01 * k as f64;
+            f.push(
+                Observation {
+                    t_s: t,
+                    position_m: at(t).0,
+                },
+                t,
+            )
+            .unwrap();
+        }
+        assert!(f.estimate_free(0.03, 0.2).is_none());
     }
 
     #[test]

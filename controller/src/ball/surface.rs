@@ -551,6 +551,12 @@ impl SurfaceBall {
 }
 
 impl SurfaceBall {
+    /// Whether `position_m` is near one of the surfaces (within three tolerances of its
+    /// plane, inside its bounds).
+    pub fn near_surface(&self, position_m: &Vector3<f64>) -> bool {
+        self.surfaces.surfaces.iter().any(|s| s.near(position_m))
+    }
+
     /// The filter's estimate at `now_s`, and whether the ball rolls on a surface. The ball
     /// is fitted as flying; if that estimate is near a surface (within three tolerances of
     /// its plane: a flight fit of a rolling ball bends off it) it is fitted as rolling too,
