@@ -166,19 +166,20 @@ fn lifting_the_little_finger_edge_keeps_more_balls_in_the_hand() {
 }
 
 #[test]
-fn more_solves_for_a_facing_palm_catch_more_of_the_wire_s_slow_balls() {
-    // The facing search gives up on a candidate point whose IK solve leaves the palm more
-    // than 3° off the ball's velocity; with six solves instead of three it looks further
-    // along the slow ball's path and finds a point the palm can face more often.
-    let three = CatcherConfig {
-        facing_ik_attempts: 3,
+fn the_free_fit_and_a_learned_floor_catch_more_of_the_wire_s_balls() {
+    // The flight model's fit of a ball jerked by its wire is centimetres off, and its
+    // prediction falls through the point where the wire stops the ball; the free fit and
+    // the floor learned from the ball's turnarounds put the palm where the ball still is.
+    let off = CatcherConfig {
+        free_fit_factor: 0.0,
+        floor_memory_s: 0.0,
         ..CatcherConfig::default()
     };
-    let caught = |cfg| caught_in("wire", 1..=45, cfg);
-    let (six, three) = (caught(CatcherConfig::default()), caught(three));
+    let caught = |cfg| caught_in("wire", 1..=30, cfg);
+    let (with, without) = (caught(CatcherConfig::default()), caught(off));
     assert!(
-        six > three,
-        "caught {six} with six facing solves, {three} with three"
+        with > without + 3,
+        "caught {with} with the free fit and the floor, {without} without"
     );
 }
 
@@ -199,6 +200,20 @@ fn settings_out_of_range_are_refused_by_name() {
             },
             "edge_lift_rad",
         ),
+        (
+            CatcherConfig {
+                floor_margin_m: 0.5,
+                ..CatcherConfig::default()
+            },
+            "floor_margin_m",
+        ),
+        (
+            CatcherConfig {
+                free_fit_factor: f64::NAN,
+                ..CatcherConfig::default()
+            },
+            "free_fit_factor",
+        ),
     ] {
         let err = Catcher::new(models(), cfg).unwrap_err();
         assert!(
@@ -218,12 +233,17 @@ fn the_learned_slope_lets_the_catcher_reach_before_the_ball_falls_off_the_edge()
         surfaces: Surfaces::none(),
         ..models()
     };
+    // Without a surface, the free fit (which follows any smooth motion) would see the roll.
+    let flight_only = CatcherConfig {
+        free_fit_factor: 0.0,
+        ..CatcherConfig::default()
+    };
     let (mut early, mut caught, mut caught_without) = (0, 0, 0);
     for seed in 11..=20 {
         let e = run_models("slope", seed, CatcherConfig::default(), models());
         early += e.ball_at_first_reach.is_some_and(|p| p.x < -0.55) as usize;
         caught += (e.outcome == Some(Outcome::Caught)) as usize;
-        let e = run_models("slope", seed, CatcherConfig::default(), without.clone());
+        let e = run_models("slope", seed, flight_only, without.clone());
         assert!(
             e.ball_at_first_reach.is_none_or(|p| p.x > -0.55),
             "seed {seed}: reached with the ball at {:?} without the surface",

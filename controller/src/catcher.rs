@@ -5,7 +5,11 @@
 //! 1. **predict**: the [`BallFilter`] estimate (latency-compensated, extrapolated to now)
 //!    integrated forward by the learned ball model (Eq. 10) over the planning horizon; a
 //!    ball rolling on a learned surface ([`SurfaceBall`], [`CatcherModels::surfaces`]) is
-//!    predicted to roll to the surface's edge and fall from there;
+//!    predicted to roll to the surface's edge and fall from there. A ball the flight
+//!    dynamics do not explain (more than [`CatcherConfig::free_fit_factor`] noise levels of
+//!    residual, away from the surfaces: a ball jerked by a wire) is estimated by a free
+//!    quadratic fit instead, and a path is cut where it falls below the floor the ball
+//!    has been seen to turn round at in the air ([`CatcherConfig::floor_memory_s`]);
 //! 2. **plan**: the [`CatchPlanner`] picks the catch point ξᵍ = [x; o; ρ = 0] and its time,
 //!    so T (the wanted duration from the motion's onset) is re-estimated every tick as the
 //!    prediction improves;
@@ -69,8 +73,8 @@ use catchds_schemas::robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, RobotDe
 use nalgebra::{SVector, Vector3};
 
 use crate::ball::{
-    BallDynamics, BallFilter, BallModel, FilterConfig, GRAVITY_M_S2, Observation, ObservationError,
-    PathPoint, SurfaceBall, Surfaces,
+    BallDynamics, BallEstimate, BallFilter, BallModel, FilterConfig, GRAVITY_M_S2, Observation,
+    ObservationError, PathPoint, SurfaceBall, Surfaces,
 };
 use crate::catchpoint::{Catch, CatchConfig, CatchPlanner, NotCatchable};
 use crate::hand::{ClosedPreset, Hand};
@@ -84,6 +88,15 @@ pub type Xi = SVector<f64, XI_DIM>;
 
 /// Largest [`CatcherConfig::edge_lift_rad`] \[rad\] (29°, beyond the planner's 20° tilt).
 pub const MAX_EDGE_LIFT_RAD: f64 = 0.5;
+
+/// A ball estimated falling faster than this \[m/s\] and then rising faster than
+/// [`FLOOR_RISE_M_S`] turned around (see [`CatcherConfig::floor_memory_s`]).
+pub const FLOOR_FALL_M_S: f64 = 0.3;
+/// See [`FLOOR_FALL_M_S`] \[m/s\].
+pub const FLOOR_RISE_M_S: f64 = 0.1;
+/// A turnaround this close to the palm (ball centre to palm centre) may be the hand's
+/// doing and teaches no floor \[m\].
+pub const FLOOR_CLEARANCE_M: f64 = 0.06;
 
 /// Longest predicted path \[points\].
 pub const MAX_PATH: usize = 256;
@@ -188,11 +201,13 @@ pub struct CatcherConfig {
     /// IK solves the first, facing search ([`Self::facing_tilt_rad`]) may run, at most (the
     /// tilted search keeps [`CatchConfig::ik_attempts`]). A solve that ends with the palm
     /// more than the facing tilt off −v̂ moves the search on to the next candidate point,
-    /// so more solves look further along the path for a point the palm can face. Most
-    /// useful for slow balls, whose direction the wrist reaches at fewer points of their
-    /// path. Measured with `catchds demo --trials 200` (`3` → `6`, seeds 1 and 500): wire
-    /// 24 → 36 and 28 → 34 catches, throw 98 → 97 and 96 → 96 of the catchable throws,
-    /// slope 78 → 78 and 77 → 78; `10` caught no more (default: `6`).
+    /// so more solves look further along the path for a point the palm can face. Before
+    /// the free fit ([`Self::free_fit_factor`]) six solves caught more of the wire's slow
+    /// balls than three (`catchds demo --trials 200`, seeds 1 and 500: 36 and 34 against
+    /// 24 and 28); with it they catch no more (in-process harness, seeds 1–400 of each
+    /// scene, `6` against `3`: wire 170 against 175, throw 217 against 216, slope 78
+    /// against 78 of seeds 1–200), so the default is back to the cheaper three
+    /// (default: `3`).
     pub facing_ik_attempts: usize,
     /// Whether the catcher keeps predicting in `return` (after it judged the ball not
     /// catchable, gave up a reach, or the ball left the hand) and starts a new reach from
@@ -203,6 +218,28 @@ pub struct CatcherConfig {
     /// (with [`Self::hold_s`] 0.3 s): wire 2 → 15 catches, throw 64 → 64 of the catchable
     /// throws (default: `true`).
     pub replan_after_reject: bool,
+    /// When the ball model's fit leaves an RMS residual of more than this many
+    /// [`FilterConfig::noise_m`] (the dynamics do not explain the last observations: a
+    /// ball pulled by a wire, or just deflected), the ball's state is taken from a free
+    /// quadratic fit of the same window ([`BallFilter::estimate_free`]) if that fits
+    /// better; not near a learned surface, whose model knows the ball there. The
+    /// dynamics-aware fit of a ball jerked by a wire is centimetres off: it bends the
+    /// window's path into free fall. `0` never (default: `2.0`). Measured with
+    /// `catchds demo --trials 200 --seed 1`: see [`Self::floor_margin_m`].
+    pub free_fit_factor: f64,
+    /// How long a learned floor is kept \[s\]: a ball that turns from falling to rising in
+    /// the air, away from the palm, was stopped by something the flight model does not
+    /// know (the wire); predicted paths are cut where they fall below the lowest such
+    /// turnaround of this long plus [`Self::floor_margin_m`], so the catch is planned
+    /// where the ball will still be. `0` learns no floor (default: `2.0`).
+    pub floor_memory_s: f64,
+    /// How far above the floor the ball must still be at the catch \[m\]: the palm meets
+    /// it while it is still falling, with its wire slack (default: `0.03`). Measured with
+    /// `catchds demo --trials 200 --seed 1` against the catcher without the free fit and
+    /// the floor: wire 36 → 90 catches of 200; throw (97 of 140) and slope (78) the same,
+    /// trial by trial. Over wire seeds 1–60 (harness): neither 10, free fit only 21, both
+    /// 32; margin 0 / 0.06 m: 26 / 22.
+    pub floor_margin_m: f64,
 }
 
 impl Default for CatcherConfig {
@@ -235,8 +272,11 @@ impl Default for CatcherConfig {
             roll_horizon_s: 0.15,
             edge_lift_rad: 0.3,
             facing_tilt_rad: 0.05,
-            facing_ik_attempts: 6,
+            facing_ik_attempts: 3,
             replan_after_reject: true,
+            free_fit_factor: 2.0,
+            floor_memory_s: 2.0,
+            floor_margin_m: 0.03,
         }
     }
 }
@@ -360,6 +400,12 @@ pub struct Catcher {
     rejected: bool,
     observations_seen: u64,
     now_s: f64,
+    /// This tick's ball estimate and whether the ball rolls ([`Catcher::estimate_ball`]).
+    estimate: Option<(BallEstimate, bool)>,
+    /// The floor: the lowest recent turnaround in the air (z \[m\], time \[s\]).
+    floor: Option<(f64, f64)>,
+    /// Whether the ball has been falling since the last turnaround.
+    falling: bool,
 }
 
 fn check(field: &'static str, value: f64, ok: bool, reason: &'static str) -> Result<(), CatcherError> {
@@ -451,6 +497,24 @@ impl CatcherConfig {
             (0.0..=MAX_EDGE_LIFT_RAD).contains(&self.edge_lift_rad),
             "must lie within [0, 0.5] rad",
         )?;
+        check(
+            "free_fit_factor",
+            self.free_fit_factor,
+            self.free_fit_factor >= 0.0,
+            "must be ≥ 0 (0: never)",
+        )?;
+        check(
+            "floor_memory_s",
+            self.floor_memory_s,
+            self.floor_memory_s >= 0.0,
+            "must be ≥ 0 s (0: no floor)",
+        )?;
+        check(
+            "floor_margin_m",
+            self.floor_margin_m,
+            (-0.1..=0.3).contains(&self.floor_margin_m),
+            "must lie within [-0.1, 0.3] m",
+        )?;
         self.timing
             .validate()
             .map_err(|e| CatcherError::Build(e.to_string()))?;
@@ -539,6 +603,9 @@ impl Catcher {
             rejected: false,
             observations_seen: 0,
             now_s: f64::NEG_INFINITY,
+            estimate: None,
+            floor: None,
+            falling: false,
         })
     }
 
@@ -593,6 +660,9 @@ impl Catcher {
         self.rejected = false;
         self.observations_seen = 0;
         self.now_s = f64::NEG_INFINITY;
+        self.estimate = None;
+        self.floor = None;
+        self.falling = false;
     }
 
     /// Gives the catcher a ball observation. NaN, out-of-order and stale observations are
@@ -645,7 +715,7 @@ impl Catcher {
         if now_s - last > self.cfg.stale_s {
             return false;
         }
-        let Some((est, rolls)) = self.ball.estimate(&self.filter, now_s) else {
+        let Some((est, rolls)) = self.estimate else {
             return false;
         };
         let n = ((self.cfg.catch.max_catch_time_s / self.cfg.path_dt_s).ceil() as usize + 1).min(MAX_PATH);
@@ -660,6 +730,7 @@ impl Catcher {
         match predicted {
             Ok(()) => {
                 self.path_len = n;
+                self.cut_at_floor(now_s);
                 true
             }
             Err(_) => false,
@@ -793,6 +864,78 @@ impl Catcher {
         }
     }
 
+    /// The ball estimate at `now_s` and whether the ball rolls on a surface: the
+    /// dynamics-aware fit, or the free quadratic fit when the dynamics leave a residual
+    /// beyond [`CatcherConfig::free_fit_factor`] noise levels, the free fit explains the
+    /// window better, and no observation in the window is near a learned surface (a ball
+    /// just off a slope is the surface model's business).
+    fn estimate_ball(&self, now_s: f64) -> Option<(BallEstimate, bool)> {
+        let (est, rolls) = self.ball.estimate(&self.filter, now_s)?;
+        let k = self.cfg.free_fit_factor;
+        if k > 0.0
+            && !rolls
+            && est.residual_rms_m > k * self.cfg.filter.noise_m
+            && !self
+                .filter
+                .window()
+                .iter()
+                .any(|o| self.ball.near_surface(&o.position_m))
+            && let Some(free) = self.filter.estimate_free(now_s, self.cfg.filter.window_s)
+            && free.residual_rms_m < est.residual_rms_m
+        {
+            return Some((free, false));
+        }
+        Some((est, rolls))
+    }
+
+    /// Learns the floor ([`CatcherConfig::floor_memory_s`]): a ball estimated falling
+    /// faster than [`FLOOR_FALL_M_S`] that turns to rising faster than [`FLOOR_RISE_M_S`]
+    /// in the air, more than [`FLOOR_CLEARANCE_M`] from the palm, was stopped by something
+    /// the flight model does not know (a wire); the lowest such turnaround of the last
+    /// `floor_memory_s` is the floor.
+    fn track_floor(&mut self, now_s: f64) {
+        if self.cfg.floor_memory_s <= 0.0 {
+            return;
+        }
+        let Some((est, false)) = self.estimate else {
+            return;
+        };
+        let vz = est.state.velocity_m_s.z;
+        if vz < -FLOOR_FALL_M_S {
+            self.falling = true;
+        } else if self.falling && vz > FLOOR_RISE_M_S {
+            self.falling = false;
+            let palm = self.kin.fk(&self.q_cmd).position_m;
+            if (est.state.position_m - palm).norm() > FLOOR_CLEARANCE_M {
+                let z = est.state.position_m.z;
+                let lower_fresh = self
+                    .floor
+                    .is_some_and(|(f, t)| now_s - t < self.cfg.floor_memory_s && f <= z);
+                if !lower_fresh {
+                    self.floor = Some((z, now_s));
+                }
+            }
+        }
+    }
+
+    /// Cuts the predicted path where it falls below the floor plus
+    /// [`CatcherConfig::floor_margin_m`] (at least one point is kept).
+    fn cut_at_floor(&mut self, now_s: f64) {
+        let Some((floor, t)) = self.floor else {
+            return;
+        };
+        if now_s - t >= self.cfg.floor_memory_s {
+            return;
+        }
+        let lowest = floor + self.cfg.floor_margin_m;
+        if let Some(i) = self.path[..self.path_len]
+            .iter()
+            .position(|p| p.velocity_m_s.z < 0.0 && p.position_m.z < lowest)
+        {
+            self.path_len = i.max(1);
+        }
+    }
+
     /// How long before the planned catch the hand starts to close.
     fn close_lead_s(&self) -> f64 {
         let speed = self.ball_v_catch.norm();
@@ -827,6 +970,13 @@ impl Catcher {
     pub fn tick(&mut self, now_s: f64) -> TickOutput {
         let now_s = if now_s.is_finite() { now_s } else { self.now_s };
         self.now_s = now_s;
+        // One estimate a tick, for the floor and the prediction.
+        self.estimate = if self.ball_gone(now_s) {
+            None
+        } else {
+            self.estimate_ball(now_s)
+        };
+        self.track_floor(now_s);
         match self.phase {
             Phase::Wait => {
                 if self.filter.len() >= self.cfg.min_observations && !self.ball_gone(now_s) {
