@@ -235,10 +235,11 @@ pub struct CatcherConfig {
     pub floor_memory_s: f64,
     /// How far above the floor the ball must still be at the catch \[m\]: the palm meets
     /// it while it is still falling, with its wire slack (default: `0.03`). Measured with
-    /// `catchds demo --trials 200 --seed 1` against the catcher without the free fit and
-    /// the floor: wire 36 → 90 catches of 200; throw (97 of 140) and slope (78) the same,
-    /// trial by trial. Over wire seeds 1–60 (harness): neither 10, free fit only 21, both
-    /// 32; margin 0 / 0.06 m: 26 / 22.
+    /// `catchds demo --trials 200 --seed 1` against the catcher before the free fit and
+    /// the floor (which ran six facing solves, [`Self::facing_ik_attempts`]): wire 36 → 94
+    /// catches of 200, throw 97 → 98 of 140, slope 78 → 78. Over wire seeds 1–60
+    /// (in-process harness): neither 8, the free fit only 9, the floor only 9, both 33;
+    /// margin 0 / 0.06 m: 26 / 22.
     pub floor_margin_m: f64,
 }
 
