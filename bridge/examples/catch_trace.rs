@@ -36,7 +36,8 @@ fn main() {
         if !quiet {
             println!("== seed {seed}");
         }
-        for _ in 0..200 {
+        // The whole episode: the wire scene's ball may be caught only after several tries.
+        for _ in 0..(scen.max_duration_s() / 0.02) as usize + 1 {
             sim.drain_ball_observations(&mut balls);
             sim.drain_joint_states(&mut states);
             let nballs = balls.len();
