@@ -184,6 +184,20 @@ fn the_free_fit_and_a_learned_floor_catch_more_of_the_wire_s_balls() {
 }
 
 #[test]
+fn no_motion_starts_on_a_catch_point_nearer_the_workspace_edge_than_the_onset_margin() {
+    // Throw 1 is caught with the defaults; asked for a catch point 15 cm inside the
+    // workspace (more than the planner's points ever have) the arm keeps still in `track`.
+    let cfg = CatcherConfig {
+        onset_margin_m: 0.15,
+        ..CatcherConfig::default()
+    };
+    let e = run_with("throw", 1, cfg);
+    assert!(!e.phases.contains(&Phase::Reach), "reached: {:?}", e.phases);
+    assert!(e.phases.contains(&Phase::Track));
+    assert_eq!(e.outcome, Some(Outcome::Missed));
+}
+
+#[test]
 fn settings_out_of_range_are_refused_by_name() {
     for (cfg, field) in [
         (
@@ -199,6 +213,13 @@ fn settings_out_of_range_are_refused_by_name() {
                 ..CatcherConfig::default()
             },
             "edge_lift_rad",
+        ),
+        (
+            CatcherConfig {
+                onset_margin_m: f64::NAN,
+                ..CatcherConfig::default()
+            },
+            "onset_margin_m",
         ),
         (
             CatcherConfig {

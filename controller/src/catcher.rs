@@ -27,7 +27,8 @@
 //!   [`CatcherConfig::min_observations`] observations.
 //! - `track`: predicting and planning from rest. [`CatcherConfig::accept_ticks`]
 //!   consecutive catches (or [`CatcherConfig::tilted_accept_ticks`] when the plan's palm
-//!   is tilted beyond [`CatcherConfig::onset_tilt_rad`]) → `reach` (motion onset: ξ starts
+//!   is tilted beyond [`CatcherConfig::onset_tilt_rad`]), the last with its catch point at
+//!   least [`CatcherConfig::onset_margin_m`] inside the workspace → `reach` (motion onset: ξ starts
 //!   at the measured palm pose with ρ = 1). [`CatcherConfig::reject_ticks`] consecutive
 //!   "not catchable" verdicts → `return`, and the episode counts as a rejection (the paper:
 //!   "if the object is not catchable, the robot does not move").
@@ -138,6 +139,17 @@ pub struct CatcherConfig {
     /// 500: 63 / 67 and 79 against 59 / 67 and 80). It costs the wire scene catches of a
     /// falling ball (24 against 30 of 200), which is far from its target either way.
     pub onset_tilt_rad: f64,
+    /// Least reach margin of the catch point ([`Catch::margin_m`]) for the first motion
+    /// onset, from `track` \[m\]. The planner accepts points [`CatchConfig::min_margin_m`]
+    /// (1 cm) inside the workspace, and the first verdicts, on the least data, are the ones
+    /// a few millimetres of prediction error turn: a throw that grazes the workspace's edge
+    /// on its true path is reached for on a prediction that puts it 1 cm inside. Re-plans in
+    /// `reach` and onsets from `return` keep the planner's margin. Measured with
+    /// `catchds demo --scenario throw --trials 200` (`0.01`, no extra margin, → `0.015`), seeds
+    /// 1, 500 and 1000: 98 → 100, 96 → 95 and 105 → 105 catches, 58 → 58 of 60, 63 → 64 of 67
+    /// and 70 → 71 of 74 uncatchable throws left alone; with `0.02` 98, 92 and 103 caught,
+    /// 58, 67 and 71 left alone (default: `0.015`).
+    pub onset_margin_m: f64,
     /// Catchable verdicts in a row before a plan tilted beyond [`Self::onset_tilt_rad`]
     /// starts the motion (default: `10`, 0.2 s; [`Self::accept_ticks`] if that is more).
     pub tilted_accept_ticks: usize,
@@ -260,6 +272,7 @@ impl Default for CatcherConfig {
             reject_ticks: 5,
             accept_ticks: 1,
             onset_tilt_rad: 0.2,
+            onset_margin_m: 0.015,
             tilted_accept_ticks: 10,
             abort_ticks: 15,
             lost_s: 0.5,
@@ -479,6 +492,12 @@ impl CatcherConfig {
             self.facing_ik_attempts as f64,
             self.facing_ik_attempts >= 1,
             "must be ≥ 1",
+        )?;
+        check(
+            "onset_margin_m",
+            self.onset_margin_m,
+            (0.0..=0.2).contains(&self.onset_margin_m),
+            "must lie within [0, 0.2] m",
         )?;
         check(
             "onset_tilt_rad",
@@ -1043,14 +1062,16 @@ impl Catcher {
     }
 
     /// Whether `c`, the latest of `hits` catchable verdicts in a row, starts the
-    /// motion ([`CatcherConfig::accept_ticks`], [`CatcherConfig::onset_tilt_rad`]).
+    /// motion ([`CatcherConfig::accept_ticks`], [`CatcherConfig::onset_tilt_rad`], and
+    /// from `track` [`CatcherConfig::onset_margin_m`]).
     fn onset_ready(&self, c: &Catch) -> bool {
         let needed = if c.tilt_rad > self.cfg.onset_tilt_rad {
             self.cfg.tilted_accept_ticks.max(self.cfg.accept_ticks)
         } else {
             self.cfg.accept_ticks
         };
-        self.hits >= needed
+        let margin_ok = self.phase != Phase::Track || c.margin_m >= self.cfg.onset_margin_m;
+        margin_ok && self.hits >= needed
     }
 
     fn ball_in_hand(&self, now_s: f64) -> bool {
