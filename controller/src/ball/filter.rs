@@ -46,7 +46,7 @@
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
-use super::{BallDynamics, BallError, BallEstimate, Observation, PathPoint};
+use super::{BallDynamics, BallError, BallEstimate, Observation, Parabola, PathPoint};
 
 /// Largest number of observations in the window.
 pub const MAX_WINDOW: usize = 64;
@@ -291,7 +291,7 @@ impl BallFilter {
 
 impl BallFilter {
     /// The state at `now_s` from a free quadratic in time (position, velocity and
-    /// acceleration all fitted) over the newest `span_s` of the window, extrapolated with
+    /// acceleration all fitted, [`Parabola::fit_free`]) over the newest `span_s` of the window, extrapolated with
     /// that acceleration: for a ball the dynamics do not explain (pulled by a wire, just
     /// deflected). `None` as [`BallFilter::estimate`], or with fewer than 4 observations.
     pub fn estimate_free(&self, now_s: f64, span_s: f64) -> Option<BallEstimate> {
@@ -307,32 +307,12 @@ impl BallFilter {
         {
             return None;
         }
-        let t_r = last.t_s;
-        let mut m = Matrix3::<f64>::zeros();
-        let mut b = Matrix3::<f64>::zeros(); // row k: basis k, columns: axes
-        for o in obs {
-            let tau = o.t_s - t_r;
-            let phi = Vector3::new(1.0, tau, 0.5 * tau * tau);
-            m += phi * phi.transpose();
-            b += phi * o.position_m.transpose();
-        }
-        let chol = m.cholesky()?;
-        let coef = chol.solve(&b);
-        let p: Vector3<f64> = coef.row(0).transpose();
-        let v: Vector3<f64> = coef.row(1).transpose();
-        let a: Vector3<f64> = coef.row(2).transpose();
-        let mut r2 = 0.0;
-        for o in obs {
-            let tau = o.t_s - t_r;
-            r2 += (o.position_m - p - v * tau - a * (0.5 * tau * tau)).norm_squared();
-        }
-        let dt = now_s - t_r;
-        let inv = chol.inverse();
-        let state = PathPoint {
-            t_s: now_s,
-            position_m: p + v * dt + a * (0.5 * dt * dt),
-            velocity_m_s: v + a * dt,
-        };
+        let (free, at, velocity_gain) = Parabola::fit_free_with_gain(obs)?;
+        let r2: f64 = obs
+            .iter()
+            .map(|o| (o.position_m - free.propagate(&at, o.t_s).position_m).norm_squared())
+            .sum();
+        let state = free.propagate(&at, now_s);
         if !(state
             .position_m
             .iter()
@@ -344,9 +324,9 @@ impl BallFilter {
         Some(BallEstimate {
             state,
             observations: n,
-            last_observation_s: t_r,
+            last_observation_s: at.t_s,
             residual_rms_m: (r2 / (3 * (n - 3).max(1)) as f64).sqrt(),
-            velocity_std_m_s: self.cfg.noise_m * inv[(1, 1)].max(0.0).sqrt(),
+            velocity_std_m_s: self.cfg.noise_m * velocity_gain,
         })
     }
 }

@@ -40,6 +40,12 @@ impl Parabola {
     /// Fits x₀, v₀ and a per axis (needs 3 observations at distinct times); the state is at
     /// the newest observation.
     pub fn fit_free(obs: &[Observation]) -> Option<(Self, PathPoint)> {
+        Self::fit_free_with_gain(obs).map(|(p, s, _)| (p, s))
+    }
+
+    /// [`Parabola::fit_free`], and the fitted velocity's standard deviation per unit of
+    /// position noise (√[M⁻¹]₁₁ of the normal matrix M) \[1/s\].
+    pub(crate) fn fit_free_with_gain(obs: &[Observation]) -> Option<(Self, PathPoint, f64)> {
         let t_r = obs.last()?.t_s;
         let mut m = Matrix3::<f64>::zeros();
         let mut rhs = Matrix3::<f64>::zeros();
@@ -58,7 +64,8 @@ impl Parabola {
         if obs.len() < 3 {
             return None;
         }
-        let c = m.cholesky()?.solve(&rhs);
+        let chol = m.cholesky()?;
+        let c = chol.solve(&rhs);
         if c.iter().any(|v| !v.is_finite()) {
             return None;
         }
@@ -72,6 +79,7 @@ impl Parabola {
                 position_m: row(0),
                 velocity_m_s: row(1),
             },
+            chol.inverse()[(1, 1)].max(0.0).sqrt(),
         ))
     }
 }
