@@ -184,6 +184,30 @@ fn the_free_fit_and_a_learned_floor_catch_more_of_the_wire_s_balls() {
 }
 
 #[test]
+fn a_plan_the_ball_no_longer_follows_is_dropped_instead_of_closing_on_nothing() {
+    // Slope balls 25, 35, 107, 123 and 179 hit an obstacle after the catcher set off: the
+    // planner fails from then on, the kept plan runs to its close time with the ball
+    // elsewhere. With the stale-plan check (the default) the catcher returns there and
+    // plans again; without it, it closes the hand on nothing.
+    let seeds = [25, 35, 107, 123, 179];
+    let off = CatcherConfig {
+        stale_plan_m: 0.0,
+        ..CatcherConfig::default()
+    };
+    let caught = |cfg: CatcherConfig| {
+        seeds
+            .iter()
+            .filter(|&&seed| run_with("slope", seed, cfg).outcome == Some(Outcome::Caught))
+            .count()
+    };
+    let (with, without) = (caught(CatcherConfig::default()), caught(off));
+    assert!(
+        with >= without + 3,
+        "caught {with} of 5 with the check, {without} without"
+    );
+}
+
+#[test]
 fn no_motion_starts_on_a_catch_point_nearer_the_workspace_edge_than_the_onset_margin() {
     // Throw 1 is caught with the defaults; asked for a catch point 15 cm inside the
     // workspace (more than the planner's points ever have) the arm keeps still in `track`.
@@ -234,6 +258,13 @@ fn settings_out_of_range_are_refused_by_name() {
                 ..CatcherConfig::default()
             },
             "free_fit_factor",
+        ),
+        (
+            CatcherConfig {
+                stale_plan_m: -0.1,
+                ..CatcherConfig::default()
+            },
+            "stale_plan_m",
         ),
     ] {
         let err = Catcher::new(models(), cfg).unwrap_err();

@@ -42,8 +42,9 @@
 //!   little-finger edge where gravity would roll the ball off it
 //!   ([`CatcherConfig::edge_lift_rad`]). A tick whose plan fails (the ball lost for a moment,
 //!   or a bad prediction) keeps the last plan; [`CatcherConfig::abort_ticks`] failures in a
-//!   row → `return`. While reaching the hand is held cupped at [`CatcherConfig::cup_rho`]
-//!   (see below).
+//!   row → `return`, and so does a kept plan the newest prediction no longer passes near
+//!   when the hand is due to close ([`CatcherConfig::stale_plan_m`]). While reaching the
+//!   hand is held cupped at [`CatcherConfig::cup_rho`] (see below).
 //! - `close`: when the ball is [`CatcherConfig::close_lead_m`] from the catch point (at
 //!   its predicted speed; between [`CatcherConfig::close_lead_s`] and
 //!   [`CatcherConfig::close_lead_max_s`] before the planned catch), the hand
@@ -155,6 +156,18 @@ pub struct CatcherConfig {
     pub tilted_accept_ticks: usize,
     /// Consecutive failed plans in `reach` before giving up (default: `15`, 0.3 s).
     pub abort_ticks: usize,
+    /// When the hand is due to close on a kept plan (this tick's plan failed), the newest
+    /// predicted ball path must pass within this distance of the catch point, or the plan
+    /// is stale and the catcher goes to `return` (and re-plans from there) instead of
+    /// closing on nothing \[m\]. Why: near the catch the planner fails as a rule (the time
+    /// left is shorter than the arm's reaction time), so a kept plan is normal there; but a
+    /// ball a slope obstacle deflected, or a wire ball that turned, goes elsewhere, and
+    /// the old plan closed the hand where it no longer comes. `0` turns the check off
+    /// (default: `0.2`). In-process harness (`Expert`), seeds 1–200 / 201–400, off → `0.2`:
+    /// slope 78 → 83 / 88 → 94 caught, wire 93 → 95, throw 100 → 100; 0.1 caught 59 of the
+    /// slope's first 200 (on-time closes whose path the floor or the workspace cut short
+    /// were stopped too), 0.15–0.3 all 83, 0.4 81.
+    pub stale_plan_m: f64,
     /// The ball unseen this long ends tracking (`track` → `wait`, `return` → `wait`) \[s\]
     /// (default: `0.5`).
     pub lost_s: f64,
@@ -275,6 +288,7 @@ impl Default for CatcherConfig {
             onset_margin_m: 0.015,
             tilted_accept_ticks: 10,
             abort_ticks: 15,
+            stale_plan_m: 0.2,
             lost_s: 0.5,
             stale_s: 0.15,
             close_lead_s: 0.04,
@@ -534,6 +548,12 @@ impl CatcherConfig {
             self.floor_margin_m,
             (-0.1..=0.3).contains(&self.floor_margin_m),
             "must lie within [-0.1, 0.3] m",
+        )?;
+        check(
+            "stale_plan_m",
+            self.stale_plan_m,
+            self.stale_plan_m >= 0.0,
+            "must be a finite distance ≥ 0 (0: no check)",
         )?;
         self.timing
             .validate()
@@ -1134,8 +1154,28 @@ impl Catcher {
         self.hand_cmd = self.hand.joints(self.rho).unwrap_or(*self.hand.open());
         let catch_at = self.planned_catch_s.unwrap_or(now_s);
         if now_s + self.cfg.dt_s * 0.5 >= catch_at - self.close_lead_s() {
+            if self.plan_is_stale() {
+                self.catchable = false;
+                self.set_phase(Phase::Return, now_s);
+                self.move_to_rest();
+                return;
+            }
             self.set_phase(Phase::Close, now_s);
         }
+    }
+
+    /// Whether the plan kept through this tick's failed plan no longer fits the newest
+    /// prediction ([`CatcherConfig::stale_plan_m`]). No prediction at all (the ball lost for
+    /// a moment) keeps the plan.
+    fn plan_is_stale(&self) -> bool {
+        let limit = self.cfg.stale_plan_m;
+        if limit <= 0.0 || self.misses == 0 || self.path_len == 0 {
+            return false;
+        }
+        let goal = Vector3::new(self.goal[0], self.goal[1], self.goal[2]);
+        self.path[..self.path_len]
+            .iter()
+            .all(|p| (p.position_m - goal).norm() > limit)
     }
 
     fn emit(&mut self) -> TickOutput {
