@@ -1165,8 +1165,9 @@ impl Catcher {
     }
 
     /// Whether the plan kept through this tick's failed plan no longer fits the newest
-    /// prediction ([`CatcherConfig::stale_plan_m`]). No prediction at all (the ball lost for
-    /// a moment) keeps the plan.
+    /// prediction ([`CatcherConfig::stale_plan_m`]): the last path predicted, this tick's
+    /// unless the ball has been unseen longer than [`CatcherConfig::stale_s`]. With no path
+    /// since the reset the plan is kept.
     fn plan_is_stale(&self) -> bool {
         let limit = self.cfg.stale_plan_m;
         if limit <= 0.0 || self.misses == 0 || self.path_len == 0 {
