@@ -1142,9 +1142,7 @@ impl Catcher {
                 // Keep the last plan (ball lost for a moment, or a bad prediction).
                 self.misses += 1;
                 if self.misses >= self.cfg.abort_ticks {
-                    self.catchable = false;
-                    self.set_phase(Phase::Return, now_s);
-                    self.move_to_rest();
+                    self.give_up_reach(now_s);
                     return;
                 }
             }
@@ -1155,13 +1153,18 @@ impl Catcher {
         let catch_at = self.planned_catch_s.unwrap_or(now_s);
         if now_s + self.cfg.dt_s * 0.5 >= catch_at - self.close_lead_s() {
             if self.plan_is_stale() {
-                self.catchable = false;
-                self.set_phase(Phase::Return, now_s);
-                self.move_to_rest();
+                self.give_up_reach(now_s);
                 return;
             }
             self.set_phase(Phase::Close, now_s);
         }
+    }
+
+    /// Ends a reach without closing: `return`, where prediction and planning go on.
+    fn give_up_reach(&mut self, now_s: f64) {
+        self.catchable = false;
+        self.set_phase(Phase::Return, now_s);
+        self.move_to_rest();
     }
 
     /// Whether the plan kept through this tick's failed plan no longer fits the newest

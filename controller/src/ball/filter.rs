@@ -291,9 +291,10 @@ impl BallFilter {
 
 impl BallFilter {
     /// The state at `now_s` from a free quadratic in time (position, velocity and
-    /// acceleration all fitted, [`Parabola::fit_free`]) over the newest `span_s` of the window, extrapolated with
-    /// that acceleration: for a ball the dynamics do not explain (pulled by a wire, just
-    /// deflected). `None` as [`BallFilter::estimate`], or with fewer than 4 observations.
+    /// acceleration all fitted, [`Parabola::fit_free`]) over the newest `span_s` of the
+    /// window, extrapolated with that acceleration: for a ball the dynamics do not explain
+    /// (pulled by a wire, just deflected). `None` as [`BallFilter::estimate`], or with
+    /// fewer than 4 observations.
     pub fn estimate_free(&self, now_s: f64, span_s: f64) -> Option<BallEstimate> {
         let w = self.window();
         let last = w.last()?;
