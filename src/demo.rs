@@ -129,10 +129,14 @@ pub struct SceneSummary {
     pub caught: usize,
     /// Caught among the catchable / catchable.
     pub success_rate: f64,
+    /// 95 % Wilson score interval of `success_rate` (NaNs when nothing is catchable).
+    pub success_ci95: [f64; 2],
     /// Not catchable and not attempted.
     pub rejected_correctly: usize,
     /// `rejected_correctly` / not catchable.
     pub rejection_rate: f64,
+    /// 95 % Wilson score interval of `rejection_rate`.
+    pub rejection_ci95: [f64; 2],
     /// |timing error| p50 over caught-or-touched attempts \[ms\].
     pub timing_error_ms_p50: f64,
     /// |timing error| p95 \[ms\].
@@ -144,6 +148,25 @@ pub struct SceneSummary {
     pub tick_us_p50: f64,
     /// Controller tick p99 \[µs\].
     pub tick_us_p99: f64,
+}
+
+/// The 95 % Wilson score interval \[lo, hi\] of a proportion, `k` successes in `n` trials
+/// (Wilson 1927; unlike p ± 1.96 √(p(1 − p)/n) it stays inside \[0, 1\] and keeps its
+/// coverage near 0 and 1 and for small n, Brown, Cai & DasGupta, Statistical Science
+/// 16(2), 2001). NaNs when `n` is 0.
+pub fn wilson_95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [f64::NAN; 2];
+    }
+    // The 97.5th percentile of the standard normal.
+    const Z: f64 = 1.959_963_984_540_054;
+    let n = n as f64;
+    let p = (k as f64 / n).min(1.0);
+    let z2 = Z * Z;
+    let denominator = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / denominator;
+    let half = Z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denominator;
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
 /// (p50, p99) of `v` (NaN when empty).
@@ -456,12 +479,14 @@ fn summarise(trials: &[Trial], tick_us: &[f64]) -> SceneSummary {
         } else {
             f64::NAN
         },
+        success_ci95: wilson_95(caught_catchable, catchable),
         rejected_correctly: rejected,
         rejection_rate: if uncatchable > 0 {
             rejected as f64 / uncatchable as f64
         } else {
             f64::NAN
         },
+        rejection_ci95: wilson_95(rejected, uncatchable),
         timing_error_ms_p50: quantile(&timing, 0.5),
         timing_error_ms_p95: quantile(&timing, 0.95),
         position_error_mm_p50: quantile(&pos, 0.5),
@@ -745,12 +770,13 @@ fn fmt(v: f64, digits: usize) -> String {
 
 fn print_table(summaries: &BTreeMap<String, SceneSummary>) {
     eprintln!(
-        "{:<7} {:>6} {:>9} {:>6} {:>8} {:>9} {:>13} {:>13} {:>9} {:>13}",
+        "{:<7} {:>6} {:>9} {:>6} {:>8} {:>11} {:>9} {:>13} {:>13} {:>9} {:>13}",
         "scene",
         "trials",
         "catchable",
         "caught",
         "success",
+        "95% CI",
         "rejected",
         "timing p50/95",
         "pos err p50",
@@ -759,12 +785,17 @@ fn print_table(summaries: &BTreeMap<String, SceneSummary>) {
     );
     for (name, s) in summaries {
         eprintln!(
-            "{:<7} {:>6} {:>9} {:>6} {:>7}% {:>4}/{:<4} {:>6}/{:<3} ms {:>10} mm {:>6} µs {:>10} µs",
+            "{:<7} {:>6} {:>9} {:>6} {:>7}% {:>11} {:>4}/{:<4} {:>6}/{:<3} ms {:>10} mm {:>6} µs {:>10} µs",
             name,
             s.trials,
             s.catchable,
             s.caught,
             fmt(s.success_rate * 100.0, 1),
+            format!(
+                "{}–{}%",
+                fmt(s.success_ci95[0] * 100.0, 0),
+                fmt(s.success_ci95[1] * 100.0, 0)
+            ),
             s.rejected_correctly,
             s.trials - s.catchable,
             fmt(s.timing_error_ms_p50, 0),
@@ -851,6 +882,28 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use nalgebra::Vector3;
+
+    #[test]
+    fn wilson_intervals_match_published_values_and_stay_in_range() {
+        // Brown, Cai & DasGupta (2001) and Newcombe (1998, Stat. Med. 17, Table I: 81 of
+        // 263 → 0.2553–0.3662; 15 of 148 → 0.0624–0.1605; 0 of 20 → 0–0.1611).
+        let close = |got: [f64; 2], want: [f64; 2]| {
+            assert!(
+                (got[0] - want[0]).abs() < 5e-5 && (got[1] - want[1]).abs() < 5e-5,
+                "{got:?} vs {want:?}"
+            );
+        };
+        close(wilson_95(81, 263), [0.2553, 0.3662]);
+        close(wilson_95(15, 148), [0.0624, 0.1605]);
+        close(wilson_95(0, 20), [0.0, 0.1611]);
+        close(wilson_95(20, 20), [0.8389, 1.0]);
+        // Symmetric about 1/2 and nested: more trials at the same rate, a narrower interval.
+        let [lo, hi] = wilson_95(50, 100);
+        assert!((lo + hi - 1.0).abs() < 1e-12, "{lo} {hi}");
+        let [lo4, hi4] = wilson_95(200, 400);
+        assert!(lo < lo4 && hi4 < hi, "{lo} {hi} {lo4} {hi4}");
+        assert!(wilson_95(0, 0).iter().all(|v| v.is_nan()));
+    }
 
     #[test]
     fn refined_puts_a_point_every_step_on_the_interpolant() {

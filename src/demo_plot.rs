@@ -87,7 +87,7 @@ pub fn write<'a>(
         .with_context(|| format!("writing the {name} plot"))?;
     }
     // Success by scene: one thick vertical bar per scene.
-    let mut panel = Panel::new("caught / catchable, by scene")
+    let mut panel = Panel::new("caught / catchable by scene, with its 95 % interval")
         .xlabel("scene (1 = first in the table)")
         .ylabel("success rate")
         .y_range(0.0, 1.05)
@@ -104,6 +104,18 @@ pub fn write<'a>(
                 .width(18.0)
                 .label(name.clone()),
         );
+        // The 95 % Wilson interval as a whisker with caps (unlabelled: not in the legend).
+        let [lo, hi] = s.success_ci95;
+        if lo.is_finite() && hi.is_finite() {
+            let cap = 0.08;
+            for points in [
+                vec![(x, lo), (x, hi)],
+                vec![(x - cap, lo), (x + cap, lo)],
+                vec![(x - cap, hi), (x + cap, hi)],
+            ] {
+                panel = panel.series(Series::new(points, Color::BLACK).width(1.5));
+            }
+        }
     }
     let fig = Figure::new("catchds demo: success on catchable trials")
         .size(700, 450)
