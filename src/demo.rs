@@ -148,6 +148,40 @@ pub struct SceneSummary {
     pub tick_us_p50: f64,
     /// Controller tick p99 \[µs\].
     pub tick_us_p99: f64,
+    /// The catchable trials that were not caught, by where they were lost.
+    pub missed: Misses,
+}
+
+/// Where the catchable trials that were not caught were lost (the three counts add up to
+/// `catchable − caught among the catchable`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Misses {
+    /// The arm never moved: the catcher judged the ball not catchable.
+    pub not_attempted: usize,
+    /// The arm moved, but the ball never touched the hand.
+    pub never_touched: usize,
+    /// The ball touched the hand and was not held.
+    pub dropped: usize,
+}
+
+impl Misses {
+    /// Counts the catchable, uncaught trials of `trials` by where they were lost.
+    pub fn of(trials: &[Trial]) -> Self {
+        let mut m = Self::default();
+        for t in trials
+            .iter()
+            .filter(|t| t.catchable && t.outcome != Outcome::Caught)
+        {
+            if !t.attempted {
+                m.not_attempted += 1;
+            } else if t.contact_s.is_none() {
+                m.never_touched += 1;
+            } else {
+                m.dropped += 1;
+            }
+        }
+        m
+    }
 }
 
 /// The 95 % Wilson score interval \[lo, hi\] of a proportion, `k` successes in `n` trials
@@ -492,6 +526,7 @@ fn summarise(trials: &[Trial], tick_us: &[f64]) -> SceneSummary {
         position_error_mm_p50: quantile(&pos, 0.5),
         tick_us_p50: t50,
         tick_us_p99: t99,
+        missed: Misses::of(trials),
     }
 }
 
@@ -805,6 +840,16 @@ fn print_table(summaries: &BTreeMap<String, SceneSummary>) {
             fmt(s.tick_us_p99, 0)
         );
     }
+    for (name, s) in summaries {
+        let m = &s.missed;
+        let lost = m.not_attempted + m.never_touched + m.dropped;
+        if lost > 0 {
+            eprintln!(
+                "{name}: {lost} catchable missed: {} not attempted, {} reached for but never touched, {} touched and dropped",
+                m.not_attempted, m.never_touched, m.dropped
+            );
+        }
+    }
 }
 
 fn write_outputs(
@@ -882,6 +927,56 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use nalgebra::Vector3;
+
+    fn trial(catchable: bool, attempted: bool, outcome: Outcome, contact_s: Option<f64>) -> Trial {
+        Trial {
+            scenario: "throw".into(),
+            seed: 1,
+            catchable,
+            attempted,
+            outcome,
+            reason: String::new(),
+            timing_error_s: None,
+            position_error_m: None,
+            planned_catch_s: None,
+            contact_s,
+            end_s: 1.0,
+        }
+    }
+
+    #[test]
+    fn misses_sort_the_uncaught_catchable_trials_by_where_they_were_lost() {
+        let trials = [
+            trial(true, true, Outcome::Caught, Some(0.5)),
+            trial(true, false, Outcome::Missed, None),
+            trial(true, false, Outcome::Missed, Some(0.7)),
+            trial(true, true, Outcome::Missed, None),
+            trial(true, true, Outcome::Missed, Some(0.6)),
+            trial(true, true, Outcome::Missed, Some(0.6)),
+            // Not catchable: no miss, whatever happened.
+            trial(false, true, Outcome::Missed, Some(0.6)),
+            trial(false, false, Outcome::Missed, None),
+        ];
+        let m = Misses::of(&trials);
+        assert_eq!(
+            m,
+            Misses {
+                not_attempted: 2,
+                never_touched: 1,
+                dropped: 2
+            }
+        );
+        let s = summarise(&trials, &[]);
+        assert_eq!(s.missed, m);
+        let caught = trials
+            .iter()
+            .filter(|t| t.catchable && t.outcome == Outcome::Caught)
+            .count();
+        assert_eq!(
+            m.not_attempted + m.never_touched + m.dropped,
+            s.catchable - caught
+        );
+    }
 
     #[test]
     fn wilson_intervals_match_published_values_and_stay_in_range() {
