@@ -50,6 +50,8 @@ struct Episode {
     rejected: bool,
     /// The true ball position when the first reach began.
     ball_at_first_reach: Option<nalgebra::Vector3<f64>>,
+    /// The 7 arm joints commanded every tick.
+    arm_commands: Vec<[f64; 7]>,
 }
 
 /// Runs one episode of `scene`/`seed` with the catcher in the loop, checking every command.
@@ -70,6 +72,7 @@ fn run_models(scene: &str, seed: u64, cfg: CatcherConfig, models: CatcherModels)
     let mut phases = Vec::new();
     let mut rejected = false;
     let mut ball_at_first_reach = None;
+    let mut arm_commands = Vec::new();
     for _ in 0..(scenario.max_duration_s() / 0.02) as usize + 1 {
         sim.drain_ball_observations(&mut obs);
         sim.drain_joint_states(&mut js);
@@ -94,6 +97,7 @@ fn run_models(scene: &str, seed: u64, cfg: CatcherConfig, models: CatcherModels)
             ball_at_first_reach = Some(sim.true_ball().position_m);
         }
         phases.push(out.phase);
+        arm_commands.push(std::array::from_fn(|i| out.command[i]));
         rejected |= out.rejected;
         if sim.outcome().is_some() {
             break;
@@ -105,6 +109,7 @@ fn run_models(scene: &str, seed: u64, cfg: CatcherConfig, models: CatcherModels)
         phases,
         rejected,
         ball_at_first_reach,
+        arm_commands,
     }
 }
 
@@ -208,6 +213,56 @@ fn a_plan_the_ball_no_longer_follows_is_dropped_instead_of_closing_on_nothing() 
 }
 
 #[test]
+fn a_given_up_reach_holds_its_pose_and_catches_more_slope_balls() {
+    // Slope balls an obstacle turns after the catcher set off: the re-plans fail, the
+    // reach is given up, and a few ticks later the ball is plannable again, but due sooner
+    // than the arm can get there from rest. With the default pause the arm holds the
+    // reach's pose for `abort_pause_s` (0.6 s, 30 ticks) unless a new reach starts, and
+    // plans from there; with none it heads straight back to rest.
+    let straight_back = CatcherConfig {
+        abort_pause_s: 0.0,
+        ..CatcherConfig::default()
+    };
+    let pause_ticks = (CatcherConfig::default().abort_pause_s / 0.02).round() as usize;
+    let (mut with, mut without, mut given_up) = (0, 0, 0);
+    for seed in 86..=125 {
+        for (cfg, pauses) in [(CatcherConfig::default(), true), (straight_back, false)] {
+            let e = run_with("slope", seed, cfg);
+            if e.outcome == Some(Outcome::Caught) {
+                *(if pauses { &mut with } else { &mut without }) += 1;
+            }
+            // Every reach that ends in `return` (given up: a missed catch goes through
+            // `close` and `hold` first).
+            for i in 1..e.phases.len() {
+                if !(e.phases[i - 1] == Phase::Reach && e.phases[i] == Phase::Return) {
+                    continue;
+                }
+                given_up += pauses as usize;
+                // From the tick that gave up (a stale plan is found after that tick's DS
+                // step) to the end of the pause.
+                let after: Vec<&[f64; 7]> = e.arm_commands[i + 1..]
+                    .iter()
+                    .zip(&e.phases[i + 1..])
+                    .take(pause_ticks - 1)
+                    .take_while(|(_, p)| **p == Phase::Return)
+                    .map(|(q, _)| q)
+                    .collect();
+                if after.is_empty() {
+                    continue; // a new reach at once, or the episode ended
+                }
+                let held = after.iter().all(|q| *q == &e.arm_commands[i]);
+                assert_eq!(held, pauses, "seed {seed}, tick {i}: held {held}");
+            }
+        }
+    }
+    assert!(given_up >= 5, "only {given_up} reaches given up");
+    assert!(
+        with >= without + 2,
+        "caught {with} of 40 with the pause, {without} without"
+    );
+}
+
+#[test]
 fn no_motion_starts_on_a_catch_point_nearer_the_workspace_edge_than_the_onset_margin() {
     // Throw 1 is caught with the defaults; asked for a catch point 15 cm inside the
     // workspace (more than the planner's points ever have) the arm keeps still in `track`.
@@ -265,6 +320,13 @@ fn settings_out_of_range_are_refused_by_name() {
                 ..CatcherConfig::default()
             },
             "stale_plan_m",
+        ),
+        (
+            CatcherConfig {
+                abort_pause_s: f64::INFINITY,
+                ..CatcherConfig::default()
+            },
+            "abort_pause_s",
         ),
     ] {
         let err = Catcher::new(models(), cfg).unwrap_err();

@@ -43,7 +43,9 @@
 //!   ([`CatcherConfig::edge_lift_rad`]). A tick whose plan fails (the ball lost for a moment,
 //!   or a bad prediction) keeps the last plan; [`CatcherConfig::abort_ticks`] failures in a
 //!   row → `return`, and so does a kept plan the newest prediction no longer passes near
-//!   when the hand is due to close ([`CatcherConfig::stale_plan_m`]). While reaching the
+//!   when the hand is due to close ([`CatcherConfig::stale_plan_m`]); a reach given up
+//!   either way holds its pose for [`CatcherConfig::abort_pause_s`] before the arm
+//!   returns, so a re-plan can start from near the ball. While reaching the
 //!   hand is held cupped at [`CatcherConfig::cup_rho`] (see below).
 //! - `close`: when the ball is [`CatcherConfig::close_lead_m`] from the catch point (at
 //!   its predicted speed; between [`CatcherConfig::close_lead_s`] and
@@ -156,6 +158,17 @@ pub struct CatcherConfig {
     pub tilted_accept_ticks: usize,
     /// Consecutive failed plans in `reach` before giving up (default: `15`, 0.3 s).
     pub abort_ticks: usize,
+    /// After a reach is given up (its re-plans failed [`Self::abort_ticks`] times in a row,
+    /// or its plan went stale, see [`Self::stale_plan_m`]) the arm holds its pose, hand
+    /// cupped, this long before it returns to rest, and plans on from there \[s\]. Why: a
+    /// slope ball an obstacle turned is plannable again a few ticks later, but by then it
+    /// is due sooner than the arm can get there from rest; from the held pose, near where
+    /// the ball was going, it often can. Measured with the in-process harness (`Expert`),
+    /// `0` (straight back to rest) → `0.6`: slope seeds 1–200 83 → 86 caught, 201–400 94 →
+    /// 100, 2001–2400 173 → 189, 5001–5400 180 → 190; throw 1–200 100 → 101, 2001–2400 209
+    /// → 210; wire 2001–2200 88 → 87, 2201–2400 82 → 84. `0.3` caught 187 of slope
+    /// 2001–2400, `1` and `2` 189 (default: `0.6`).
+    pub abort_pause_s: f64,
     /// When the hand is due to close on a kept plan (this tick's plan failed), the newest
     /// predicted ball path must pass within this distance of the catch point, or the plan
     /// is stale and the catcher goes to `return` (and re-plans from there) instead of
@@ -288,6 +301,7 @@ impl Default for CatcherConfig {
             onset_margin_m: 0.015,
             tilted_accept_ticks: 10,
             abort_ticks: 15,
+            abort_pause_s: 0.6,
             stale_plan_m: 0.2,
             lost_s: 0.5,
             stale_s: 0.15,
@@ -414,6 +428,8 @@ pub struct Catcher {
     xi: Xi,
     goal: Xi,
     onset_s: f64,
+    /// A given-up reach holds its pose in `return` until then ([`CatcherConfig::abort_pause_s`]).
+    pause_until_s: f64,
     wanted_s: f64,
     predicted_s: f64,
     planned_catch_s: Option<f64>,
@@ -550,6 +566,12 @@ impl CatcherConfig {
             "must lie within [-0.1, 0.3] m",
         )?;
         check(
+            "abort_pause_s",
+            self.abort_pause_s,
+            self.abort_pause_s >= 0.0 && self.abort_pause_s.is_finite(),
+            "must be a finite time ≥ 0 s (0: straight back to rest)",
+        )?;
+        check(
             "stale_plan_m",
             self.stale_plan_m,
             self.stale_plan_m >= 0.0,
@@ -631,6 +653,7 @@ impl Catcher {
             xi: Xi::zeros(),
             goal: Xi::zeros(),
             onset_s: 0.0,
+            pause_until_s: f64::NEG_INFINITY,
             wanted_s: 0.0,
             predicted_s: 0.0,
             planned_catch_s: None,
@@ -703,6 +726,7 @@ impl Catcher {
         self.estimate = None;
         self.floor = None;
         self.falling = false;
+        self.pause_until_s = f64::NEG_INFINITY;
     }
 
     /// Gives the catcher a ball observation. NaN, out-of-order and stale observations are
@@ -821,6 +845,7 @@ impl Catcher {
         self.xi = xi;
         self.q_cmd = q;
         self.onset_s = now_s;
+        self.pause_until_s = f64::NEG_INFINITY;
         self.timing.reset();
         self.accept_plan(c, now_s);
         self.set_phase(Phase::Reach, now_s);
@@ -1048,7 +1073,9 @@ impl Catcher {
                 if self.replan_from_return(now_s) {
                     return self.emit();
                 }
-                self.move_to_rest();
+                if now_s >= self.pause_until_s {
+                    self.move_to_rest();
+                }
                 if self.ball_gone(now_s) && (self.q_cmd - self.rest).amax() < 1e-6 {
                     self.set_phase(Phase::Wait, now_s);
                     self.filter.clear();
@@ -1164,7 +1191,10 @@ impl Catcher {
     fn give_up_reach(&mut self, now_s: f64) {
         self.catchable = false;
         self.set_phase(Phase::Return, now_s);
-        self.move_to_rest();
+        self.pause_until_s = now_s + self.cfg.abort_pause_s;
+        if self.cfg.abort_pause_s <= 0.0 {
+            self.move_to_rest();
+        }
     }
 
     /// Whether the plan kept through this tick's failed plan no longer fits the newest
