@@ -1,7 +1,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 //! The catcher (Algorithm 1) against the physics, in-process and in lockstep: it catches a
 //! throw, rejects one out of reach, refuses bad observations without disturbing its plan,
-//! keeps its plan through a 100 ms loss of the ball, plans again after a miss, and never commands a non-finite or
+//! keeps its plan through a 100 ms loss of the ball, plans again after a miss, holds its
+//! pose for a while after giving up a reach, and never commands a non-finite or
 //! out-of-limit value. The models are trained once from the shipped data
 //! (data/catch_demos.csv, data/throws.csv), as `catchds controller` does.
 
@@ -228,8 +229,11 @@ fn a_given_up_reach_holds_its_pose_and_catches_more_slope_balls() {
     for seed in 86..=125 {
         for (cfg, pauses) in [(CatcherConfig::default(), true), (straight_back, false)] {
             let e = run_with("slope", seed, cfg);
-            if e.outcome == Some(Outcome::Caught) {
-                *(if pauses { &mut with } else { &mut without }) += 1;
+            let caught = (e.outcome == Some(Outcome::Caught)) as usize;
+            if pauses {
+                with += caught;
+            } else {
+                without += caught;
             }
             // Every reach that ends in `return` (given up: a missed catch goes through
             // `close` and `hold` first).
