@@ -1073,9 +1073,7 @@ impl Catcher {
                 if self.replan_from_return(now_s) {
                     return self.emit();
                 }
-                if now_s >= self.pause_until_s {
-                    self.move_to_rest();
-                }
+                self.step_toward_rest(now_s);
                 if self.ball_gone(now_s) && (self.q_cmd - self.rest).amax() < 1e-6 {
                     self.set_phase(Phase::Wait, now_s);
                     self.filter.clear();
@@ -1192,7 +1190,13 @@ impl Catcher {
         self.catchable = false;
         self.set_phase(Phase::Return, now_s);
         self.pause_until_s = now_s + self.cfg.abort_pause_s;
-        if self.cfg.abort_pause_s <= 0.0 {
+        self.step_toward_rest(now_s);
+    }
+
+    /// `return`'s motion: one step toward rest, unless a given-up reach still holds its
+    /// pose ([`CatcherConfig::abort_pause_s`]; with 0 the step is taken at once).
+    fn step_toward_rest(&mut self, now_s: f64) {
+        if now_s >= self.pause_until_s {
             self.move_to_rest();
         }
     }
