@@ -27,13 +27,14 @@ pub struct ControllerArgs {
     /// The `{robot}` key segment: `icubSim` (simulation) or `icub` (hardware).
     #[arg(long, default_value = "icubSim")]
     robot: String,
-    /// Model directory (`ds.json`, `ball.json`, `surfaces.json`); missing models are trained from the
-    /// shipped data and written there.
+    /// Model directory (`ds.json`, `ball.json`, `surfaces.json`), relative to the working
+    /// directory (default: target/models); missing models are trained from the shipped
+    /// data/ and written there.
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
     /// with the palm tilted beyond 11° waits for 10 anyway); 10 leaves all 60 uncatchable
-    /// throws of seed 1 alone instead of 58, but catches 73 of 140 instead of 97.
+    /// throws of seed 1 alone instead of 58, but catches 73 of 140 instead of 101.
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }

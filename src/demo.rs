@@ -57,7 +57,8 @@ use crate::net::ZenohArgs;
 pub struct DemoArgs {
     #[command(flatten)]
     zenoh: ZenohArgs,
-    /// Scene: throw, slope, wire, or all.
+    /// Scene: throw, slope, wire, all, a comma-separated list of them, or a scenario TOML
+    /// file.
     #[arg(long, default_value = "all")]
     scenario: String,
     /// Seeded trials per scene.
@@ -72,13 +73,16 @@ pub struct DemoArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
-    /// Run against services already running elsewhere (found through the Zenoh flags).
+    /// Run against services already running elsewhere, found through the Zenoh flags
+    /// (`--connect`, `--listen`, `--zenoh-config`, `--mode`; without `--attach` they are
+    /// ignored: the demo runs on its own in-process session).
     #[arg(long)]
     attach: bool,
     /// Pace the trials at the wall clock (the physics runs its realtime clock).
     #[arg(long)]
     realtime: bool,
-    /// Model directory (trained from the shipped data if missing).
+    /// Model directory, relative to the working directory (default: target/models; missing
+    /// models are trained from the shipped data/ and written there).
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
     /// The `{robot}` key segment.
@@ -86,7 +90,7 @@ pub struct DemoArgs {
     robot: String,
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
     /// with the palm tilted beyond 11° waits for 10 anyway); 10 leaves all 60 uncatchable
-    /// throws of seed 1 alone instead of 58, but catches 73 of 140 instead of 97.
+    /// throws of seed 1 alone instead of 58, but catches 73 of 140 instead of 101.
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }
@@ -127,6 +131,8 @@ pub struct SceneSummary {
     pub catchable: usize,
     /// Caught (any trial).
     pub caught: usize,
+    /// Caught among the catchable trials (the numerator of `success_rate`).
+    pub caught_catchable: usize,
     /// Caught among the catchable / catchable.
     pub success_rate: f64,
     /// 95 % Wilson score interval of `success_rate` (NaNs when nothing is catchable).
@@ -508,6 +514,7 @@ fn summarise(trials: &[Trial], tick_us: &[f64]) -> SceneSummary {
         trials: trials.len(),
         catchable,
         caught,
+        caught_catchable,
         success_rate: if catchable > 0 {
             caught_catchable as f64 / catchable as f64
         } else {
@@ -538,7 +545,11 @@ fn scenes(spec: &str) -> anyhow::Result<Vec<Scenario>> {
             .collect();
     }
     spec.split(',')
-        .map(|s| crate::physics_cmd::load_scenario(s.trim()))
+        .map(|s| {
+            crate::physics_cmd::load_scenario(s.trim()).with_context(|| {
+                format!("--scenario {spec}: give throw, slope, wire or all, a comma-separated list of them, or a scenario .toml file")
+            })
+        })
         .collect()
 }
 
@@ -656,6 +667,12 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         bail!("--trials {}: give 1..=100000", args.trials);
     }
     let scenes = scenes(&args.scenario)?;
+    if !args.attach && args.zenoh.is_set() {
+        tracing::warn!(
+            "--connect, --listen, --zenoh-config (ZENOH_CONFIG) and --mode apply only with --attach; \
+             this demo runs its own in-process session and ignores them"
+        );
+    }
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
     let catcher_cfg = CatcherConfig {
         accept_ticks: args.accept_ticks,
@@ -784,7 +801,12 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         anyhow::Ok((results, summaries))
     })?;
 
-    print_table(&summaries);
+    // The table on stdout, unless stdout carries the JSON.
+    if args.json {
+        eprint!("{}", table(&summaries));
+    } else {
+        print!("{}", table(&summaries));
+    }
     if let Some(dir) = &args.out {
         write_outputs(dir, &results, &summaries)?;
         eprintln!("wrote {}", dir.display());
@@ -803,13 +825,18 @@ fn fmt(v: f64, digits: usize) -> String {
     }
 }
 
-fn print_table(summaries: &BTreeMap<String, SceneSummary>) {
-    eprintln!(
-        "{:<7} {:>6} {:>9} {:>6} {:>8} {:>11} {:>9} {:>13} {:>13} {:>9} {:>13}",
+/// The summary table and the misses lines under it.
+fn table(summaries: &BTreeMap<String, SceneSummary>) -> String {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:<7} {:>6} {:>9} {:>6} {:>12} {:>8} {:>11} {:>9} {:>13} {:>13} {:>9} {:>13}",
         "scene",
         "trials",
         "catchable",
         "caught",
+        "of catchable",
         "success",
         "95% CI",
         "rejected",
@@ -819,12 +846,14 @@ fn print_table(summaries: &BTreeMap<String, SceneSummary>) {
         "tick p99"
     );
     for (name, s) in summaries {
-        eprintln!(
-            "{:<7} {:>6} {:>9} {:>6} {:>7}% {:>11} {:>4}/{:<4} {:>6}/{:<3} ms {:>10} mm {:>6} µs {:>10} µs",
+        let _ = writeln!(
+            out,
+            "{:<7} {:>6} {:>9} {:>6} {:>12} {:>7}% {:>11} {:>4}/{:<4} {:>6}/{:<3} ms {:>10} mm {:>6} µs {:>10} µs",
             name,
             s.trials,
             s.catchable,
             s.caught,
+            s.caught_catchable,
             fmt(s.success_rate * 100.0, 1),
             format!(
                 "{}–{}%",
@@ -844,12 +873,14 @@ fn print_table(summaries: &BTreeMap<String, SceneSummary>) {
         let m = &s.missed;
         let lost = m.not_attempted + m.never_touched + m.dropped;
         if lost > 0 {
-            eprintln!(
+            let _ = writeln!(
+                out,
                 "{name}: {lost} catchable missed: {} not attempted, {} reached for but never touched, {} touched and dropped",
                 m.not_attempted, m.never_touched, m.dropped
             );
         }
     }
+    out
 }
 
 fn write_outputs(

@@ -50,7 +50,8 @@ pub struct GymArgs {
     /// OS threads a batch step is spread over.
     #[arg(long, default_value_t = 2)]
     threads: usize,
-    /// Model directory (trained from the shipped data if missing).
+    /// Model directory, relative to the working directory (default: target/models; missing
+    /// models are trained from the shipped data/ and written there).
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
     /// Run without the catcher: no `expert` info, no `residual` mode (starts at once).

@@ -110,12 +110,17 @@ enum BenchCommand {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log)
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let (filter, bad_filter) = match tracing_subscriber::EnvFilter::try_new(&cli.log) {
+        Ok(f) => (f, None),
+        Err(e) => (tracing_subscriber::EnvFilter::new("info"), Some(e)),
+    };
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .init();
+    if let Some(e) = bad_filter {
+        tracing::warn!("--log {:?} is not a log filter ({e}); logging at info", cli.log);
+    }
     let result = match cli.command {
         Command::Train(TrainCommand::Ds(a)) => train::train_ds(a),
         Command::Bench(BenchCommand::Lasa(a)) => bench::lasa(a),
@@ -143,8 +148,41 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", report(&e));
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes joined by ": ", leaving out a cause whose text the message
+/// before it already quotes (many errors print their source, and `{:#}` would repeat it).
+fn report(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+#[cfg(test)]
+mod report_tests {
+    use super::report;
+
+    #[test]
+    fn a_cause_the_message_already_quotes_is_said_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(io)
+            .context("cannot read a.csv: no such file")
+            .context("reading a.csv");
+        assert_eq!(report(&e), "reading a.csv: cannot read a.csv: no such file");
+        let e = anyhow::anyhow!("disk full").context("writing b.json");
+        assert_eq!(report(&e), "writing b.json: disk full");
     }
 }

@@ -55,9 +55,34 @@ pub fn train_ds(demos: &Path) -> anyhow::Result<catchds_controller::ds::Ds> {
     Ok(ds)
 }
 
+/// `rel`, one of the shipped data files, checked to be there: the paths are relative to
+/// the repository root, so a binary run from elsewhere gets told so.
+fn shipped(rel: &str) -> anyhow::Result<&Path> {
+    let path = Path::new(rel);
+    if !path.is_file() {
+        let cwd = std::env::current_dir().map_or_else(|_| "?".to_string(), |d| d.display().to_string());
+        bail!(
+            "the shipped data file {rel} is not under the working directory {cwd}: run catchds \
+             from the repository root, or give --models a directory that already holds the \
+             trained models"
+        );
+    }
+    Ok(path)
+}
+
+/// Creates `dir` (before a trained model is written into it).
+fn ensure_dir(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating the model directory {}", dir.display()))
+}
+
 /// Loads the models in `dir`, training and writing any that are missing.
 pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    if dir.exists() && !dir.is_dir() {
+        bail!(
+            "--models {}: not a directory (give the directory that holds or will hold ds.json, ball.json and surfaces.json)",
+            dir.display()
+        );
+    }
     let ds_path = dir.join("ds.json");
     let ds = if ds_path.exists() {
         load_ds(&ds_path).with_context(|| {
@@ -67,10 +92,12 @@ pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
             )
         })?
     } else {
+        let demos = shipped(DEMOS)?;
         let pb = spinner(&format!(
             "training the catching DS from {DEMOS} (SEDS, K = {DS_K})"
         ));
-        let ds = train_ds(Path::new(DEMOS))?;
+        let ds = train_ds(demos)?;
+        ensure_dir(dir)?;
         save_ds(&ds, None, &ds_path)?;
         pb.finish_with_message(format!("trained the catching DS → {}", ds_path.display()));
         ds
@@ -84,9 +111,10 @@ pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
             )
         })?
     } else {
+        let throws = Throws::load(shipped(THROWS)?)?;
         let pb = spinner(&format!("training the ball model from {THROWS}"));
-        let throws = Throws::load(Path::new(THROWS))?;
         let model = BallModel::fit(&throws, &BallModelConfig::default())?;
+        ensure_dir(dir)?;
         model.save(&ball_path)?;
         pb.finish_with_message(format!("trained the ball model → {}", ball_path.display()));
         model
@@ -100,10 +128,11 @@ pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
             )
         })?
     } else {
+        let rolls = Throws::load(shipped(ROLLS)?)?;
         let pb = spinner(&format!("learning the slope's surface from {ROLLS}"));
-        let rolls = Throws::load(Path::new(ROLLS))?;
         let surfaces = Surfaces::fit(&rolls, &ball, &SurfaceConfig::default())
             .with_context(|| format!("learning the surfaces of {ROLLS}"))?;
+        ensure_dir(dir)?;
         surfaces.save(&surfaces_path)?;
         pb.finish_with_message(format!(
             "{} → {}",

@@ -52,6 +52,14 @@ pub struct ZenohArgs {
 }
 
 impl ZenohArgs {
+    /// Whether any flag (or `ZENOH_CONFIG`) was given.
+    pub fn is_set(&self) -> bool {
+        !self.connect.is_empty()
+            || !self.listen.is_empty()
+            || self.zenoh_config.is_some()
+            || self.mode.is_some()
+    }
+
     /// The zenoh configuration these flags describe.
     pub fn config(&self) -> anyhow::Result<zenoh::Config> {
         let mut config = match &self.zenoh_config {

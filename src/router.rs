@@ -5,6 +5,7 @@ use crate::net::ZenohArgs;
 
 /// `catchds router`.
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("mode", |a| a.help("Session mode: router, the default and the only one allowed here")))]
 pub struct RouterArgs {
     #[command(flatten)]
     zenoh: ZenohArgs,

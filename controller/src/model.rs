@@ -47,7 +47,9 @@ pub enum ModelError {
         reason: String,
     },
     /// Written by another layout version.
-    #[error("{path}: format_version {got}, this build reads {FORMAT_VERSION}; retrain with `catchds train`")]
+    #[error(
+        "{path}: format_version {got}, this build reads {FORMAT_VERSION}; retrain it with `catchds train ds`, `train ball` or `train surfaces` (or delete it: `catchds demo` retrains missing models)"
+    )]
     Version {
         /// File.
         path: String,

@@ -1,0 +1,95 @@
+//! What the CLI says when it is run wrongly: from outside the repository, with a model
+//! "directory" that is a file, with a missing input or an unknown scene. Each must fail
+//! with one clear line and leave nothing behind.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn catchds(cwd: &std::path::Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_catchds"));
+    c.current_dir(cwd);
+    c.env("NO_COLOR", "1")
+        .env_remove("ZENOH_CONFIG")
+        .env_remove("RUST_LOG");
+    c
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A fresh, empty directory of this test's own.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("catchds-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn failed_with(out: &Output) -> String {
+    assert!(!out.status.success(), "expected a failure, got {:?}", out.status);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(err.contains("error: "), "no error line in: {err}");
+    err
+}
+
+#[test]
+fn a_demo_run_outside_the_repository_says_where_the_data_is_and_creates_nothing() {
+    let dir = scratch("outside");
+    let out = catchds(&dir)
+        .args(["demo", "--trials", "1", "--log", "error"])
+        .output()
+        .unwrap();
+    let err = failed_with(&out);
+    assert!(err.contains("data/catch_demos.csv"), "{err}");
+    assert!(err.contains("repository root"), "{err}");
+    assert!(
+        err.contains(&dir.display().to_string()),
+        "the working directory is not named: {err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+    assert!(left.is_empty(), "the failed run left {left:?} behind");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_model_directory_that_is_a_file_is_refused() {
+    let out = catchds(&repo())
+        .args(["demo", "--trials", "1", "--log", "error", "--models", "README.md"])
+        .output()
+        .unwrap();
+    let err = failed_with(&out);
+    assert!(err.contains("--models README.md: not a directory"), "{err}");
+}
+
+#[test]
+fn a_missing_input_file_is_named_and_its_cause_said_once() {
+    let dir = scratch("missing");
+    let out = catchds(&dir)
+        .args(["train", "ds", "--demos", "nosuch.csv", "--out", "m.json"])
+        .output()
+        .unwrap();
+    let err = failed_with(&out);
+    assert!(err.contains("nosuch.csv"), "{err}");
+    let cause = "(os error 2)";
+    assert_eq!(
+        err.matches(cause).count(),
+        1,
+        "the cause should be said once: {err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn an_unknown_scene_lists_what_the_demo_takes() {
+    let out = catchds(&repo())
+        .args(["demo", "--scenario", "nosuch", "--trials", "1"])
+        .output()
+        .unwrap();
+    let err = failed_with(&out);
+    for word in ["nosuch", "throw", "slope", "wire", "all", ".toml"] {
+        assert!(err.contains(word), "`{word}` missing from: {err}");
+    }
+}
