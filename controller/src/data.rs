@@ -4,7 +4,9 @@
 //! demonstration CSV of DESIGN.md: one row per sample, `demo,t,<state columns…>`; the
 //! columns after `demo,t` are the state, in any dimension. Velocities are derived by
 //! finite differences over `t` (second-order central differences inside, one-sided at the
-//! two ends, as `numpy.gradient` with uneven spacing does).
+//! two ends, as `numpy.gradient` with uneven spacing does), unless the file carries them:
+//! a column `v<name>` for every state column `<name>` (`demo,t,x,y,vx,vy`) gives the
+//! velocities as recorded, and the state is the other columns.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -146,6 +148,9 @@ pub struct Demo {
     pub t: Vec<f64>,
     /// States, one row per sample.
     pub x: Table,
+    /// Velocities as recorded (the file's `v<name>` columns), one row per sample; `None`
+    /// derives them from `x` ([`Demo::velocities`]).
+    pub v: Option<Table>,
 }
 
 impl Demo {
@@ -168,8 +173,12 @@ impl Demo {
     pub fn mean_dt(&self) -> f64 {
         self.duration() / (self.len().max(2) - 1) as f64
     }
-    /// Velocities by finite differences (see the module docs), one row per sample.
+    /// Velocities as recorded, or by finite differences (see the module docs), one row
+    /// per sample.
     pub fn velocities(&self) -> Table {
+        if let Some(v) = &self.v {
+            return v.clone();
+        }
         let d = self.x.d;
         let n = self.len();
         let mut v = Table {
@@ -239,16 +248,62 @@ impl Demos {
                 format!("header {header:?}: expected `demo,t,` followed by the state columns"),
             ));
         }
-        let columns = cols[2..].to_vec();
+        let names = &cols[2..];
+        // `v<name>` beside a state column `<name>` is that column's velocity.
+        let velocity_of = |c: &str| {
+            c.strip_prefix('v')
+                .and_then(|s| names.iter().position(|n| n == s))
+        };
+        let state: Vec<usize> = (0..names.len())
+            .filter(|&j| velocity_of(&names[j]).is_none())
+            .collect();
+        let given: Vec<usize> = (0..names.len())
+            .filter(|&j| velocity_of(&names[j]).is_some())
+            .collect();
+        let velocity_cols: Vec<usize> = if given.is_empty() {
+            Vec::new()
+        } else {
+            let mut cols_of = Vec::with_capacity(state.len());
+            for &j in &state {
+                let want = format!("v{}", names[j]);
+                match names.iter().position(|n| *n == want) {
+                    Some(k) => cols_of.push(k),
+                    None => {
+                        return Err(perr(
+                            1,
+                            format!(
+                                "header {header:?}: velocity columns are given, but not `{want}` for the state column `{}`: give one `v<name>` for every state column, or none",
+                                names[j]
+                            ),
+                        ));
+                    }
+                }
+            }
+            if cols_of.len() != given.len() {
+                return Err(perr(
+                    1,
+                    format!(
+                        "header {header:?}: {} velocity columns for {} state columns",
+                        given.len(),
+                        state.len()
+                    ),
+                ));
+            }
+            cols_of
+        };
+        let columns: Vec<String> = state.iter().map(|&j| names[j].clone()).collect();
         let d = columns.len();
+        let all = names.len();
+        let mut state_row = vec![0.0; d];
+        let mut velocity_row = vec![0.0; d];
         let mut demos: Vec<Demo> = Vec::new();
         let mut ids: Vec<String> = Vec::new();
         for (i, line) in lines {
             let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-            if fields.len() != d + 2 {
+            if fields.len() != all + 2 {
                 return Err(perr(
                     i + 1,
-                    format!("{} columns, the header has {}", fields.len(), d + 2),
+                    format!("{} columns, the header has {}", fields.len(), all + 2),
                 ));
             }
             let id = fields[0];
@@ -279,6 +334,7 @@ impl Demos {
                 demos.push(Demo {
                     t: Vec::new(),
                     x: Table::new(d),
+                    v: (!velocity_cols.is_empty()).then(|| Table::new(d)),
                 });
             }
             let demo = demos.last_mut().expect("a demo was just pushed");
@@ -294,7 +350,16 @@ impl Demos {
                 ));
             }
             demo.t.push(nums[0]);
-            demo.x.push(&nums[1..]);
+            for (k, &j) in state.iter().enumerate() {
+                state_row[k] = nums[1 + j];
+            }
+            demo.x.push(&state_row);
+            if let Some(v) = &mut demo.v {
+                for (k, &j) in velocity_cols.iter().enumerate() {
+                    velocity_row[k] = nums[1 + j];
+                }
+                v.push(&velocity_row);
+            }
         }
         if demos.is_empty() {
             return Err(perr(2, "no samples after the header".into()));
@@ -305,12 +370,19 @@ impl Demos {
         Ok(Self { columns, demos })
     }
 
-    /// Writes the demonstrations as CSV (`demo,t,<columns…>`).
+    /// Writes the demonstrations as CSV (`demo,t,<columns…>`, then `v<column>…` when the
+    /// demonstrations carry recorded velocities).
     pub fn to_csv(&self) -> String {
+        let recorded = !self.demos.is_empty() && self.demos.iter().all(|d| d.v.is_some());
         let mut s = String::from("demo,t");
         for c in &self.columns {
             s.push(',');
             s.push_str(c);
+        }
+        if recorded {
+            for c in &self.columns {
+                let _ = write!(s, ",v{c}");
+            }
         }
         s.push('\n');
         for (k, demo) in self.demos.iter().enumerate() {
@@ -318,6 +390,11 @@ impl Demos {
                 let _ = write!(s, "{k},{t}");
                 for v in demo.x.row(i) {
                     let _ = write!(s, ",{v}");
+                }
+                if let Some(vel) = demo.v.as_ref().filter(|_| recorded) {
+                    for v in vel.row(i) {
+                        let _ = write!(s, ",{v}");
+                    }
                 }
                 s.push('\n');
             }
@@ -381,7 +458,11 @@ mod tests {
         for &ti in &t {
             x.push(&[3.0 * ti * ti + 2.0 * ti]);
         }
-        let demo = Demo { t: t.clone(), x };
+        let demo = Demo {
+            t: t.clone(),
+            x,
+            v: None,
+        };
         let v = demo.velocities();
         for i in 1..t.len() - 1 {
             assert!((v.values[i] - (6.0 * t[i] + 2.0)).abs() < 1e-12, "at {i}");
@@ -410,5 +491,37 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("contiguous"), "{e}");
+    }
+
+    #[test]
+    fn recorded_velocity_columns_are_used_instead_of_differences() {
+        // x = t², recorded ẋ deliberately not 2t, so derived and recorded differ.
+        let text = "demo,t,x,y,vx,vy\n0,0,0,1,5,6\n0,0.1,0.01,1,7,8\n0,0.2,0.04,1,9,10\n";
+        let d = Demos::parse(text, "mem").unwrap();
+        assert_eq!(d.columns, ["x", "y"]);
+        assert_eq!(d.dim(), 2);
+        let v = d.demos[0].velocities();
+        assert_eq!(v.row(1), &[7.0, 8.0]);
+        assert_eq!(d.demos[0].x.row(2), &[0.04, 1.0]);
+        // They survive a round trip, and the relative frame keeps them.
+        assert_eq!(Demos::parse(&d.to_csv(), "mem").unwrap(), d);
+        assert_eq!(d.relative_to_end().demos[0].velocities().row(0), &[5.0, 6.0]);
+        // Columns in another order are matched by name.
+        let mixed = Demos::parse(
+            "demo,t,vy,x,vx,y\n0,0,6,0,5,1\n0,1,8,1,7,1\n0,2,10,4,9,1\n",
+            "mem",
+        )
+        .unwrap();
+        assert_eq!(mixed.columns, ["x", "y"]);
+        assert_eq!(mixed.demos[0].velocities().row(0), &[5.0, 6.0]);
+        // Without velocity columns they are derived (the state is every column).
+        let plain = Demos::parse("demo,t,x,vz\n0,0,0,1\n0,1,1,1\n0,2,4,1\n", "mem").unwrap();
+        assert_eq!(plain.dim(), 2, "`vz` names no state column, so it is state");
+        assert!((plain.demos[0].velocities().row(1)[0] - 2.0).abs() < 1e-12);
+        // Some velocity columns but not all: refused, naming the missing one.
+        let e = Demos::parse("demo,t,x,y,vx\n0,0,0,0,1\n", "f.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`vy`") && e.contains("f.csv:1"), "{e}");
     }
 }

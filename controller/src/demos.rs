@@ -158,7 +158,7 @@ pub fn generate(count: usize, seed: u64, kin: &ArmKinematics) -> Result<Demos, D
             t.push(ti);
             x.push(&[p.x, p.y, p.z, o.x, o.y, o.z, rho]);
         }
-        demos.push(Demo { t, x });
+        demos.push(Demo { t, x, v: None });
     }
     Ok(Demos {
         columns: COLUMNS.iter().map(|s| s.to_string()).collect(),

@@ -413,6 +413,7 @@ impl<const D: usize> Dmp<D> {
             let acc = Demo {
                 t: demo.t.clone(),
                 x: vel.clone(),
+                v: None,
             }
             .velocities();
             for i in 0..demo.len() {
@@ -763,7 +764,7 @@ pub fn minimum_jerk_demo(x0: &[f64], goal: &[f64], duration_s: f64, samples: usi
         t.push(s * duration_s);
         x.push(&r);
     }
-    Demo { t, x }
+    Demo { t, x, v: None }
 }
 
 #[cfg(test)]

@@ -324,7 +324,7 @@ mod tests {
                     s * (3.0 * ti).sin() * (1.0 - ti / 2.0),
                 ]);
             }
-            ds.push(Demo { t, x });
+            ds.push(Demo { t, x, v: None });
         }
         Demos {
             columns: vec!["x".into(), "y".into()],

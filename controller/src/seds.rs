@@ -777,7 +777,7 @@ mod tests {
                 x.push(&[decay * (c * x0[0] - s * x0[1]), decay * (s * x0[0] + c * x0[1])]);
             }
             let _ = k;
-            demos.push(Demo { t, x });
+            demos.push(Demo { t, x, v: None });
         }
         Demos {
             columns: vec!["x".into(), "y".into()],
