@@ -4,15 +4,14 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::PathBuf;
+mod common;
+
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn catchds(cwd: &std::path::Path) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_catchds"));
-    c.current_dir(cwd);
-    c.env("NO_COLOR", "1")
-        .env_remove("ZENOH_CONFIG")
-        .env_remove("RUST_LOG");
+fn catchds(cwd: &Path) -> Command {
+    let mut c = common::catchds();
+    c.current_dir(cwd).env("NO_COLOR", "1").env_remove("ZENOH_CONFIG");
     c
 }
 
@@ -22,7 +21,7 @@ fn repo() -> PathBuf {
 
 /// A fresh, empty directory of this test's own.
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("catchds-cli-{name}-{}", std::process::id()));
+    let dir = common::scratch(&format!("cli-{name}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
