@@ -86,7 +86,7 @@ impl ZenohArgs {
         zenoh::open(config)
             .await
             .map_err(|e| anyhow::anyhow!("{e}"))
-            .context("opening the zenoh session (check --connect/--listen endpoints and --zenoh-config)")
+            .context("opening the zenoh session (check the --connect/--listen endpoints, --zenoh-config, and for a secured router the user name and password)")
     }
 }
 
