@@ -377,7 +377,12 @@ async fn ask<M: Message>(
     let reply = replies
         .recv_async()
         .await
-        .map_err(|_| anyhow::anyhow!("no answer on {key} within {} s", timeout.as_secs_f64()))?;
+        .map_err(|_| {
+            anyhow::anyhow!(
+                "no answer on {key} within {} s (the service is busy or gone, or a secured router's access control denies this user queries)",
+                timeout.as_secs_f64()
+            )
+        })?;
     match reply.result() {
         Ok(sample) => Ok(codec::decode(&sample.payload().to_bytes())?),
         Err(err) => match codec::decode::<ServiceError>(&err.payload().to_bytes()) {
