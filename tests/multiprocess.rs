@@ -9,6 +9,9 @@
 //! plus `--connect`; the router runs `deploy/peer-loopback.json5` with `--mode router`), so
 //! scouting is off everywhere and nothing here can meet another test's processes.
 
+mod common;
+
+use common::free_port;
 use std::io::Read as _;
 use std::net::TcpStream;
 use std::path::PathBuf;
@@ -136,11 +139,6 @@ impl Drop for Proc {
             let _ = std::fs::remove_file(&self.log);
         }
     }
-}
-
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    l.local_addr().unwrap().port()
 }
 
 /// A router and the two services as separate processes, all on one loopback port.

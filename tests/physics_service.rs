@@ -5,6 +5,9 @@
 //! against an in-process `Sim`, and a clean exit of the `catchds physics` process on
 //! SIGTERM.
 
+mod common;
+
+use common::{free_port, runtime};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -15,11 +18,6 @@ use catchds_schemas::codec;
 use catchds_schemas::keys::{self, RobotName};
 use catchds_schemas::messages::*;
 use zenoh::Session;
-
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    l.local_addr().unwrap().port()
-}
 
 fn config(listen: Option<u16>, connect: Option<u16>) -> zenoh::Config {
     let mut c = zenoh::Config::default();
@@ -135,14 +133,6 @@ impl Harness {
         self.client.close().await.unwrap();
         stats
     }
-}
-
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap()
 }
 
 #[test]

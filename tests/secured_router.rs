@@ -24,11 +24,6 @@ impl Drop for Router {
     }
 }
 
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    l.local_addr().unwrap().port()
-}
-
 /// A session from the shipped client configuration, as `user` with `password` (none: the
 /// configuration without its credentials).
 async fn client(port: u16, login: Option<(&str, &str)>) -> zenoh::Result<zenoh::Session> {
@@ -83,7 +78,7 @@ fn the_secured_router_admits_listed_users_and_keeps_observers_from_driving_the_a
         "physics:p-secret\ncontroller:c-secret\nobserver:o-secret\n",
     )
     .unwrap();
-    let port = free_port();
+    let port = common::free_port();
     let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/secured/router.json5");
     let log = std::fs::File::create(work.join("router.log")).unwrap();
     let _router = Router(
@@ -97,12 +92,7 @@ fn the_secured_router_admits_listed_users_and_keeps_observers_from_driving_the_a
             .spawn()
             .unwrap(),
     );
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.block_on(async {
+    common::runtime().block_on(async {
         // The router is up once a listed user gets a session.
         let mut physics = None;
         for _ in 0..50 {

@@ -2,29 +2,22 @@
 //! file (scouting off, loopback), connects to a second peer given by `--connect`, sees the
 //! liveliness token that peer declares, and refuses a missing config file clearly.
 
+mod common;
+
 use std::process::Command;
 use std::time::Duration;
 
 fn catchds() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_catchds"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR"));
-    c.env("RUST_LOG", "warn").env_remove("ZENOH_CONFIG");
+    let mut c = common::catchds();
+    c.env_remove("ZENOH_CONFIG");
     c
 }
 
 #[test]
 fn status_finds_a_token_over_an_explicit_loopback_endpoint() {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.block_on(async {
+    common::runtime().block_on(async {
         // A peer that listens on a fixed loopback port and holds a catchds liveliness token.
-        let port = {
-            let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-            l.local_addr().unwrap().port()
-        };
+        let port = common::free_port();
         let mut config = zenoh::Config::default();
         config.insert_json5("mode", "\"peer\"").unwrap();
         config

@@ -1,4 +1,6 @@
-//! Helpers shared by the tests that drive the `catchds` binary.
+//! Helpers shared by the tests that drive the `catchds` binary or open Zenoh sessions. Each
+//! test binary uses some of them.
+#![allow(dead_code)]
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -16,4 +18,19 @@ pub fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("catchds-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     dir
+}
+
+/// A TCP port of 127.0.0.1 that is free right now.
+pub fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind a loopback port");
+    l.local_addr().expect("its address").port()
+}
+
+/// A two-thread tokio runtime for a test's Zenoh sessions.
+pub fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("a tokio runtime")
 }
