@@ -250,16 +250,9 @@ impl Demos {
         }
         let names = &cols[2..];
         // `v<name>` beside a state column `<name>` is that column's velocity.
-        let velocity_of = |c: &str| {
-            c.strip_prefix('v')
-                .and_then(|s| names.iter().position(|n| n == s))
-        };
-        let state: Vec<usize> = (0..names.len())
-            .filter(|&j| velocity_of(&names[j]).is_none())
-            .collect();
-        let given: Vec<usize> = (0..names.len())
-            .filter(|&j| velocity_of(&names[j]).is_some())
-            .collect();
+        let is_velocity = |c: &str| c.strip_prefix('v').is_some_and(|s| names.iter().any(|n| n == s));
+        let (given, state): (Vec<usize>, Vec<usize>) =
+            (0..names.len()).partition(|&j| is_velocity(&names[j]));
         let velocity_cols: Vec<usize> = if given.is_empty() {
             Vec::new()
         } else {
