@@ -313,7 +313,7 @@ impl<const I: usize, const O: usize> FixedGmr<I, O> {
         let mut lp = [0.0f64; MAX_COMPONENTS];
         let mut max = f64::NEG_INFINITY;
         for (c, comp) in self.comps.iter().enumerate() {
-            let v = comp.log_norm - 0.5 * (comp.prec * (x - comp.mean)).norm_squared();
+            let v = comp.log_norm - 0.5 * whitened_norm_squared(&comp.prec, &(x - comp.mean));
             lp[c] = v;
             max = max.max(v);
         }
@@ -331,6 +331,23 @@ impl<const I: usize, const O: usize> FixedGmr<I, O> {
         }
         out / sum
     }
+}
+
+/// ‖L⁻¹ d‖² for the lower-triangular L⁻¹ of [`FixedComponent::prec`]: each row summed over
+/// its lower triangle only, left to right, the order nalgebra's full product adds its
+/// terms in, so the result is the same to the bit while the zeros above the diagonal (21
+/// of 49 products in 7-D) are not multiplied.
+#[inline]
+fn whitened_norm_squared<const I: usize>(prec: &SMatrix<f64, I, I>, d: &SVector<f64, I>) -> f64 {
+    let mut sum = 0.0;
+    for r in 0..I {
+        let mut w = prec[(r, 0)] * d[0];
+        for q in 1..=r {
+            w += prec[(r, q)] * d[q];
+        }
+        sum += w * w;
+    }
+    sum
 }
 
 /// Gates this far (in log) below the largest are left out of [`FixedGmr::predict`].
@@ -465,6 +482,19 @@ mod tests {
         let nan = SVector::<f64, 2>::new(f64::NAN, 0.0);
         assert!(!f.predict(&nan)[0].is_finite());
         assert!(!single.predict(&nan)[0].is_finite());
+    }
+
+    #[test]
+    fn the_triangular_gate_sum_is_the_full_products_to_the_bit() {
+        // The gate's quadratic form skips the zeros above L⁻¹'s diagonal; it must add the
+        // remaining terms in nalgebra's order, or the demo's trials would change.
+        let mut rng = Rng::new(11);
+        for _ in 0..200 {
+            let prec = SMatrix::<f64, 7, 7>::from_fn(|r, q| if q <= r { rng.normal() } else { 0.0 });
+            let d = SVector::<f64, 7>::from_fn(|_, _| 3.0 * rng.normal());
+            let want = (prec * d).norm_squared();
+            assert_eq!(whitened_norm_squared(&prec, &d).to_bits(), want.to_bits());
+        }
     }
 
     #[test]
