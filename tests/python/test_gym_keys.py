@@ -1,8 +1,9 @@
 """The gym bridge's `keys` backend against real processes: `catchds physics --clock
 realtime` (the robot's keys at 50 Hz wall clock) and `catchds gym --backend keys` driving
 it. Episodes end with the physics service's `sim/events`, steps follow the robot's clock
-(20 ms of its time per step), bad input is refused while the env goes on, and the batch
-step (embedded only) is refused with a typed error."""
+(20 ms of its time per step, more when the agent falls behind it), bad input is refused
+while the env goes on, and the batch step (embedded only) is refused with a typed
+error."""
 
 from __future__ import annotations
 
@@ -53,15 +54,21 @@ def test_the_keys_backend_runs_episodes_on_the_realtime_physics(server: GymServe
         t_prev = info["time_s"]
         done = False
         n = 0
+        dts = []
         while not done:
             obs, r, term, trunc, info = env.step(info["expert_action"])
             assert obs in env.observation_space and np.isfinite(r)
-            # One step is one 20 ms period of the robot's clock.
-            assert info["time_s"] - t_prev == pytest.approx(0.02, abs=0.011)
+            dts.append(info["time_s"] - t_prev)
             t_prev = info["time_s"]
             n += 1
             done = term or trunc
             assert n < 200
+        # A step takes the robot's next 20 ms period, never the same one twice. The robot's
+        # clock does not wait for the agent: a step sent after the next state already came
+        # gets the newest (40 ms on a loaded host), so most steps, not all, are one period.
+        assert min(dts) > 0.015, dts
+        one_period = sum(abs(dt - 0.02) < 0.005 for dt in dts)
+        assert one_period >= 0.8 * len(dts), dts
         outcomes.append(info.get("outcome", "truncated"))
     assert all(o in ("caught", "missed") for o in outcomes), outcomes
     with pytest.raises(catchds.WrongModeError, match="ended"):
