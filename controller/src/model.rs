@@ -109,7 +109,11 @@ pub struct DsFile {
 impl DsFile {
     /// The file form of `ds`.
     pub fn from_ds(ds: &Ds, training: Option<TrainReport>) -> Self {
-        let dd = 2 * ds.dim();
+        let MixtureFields {
+            priors,
+            means,
+            covariances,
+        } = MixtureFields::of(&ds.gmm);
         Self {
             format_version: FORMAT_VERSION,
             kind: KIND_DS.to_string(),
@@ -117,14 +121,9 @@ impl DsFile {
             dim: ds.dim(),
             k: ds.k(),
             columns: ds.columns.clone(),
-            priors: ds.gmm.weights.clone(),
-            means: ds.gmm.means.iter().map(|m| m.iter().copied().collect()).collect(),
-            covariances: ds
-                .gmm
-                .covariances
-                .iter()
-                .map(|c| (0..dd).map(|r| (0..dd).map(|q| c[(r, q)]).collect()).collect())
-                .collect(),
+            priors,
+            means,
+            covariances,
             attractor: ds.attractor.clone(),
             training,
         }
@@ -160,71 +159,13 @@ impl DsFile {
         if let Some(j) = self.attractor.iter().position(|v| !v.is_finite()) {
             return Err(field(format!("attractor[{j}]"), "not finite".into()));
         }
-        for (name, len) in [
-            ("priors", self.priors.len()),
-            ("means", self.means.len()),
-            ("covariances", self.covariances.len()),
-        ] {
-            if len != k {
-                return Err(field(name.into(), format!("{len} entries, expected k = {k}")));
-            }
+        let width = 2 * d;
+        let gmm = MixtureFields {
+            priors: self.priors,
+            means: self.means,
+            covariances: self.covariances,
         }
-        for (i, &p) in self.priors.iter().enumerate() {
-            if !(p.is_finite() && p > 0.0) {
-                return Err(field(
-                    format!("priors[{i}]"),
-                    format!("{p} must be positive and finite"),
-                ));
-            }
-        }
-        let total: f64 = self.priors.iter().sum();
-        if (total - 1.0).abs() > 1e-6 {
-            return Err(field("priors".into(), format!("sum to {total}, expected 1")));
-        }
-        let dd = 2 * d;
-        let mut means = Vec::with_capacity(k);
-        let mut covs = Vec::with_capacity(k);
-        for c in 0..k {
-            let m = &self.means[c];
-            if m.len() != dd {
-                return Err(field(
-                    format!("means[{c}]"),
-                    format!("{} entries, expected 2·dim = {dd}", m.len()),
-                ));
-            }
-            if let Some(j) = m.iter().position(|v| !v.is_finite()) {
-                return Err(field(format!("means[{c}][{j}]"), "not finite".into()));
-            }
-            means.push(DVector::from_column_slice(m));
-            let rows = &self.covariances[c];
-            if rows.len() != dd || rows.iter().any(|r| r.len() != dd) {
-                return Err(field(format!("covariances[{c}]"), format!("must be {dd}×{dd}")));
-            }
-            let cov = DMatrix::from_fn(dd, dd, |r, q| rows[r][q]);
-            if cov.iter().any(|v| !v.is_finite()) {
-                return Err(field(
-                    format!("covariances[{c}]"),
-                    "has a non-finite entry".into(),
-                ));
-            }
-            let asym = (&cov - cov.transpose()).amax();
-            if asym > 1e-9 * cov.amax().max(1.0) {
-                return Err(field(
-                    format!("covariances[{c}]"),
-                    format!("not symmetric (max |C − Cᵀ| = {asym:e})"),
-                ));
-            }
-            if nalgebra::Cholesky::new(cov.clone()).is_none() {
-                return Err(field(format!("covariances[{c}]"), "not positive definite".into()));
-            }
-            covs.push(cov);
-        }
-        let gmm = Gmm {
-            weights: self.priors,
-            means,
-            covariances: covs,
-            report: Default::default(),
-        };
+        .into_gmm(path, k, width, &format!("2·dim = {width}"))?;
         let ds = Ds::new(self.method, gmm, self.attractor, self.columns)
             .map_err(|e| field("covariances".into(), e.to_string()))?;
         if ds.method == Method::Seds {
@@ -258,7 +199,6 @@ pub fn load_ds(path: &Path) -> Result<Ds, ModelError> {
     parse_ds(&read_text(path)?, &path.display().to_string())
 }
 
-/// Reads a model file's text.
 /// Checks a model file's `format_version` and `kind` (`path` names it in errors).
 pub(crate) fn check_header(
     path: &str,
@@ -282,11 +222,119 @@ pub(crate) fn check_header(
     Ok(())
 }
 
+/// Reads a model file's text.
 pub(crate) fn read_text(path: &Path) -> Result<String, ModelError> {
     std::fs::read_to_string(path).map_err(|source| ModelError::Io {
         path: path.display().to_string(),
         source,
     })
+}
+
+/// A mixture as model files hold it: priors, means, and covariances as nested rows.
+pub(crate) struct MixtureFields {
+    pub(crate) priors: Vec<f64>,
+    pub(crate) means: Vec<Vec<f64>>,
+    pub(crate) covariances: Vec<Vec<Vec<f64>>>,
+}
+
+impl MixtureFields {
+    /// The file form of `gmm`.
+    pub(crate) fn of(gmm: &Gmm) -> Self {
+        Self {
+            priors: gmm.weights.clone(),
+            means: gmm.means.iter().map(|m| m.iter().copied().collect()).collect(),
+            covariances: gmm
+                .covariances
+                .iter()
+                .map(|c| c.row_iter().map(|r| r.iter().copied().collect()).collect())
+                .collect(),
+        }
+    }
+
+    /// Checks the fields and builds the mixture: `k` priors, positive, finite and summing
+    /// to 1; `k` means of `width` finite numbers; `k` symmetric positive definite
+    /// `width`² covariances. Errors name the file `path` and give the width as `width_is`
+    /// (e.g. `2·dim = 14`).
+    pub(crate) fn into_gmm(
+        self,
+        path: &str,
+        k: usize,
+        width: usize,
+        width_is: &str,
+    ) -> Result<Gmm, ModelError> {
+        let Self {
+            priors,
+            means,
+            covariances,
+        } = self;
+        let field = |field: String, reason: String| ModelError::Field {
+            path: path.to_string(),
+            field,
+            reason,
+        };
+        let w = width;
+        for (name, len) in [
+            ("priors", priors.len()),
+            ("means", means.len()),
+            ("covariances", covariances.len()),
+        ] {
+            if len != k {
+                return Err(field(name.into(), format!("{len} entries, expected k = {k}")));
+            }
+        }
+        for (i, &p) in priors.iter().enumerate() {
+            if !(p.is_finite() && p > 0.0) {
+                return Err(field(
+                    format!("priors[{i}]"),
+                    format!("{p} must be positive and finite"),
+                ));
+            }
+        }
+        let total: f64 = priors.iter().sum();
+        if (total - 1.0).abs() > 1e-6 {
+            return Err(field("priors".into(), format!("sum to {total}, expected 1")));
+        }
+        let mut mus = Vec::with_capacity(k);
+        let mut covs = Vec::with_capacity(k);
+        for (c, (m, rows)) in means.iter().zip(covariances).enumerate() {
+            if m.len() != w {
+                return Err(field(
+                    format!("means[{c}]"),
+                    format!("{} entries, expected {width_is}", m.len()),
+                ));
+            }
+            if let Some(j) = m.iter().position(|v| !v.is_finite()) {
+                return Err(field(format!("means[{c}][{j}]"), "not finite".into()));
+            }
+            mus.push(DVector::from_column_slice(m));
+            if rows.len() != w || rows.iter().any(|r| r.len() != w) {
+                return Err(field(format!("covariances[{c}]"), format!("must be {w}×{w}")));
+            }
+            for (r, row) in rows.iter().enumerate() {
+                if let Some(q) = row.iter().position(|v| !v.is_finite()) {
+                    return Err(field(format!("covariances[{c}][{r}][{q}]"), "not finite".into()));
+                }
+            }
+            let cov = DMatrix::from_fn(w, w, |r, q| rows[r][q]);
+            let asym = (&cov - cov.transpose()).amax();
+            if asym > 1e-9 * cov.amax().max(1.0) {
+                return Err(field(
+                    format!("covariances[{c}]"),
+                    format!("not symmetric (max |C − Cᵀ| = {asym:e})"),
+                ));
+            }
+            if nalgebra::Cholesky::new(cov.clone()).is_none() {
+                return Err(field(format!("covariances[{c}]"), "not positive definite".into()));
+            }
+            covs.push(cov);
+        }
+        Ok(Gmm {
+            weights: priors,
+            means: mus,
+            covariances: covs,
+            report: Default::default(),
+        })
+    }
 }
 
 /// Writes a model file's text.
@@ -365,7 +413,7 @@ mod tests {
             (edit(&text, |v| v["priors"][0] = (-0.1).into()), "priors[0]"),
             (
                 edit(&text, |v| v["means"][1] = serde_json::json!([1.0])),
-                "means[1]",
+                "field `means[1]`: 1 entries, expected 2·dim = 4",
             ),
             (
                 edit(&text, |v| v["covariances"][0][0][1] = 1e6.into()),
@@ -399,6 +447,10 @@ mod tests {
             let e = parse_ds(&bad, "m.json").unwrap_err().to_string();
             assert!(e.contains(want), "expected {want:?} in {e:?}");
             assert!(e.starts_with("m.json"), "{e}");
-        }
+        } // JSON has no NaN, but a file form built in code can: the entry is named.
+        let mut file: DsFile = serde_json::from_str(&text).unwrap();
+        file.covariances[1][2][3] = f64::NAN;
+        let e = file.into_ds("m.json").unwrap_err().to_string();
+        assert!(e.contains("field `covariances[1][2][3]`: not finite"), "{e}");
     }
 }

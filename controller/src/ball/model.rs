@@ -28,7 +28,7 @@
 
 use std::path::Path;
 
-use nalgebra::{DMatrix, DVector, SVector, Vector3};
+use nalgebra::{SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::smoother::{self, SmootherConfig};
@@ -36,7 +36,7 @@ use super::{BallDynamics, BallError, Throws};
 use crate::data::Table;
 use crate::gmm::{Gmm, GmmParams};
 use crate::gmr::{FixedGmr, Gmr};
-use crate::model::{FORMAT_VERSION, ModelError};
+use crate::model::{FORMAT_VERSION, MixtureFields, ModelError};
 
 /// Value of the `kind` field of ball model files.
 pub const KIND_BALL: &str = "ball_dynamics";
@@ -246,24 +246,19 @@ impl BallModel {
 
     /// The file form.
     pub fn to_file(&self) -> BallFile {
+        let MixtureFields {
+            priors,
+            means,
+            covariances,
+        } = MixtureFields::of(&self.gmm);
         BallFile {
             format_version: FORMAT_VERSION,
             kind: KIND_BALL.to_string(),
             k: self.k(),
             columns: COLUMNS.iter().map(|s| s.to_string()).collect(),
-            priors: self.gmm.weights.clone(),
-            means: self
-                .gmm
-                .means
-                .iter()
-                .map(|m| m.iter().copied().collect())
-                .collect(),
-            covariances: self
-                .gmm
-                .covariances
-                .iter()
-                .map(|c| (0..6).map(|r| (0..6).map(|q| c[(r, q)]).collect()).collect())
-                .collect(),
+            priors,
+            means,
+            covariances,
             training: self.report.clone(),
         }
     }
@@ -344,71 +339,12 @@ impl BallFile {
                 format!("{k}, at most {} are supported", crate::gmr::MAX_COMPONENTS),
             ));
         }
-        for (name, len) in [
-            ("priors", self.priors.len()),
-            ("means", self.means.len()),
-            ("covariances", self.covariances.len()),
-        ] {
-            if len != k {
-                return Err(field(name.into(), format!("{len} entries, expected k = {k}")));
-            }
+        let gmm = MixtureFields {
+            priors: self.priors,
+            means: self.means,
+            covariances: self.covariances,
         }
-        for (i, &p) in self.priors.iter().enumerate() {
-            if !(p.is_finite() && p > 0.0) {
-                return Err(field(
-                    format!("priors[{i}]"),
-                    format!("{p} must be positive and finite"),
-                ));
-            }
-        }
-        let total: f64 = self.priors.iter().sum();
-        if (total - 1.0).abs() > 1e-6 {
-            return Err(field("priors".into(), format!("sum to {total}, expected 1")));
-        }
-        let mut means = Vec::with_capacity(k);
-        let mut covs = Vec::with_capacity(k);
-        for c in 0..k {
-            let m = &self.means[c];
-            if m.len() != 6 {
-                return Err(field(
-                    format!("means[{c}]"),
-                    format!("{} entries, expected 6", m.len()),
-                ));
-            }
-            if let Some(j) = m.iter().position(|v| !v.is_finite()) {
-                return Err(field(format!("means[{c}][{j}]"), "not finite".into()));
-            }
-            means.push(DVector::from_column_slice(m));
-            let rows = &self.covariances[c];
-            if rows.len() != 6 || rows.iter().any(|r| r.len() != 6) {
-                return Err(field(format!("covariances[{c}]"), "must be 6×6".into()));
-            }
-            let cov = DMatrix::from_fn(6, 6, |r, q| rows[r][q]);
-            if let Some(i) = cov.iter().position(|v| !v.is_finite()) {
-                // Column-major index → (row, column).
-                return Err(field(
-                    format!("covariances[{c}][{}][{}]", i % 6, i / 6),
-                    "not finite".into(),
-                ));
-            }
-            let asym = (&cov - cov.transpose()).amax();
-            if asym > 1e-9 * cov.amax().max(1.0) {
-                return Err(field(
-                    format!("covariances[{c}]"),
-                    format!("not symmetric (max |C − Cᵀ| = {asym:e})"),
-                ));
-            }
-            if nalgebra::Cholesky::new(cov.clone()).is_none() {
-                return Err(field(format!("covariances[{c}]"), "not positive definite".into()));
-            }
-            covs.push(cov);
-        }
-        let gmm = Gmm {
-            weights: self.priors,
-            means,
-            covariances: covs,
-            report: Default::default(),
-        };
+        .into_gmm(path, k, COLUMNS.len(), "6")?;
         let mut model = BallModel::from_gmm(gmm).map_err(|e| field("covariances".into(), e.to_string()))?;
         model.report = self.training;
         Ok(model)
