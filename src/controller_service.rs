@@ -63,7 +63,20 @@ pub struct ControllerStats {
 /// Shared handle on the counters.
 pub type SharedStats = Arc<Mutex<ControllerStats>>;
 
-fn warn_sometimes(n: u64, what: &str, e: &dyn std::fmt::Display) {
+/// Counts a refused message in the field of `stats` that `counter` picks, and logs it (the
+/// first ten, then every hundredth).
+fn refuse(
+    stats: &SharedStats,
+    counter: fn(&mut ControllerStats) -> &mut u64,
+    what: &str,
+    e: &dyn std::fmt::Display,
+) {
+    let n = {
+        let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
+        let c = counter(&mut s);
+        *c += 1;
+        *c
+    };
     if n <= 10 || n.is_multiple_of(100) {
         tracing::warn!(refused = n, "refused a {what}: {e}");
     }
@@ -137,12 +150,7 @@ pub async fn run(
                         catcher.observe_ball(&obs, now).map_err(|e| e.to_string())
                     });
                 if let Err(e) = result {
-                    let n = {
-                        let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
-                        s.observations_refused += 1;
-                        s.observations_refused
-                    };
-                    warn_sometimes(n, "ball observation", &e);
+                    refuse(&stats, |s| &mut s.observations_refused, "ball observation", &e);
                 }
             },
             sample = states.recv_async() => {
@@ -150,12 +158,7 @@ pub async fn run(
                 let js = match codec::decode::<JointState>(&sample.payload().to_bytes()) {
                     Ok(js) => js,
                     Err(e) => {
-                        let n = {
-                            let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
-                            s.states_refused += 1;
-                            s.states_refused
-                        };
-                        warn_sometimes(n, "joint state", &e);
+                        refuse(&stats, |s| &mut s.states_refused, "joint state", &e);
                         continue;
                     }
                 };
@@ -168,12 +171,7 @@ pub async fn run(
                 }
                 last_stamp = js.stamp_s;
                 if let Err(e) = catcher.observe_joints(&js) {
-                    let n = {
-                        let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
-                        s.states_refused += 1;
-                        s.states_refused
-                    };
-                    warn_sometimes(n, "joint state", &e);
+                    refuse(&stats, |s| &mut s.states_refused, "joint state", &e);
                     continue;
                 }
                 if js.stamp_s + 1e-6 < next_tick {

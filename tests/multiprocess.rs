@@ -3,7 +3,9 @@
 //! service (`--clock lockstep`) and the controller service as separate processes on
 //! loopback, driven by `catchds demo --attach`, catch as often as the in-process run of the
 //! same seeds; the controller service outlives a crash and restart of the physics service;
-//! every process a test starts is killed and reaped when its guard is dropped.
+//! malformed, non-finite and wrong-sized payloads on its inputs are refused, logged and
+//! counted by the controller service, which then catches as before; every process a test
+//! starts is killed and reaped when its guard is dropped.
 //!
 //! All sessions are zenoh clients of a router on a free loopback port (`deploy/client.json5`
 //! plus `--connect`; the router runs `deploy/peer-loopback.json5` with `--mode router`), so
@@ -19,6 +21,9 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use catchds_schemas::codec;
+use catchds_schemas::keys::{self, RobotName};
+use catchds_schemas::messages::{BallObservation, JointState, RIGHT_ARM_JOINTS};
 use serde_json::Value;
 
 const BIN: &str = env!("CARGO_BIN_EXE_catchds");
@@ -426,6 +431,74 @@ fn the_controller_service_survives_the_physics_service_restarting() {
     assert!(!err.contains("not reproducible"), "{err}");
     let (status, log) = d.controller.take().unwrap().terminate();
     assert!(status.success(), "controller: {status}\n{log}");
+}
+
+/// Puts `payloads` on `key` from a client session of the router at `endpoint`.
+fn publish(endpoint: &str, key: &str, payloads: &[Vec<u8>]) {
+    common::runtime().block_on(async {
+        let file = PathBuf::from(ROOT).join("deploy/client.json5");
+        let mut config = zenoh::Config::from_file(&file).unwrap();
+        config
+            .insert_json5("connect/endpoints", &format!("[{endpoint:?}]"))
+            .unwrap();
+        let session = zenoh::open(config).await.unwrap();
+        // Let the router tell this session about the controller's subscription.
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        for p in payloads {
+            session.put(key, p.clone()).await.unwrap();
+        }
+        session.close().await.unwrap();
+    });
+}
+
+#[test]
+fn the_controller_service_refuses_bad_payloads_and_catches_on() {
+    let want = in_process();
+    let mut d = Deployment::start("bad-input");
+    d.controller()
+        .wait_log(Duration::from_secs(120), "came up", |log| {
+            log.contains("controller service up")
+        });
+    let robot = RobotName::new("icubSim").unwrap();
+    let not_msgpack = b"{\"stamp_s\": 1.0}".to_vec();
+    let nan_ball = codec::encode(&BallObservation::new(0.5, [0.1, f64::NAN, 0.2]));
+    let mut short = JointState::new(0.5, [0.0; RIGHT_ARM_JOINTS], [0.0; RIGHT_ARM_JOINTS]);
+    short.q.pop();
+    let nan_state = JointState::new(f64::NAN, [0.0; RIGHT_ARM_JOINTS], [0.0; RIGHT_ARM_JOINTS]);
+    publish(
+        &d.endpoint,
+        &keys::ball_observation(&robot),
+        &[not_msgpack.clone(), nan_ball.clone(), nan_ball],
+    );
+    publish(
+        &d.endpoint,
+        &keys::joint_state(&robot),
+        &[not_msgpack, codec::encode(&short), codec::encode(&nan_state)],
+    );
+    let controller = d.controller();
+    controller.wait_log(Duration::from_secs(30), "refused the six payloads", |log| {
+        log.matches("refused a ball observation").count() == 3
+            && log.matches("refused a joint state").count() == 3
+    });
+    let log = controller.log();
+    assert!(
+        log.contains("field `position_m"),
+        "the NaN position is not named:\n{log}"
+    );
+    assert!(
+        log.contains("expected 16"),
+        "the short state is not named:\n{log}"
+    );
+    // The bad payloads left the service as it was: the trials come out as in-process.
+    let (got, _, took) = d.demo();
+    eprintln!("after the bad payloads: {got} ({:.1} s)", took.as_secs_f64());
+    assert_matches("after the bad payloads", &got, want);
+    let (status, log) = d.controller.take().unwrap().terminate();
+    assert!(status.success(), "controller: {status}\n{log}");
+    assert!(
+        log.contains("3 observations and 3 states refused"),
+        "the stats line does not count the six:\n{log}"
+    );
 }
 
 #[test]
