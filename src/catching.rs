@@ -392,7 +392,7 @@ pub fn bench_ball(args: BenchBallArgs) -> anyhow::Result<()> {
         }
     }
     scenario.validate()?;
-    let pb = indicatif::ProgressBar::new_spinner();
+    let pb = crate::progress::show(indicatif::ProgressBar::new_spinner());
     pb.set_message(format!(
         "recording {} + {} throws of `{}`",
         args.train, args.test, scenario.name

@@ -353,7 +353,6 @@ fn embedded_config() -> anyhow::Result<zenoh::Config> {
         ("listen/endpoints", "[]"),
         ("connect/endpoints", "[]"),
         ("scouting/multicast/enabled", "false"),
-        ("scouting/gossip/enabled", "false"),
     ] {
         c.insert_json5(k, v)
             .map_err(|e| anyhow::anyhow!("{e}"))
@@ -770,7 +769,7 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         let mut results: BTreeMap<String, Vec<(Trial, Truth, Seen)>> = BTreeMap::new();
         let mut summaries = BTreeMap::new();
         for scenario in &scenes {
-            let pb = indicatif::ProgressBar::new(args.trials as u64);
+            let pb = crate::progress::show(indicatif::ProgressBar::new(args.trials as u64));
             pb.set_style(
                 indicatif::ProgressStyle::with_template("{msg:>8} [{bar:30}] {pos}/{len} {elapsed_precise}")
                     .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),

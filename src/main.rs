@@ -12,10 +12,13 @@ mod models;
 mod net;
 mod physics_cmd;
 mod plot;
+mod progress;
 mod record;
 mod repro;
 mod router;
 mod train;
+
+use std::io::IsTerminal as _;
 
 use clap::{Parser, Subcommand};
 
@@ -24,9 +27,10 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "catchds", version, about, long_about = None)]
 struct Cli {
-    /// Log filter (tracing's EnvFilter syntax); also RUST_LOG.
-    #[arg(long, global = true, default_value = "info", env = "RUST_LOG")]
-    log: String,
+    /// Log filter (tracing's EnvFilter syntax); also RUST_LOG [default: warn for `demo`,
+    /// whose table and files say what happened, info for the rest].
+    #[arg(long, global = true, env = "RUST_LOG")]
+    log: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -110,16 +114,24 @@ enum BenchCommand {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let (filter, bad_filter) = match tracing_subscriber::EnvFilter::try_new(&cli.log) {
-        Ok(f) => (f, None),
-        Err(e) => (tracing_subscriber::EnvFilter::new("info"), Some(e)),
+    let default_log = match cli.command {
+        Command::Demo(_) => "warn",
+        _ => "info",
     };
+    let log = cli.log.as_deref().unwrap_or(default_log);
+    let (filter, bad_filter) = match tracing_subscriber::EnvFilter::try_new(log) {
+        Ok(f) => (f, None),
+        Err(e) => (tracing_subscriber::EnvFilter::new(default_log), Some(e)),
+    };
+    // Colours only for a person at a terminal (https://no-color.org).
+    let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
+        .with_ansi(ansi)
+        .with_writer(|| progress::LogWriter)
         .init();
     if let Some(e) = bad_filter {
-        tracing::warn!("--log {:?} is not a log filter ({e}); logging at info", cli.log);
+        tracing::warn!("--log {log:?} is not a log filter ({e}); logging at {default_log}");
     }
     let result = match cli.command {
         Command::Train(TrainCommand::Ds(a)) => train::train_ds(a),

@@ -28,7 +28,7 @@ pub const ROLLS: &str = "data/slope_throws.csv";
 pub const DS_K: usize = 6;
 
 fn spinner(msg: &str) -> indicatif::ProgressBar {
-    let pb = indicatif::ProgressBar::new_spinner();
+    let pb = crate::progress::show(indicatif::ProgressBar::new_spinner());
     pb.set_message(msg.to_string());
     pb.enable_steady_tick(Duration::from_millis(120));
     pb

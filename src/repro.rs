@@ -533,7 +533,7 @@ pub fn run_timing_grid(args: TimingGridArgs) -> anyhow::Result<()> {
     let pb = if args.json {
         indicatif::ProgressBar::hidden()
     } else {
-        indicatif::ProgressBar::new((2 * 13 * args.runs) as u64)
+        crate::progress::show(indicatif::ProgressBar::new((2 * 13 * args.runs) as u64))
     };
     let mut out = serde_json::json!({
         "wanted_s": [0.3, 1.5],
