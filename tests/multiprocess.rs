@@ -434,7 +434,7 @@ fn the_controller_service_survives_the_physics_service_restarting() {
 }
 
 /// Puts `payloads` on `key` from a client session of the router at `endpoint`.
-fn publish(endpoint: &str, key: &str, payloads: &[Vec<u8>]) {
+fn publish(endpoint: &str, key: &str, payloads: Vec<Vec<u8>>) {
     common::runtime().block_on(async {
         let file = PathBuf::from(ROOT).join("deploy/client.json5");
         let mut config = zenoh::Config::from_file(&file).unwrap();
@@ -445,7 +445,7 @@ fn publish(endpoint: &str, key: &str, payloads: &[Vec<u8>]) {
         // Let the router tell this session about the controller's subscription.
         tokio::time::sleep(Duration::from_millis(500)).await;
         for p in payloads {
-            session.put(key, p.clone()).await.unwrap();
+            session.put(key, p).await.unwrap();
         }
         session.close().await.unwrap();
     });
@@ -468,12 +468,12 @@ fn the_controller_service_refuses_bad_payloads_and_catches_on() {
     publish(
         &d.endpoint,
         &keys::ball_observation(&robot),
-        &[not_msgpack.clone(), nan_ball.clone(), nan_ball],
+        vec![not_msgpack.clone(), nan_ball.clone(), nan_ball],
     );
     publish(
         &d.endpoint,
         &keys::joint_state(&robot),
-        &[not_msgpack, codec::encode(&short), codec::encode(&nan_state)],
+        vec![not_msgpack, codec::encode(&short), codec::encode(&nan_state)],
     );
     let controller = d.controller();
     controller.wait_log(Duration::from_secs(30), "refused the six payloads", |log| {

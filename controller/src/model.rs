@@ -272,7 +272,6 @@ impl MixtureFields {
             field,
             reason,
         };
-        let w = width;
         for (name, len) in [
             ("priors", priors.len()),
             ("means", means.len()),
@@ -297,7 +296,7 @@ impl MixtureFields {
         let mut mus = Vec::with_capacity(k);
         let mut covs = Vec::with_capacity(k);
         for (c, (m, rows)) in means.iter().zip(covariances).enumerate() {
-            if m.len() != w {
+            if m.len() != width {
                 return Err(field(
                     format!("means[{c}]"),
                     format!("{} entries, expected {width_is}", m.len()),
@@ -307,15 +306,18 @@ impl MixtureFields {
                 return Err(field(format!("means[{c}][{j}]"), "not finite".into()));
             }
             mus.push(DVector::from_column_slice(m));
-            if rows.len() != w || rows.iter().any(|r| r.len() != w) {
-                return Err(field(format!("covariances[{c}]"), format!("must be {w}×{w}")));
+            if rows.len() != width || rows.iter().any(|r| r.len() != width) {
+                return Err(field(
+                    format!("covariances[{c}]"),
+                    format!("must be {width}×{width}"),
+                ));
             }
             for (r, row) in rows.iter().enumerate() {
                 if let Some(q) = row.iter().position(|v| !v.is_finite()) {
                     return Err(field(format!("covariances[{c}][{r}][{q}]"), "not finite".into()));
                 }
             }
-            let cov = DMatrix::from_fn(w, w, |r, q| rows[r][q]);
+            let cov = DMatrix::from_fn(width, width, |r, q| rows[r][q]);
             let asym = (&cov - cov.transpose()).amax();
             if asym > 1e-9 * cov.amax().max(1.0) {
                 return Err(field(
@@ -447,7 +449,8 @@ mod tests {
             let e = parse_ds(&bad, "m.json").unwrap_err().to_string();
             assert!(e.contains(want), "expected {want:?} in {e:?}");
             assert!(e.starts_with("m.json"), "{e}");
-        } // JSON has no NaN, but a file form built in code can: the entry is named.
+        }
+        // JSON has no NaN, but a file form built in code can: the entry is named.
         let mut file: DsFile = serde_json::from_str(&text).unwrap();
         file.covariances[1][2][3] = f64::NAN;
         let e = file.into_ds("m.json").unwrap_err().to_string();
