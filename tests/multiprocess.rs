@@ -46,6 +46,18 @@ const SEED: u64 = 1;
 /// n ≈ 38 catchable trials) would differ with σ = √(2p(1 − p)/n) ≈ 11 points.
 const TOLERANCE: f64 = 0.05;
 
+/// `catchds ARGS` from the repository root, logging at each command's own default (the
+/// info lines searched below), without colour codes, and without the caller's
+/// `ZENOH_CONFIG`.
+fn catchds<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Command {
+    let mut c = common::catchds();
+    c.args(args)
+        .env("NO_COLOR", "1")
+        .env_remove("ZENOH_CONFIG")
+        .env_remove("RUST_LOG");
+    c
+}
+
 /// A child process, killed (SIGKILL) and reaped when dropped; stderr goes to a log file
 /// (`target/tmp/multiprocess/`).
 struct Proc {
@@ -60,13 +72,7 @@ impl Proc {
         std::fs::create_dir_all(&dir).unwrap();
         let log = dir.join(format!("{test}-{name}-{}.log", std::process::id()));
         let err = std::fs::File::create(&log).unwrap();
-        let child = Command::new(BIN)
-            .args(args)
-            .current_dir(ROOT)
-            // No colour codes in the logs that are searched below.
-            .env("NO_COLOR", "1")
-            .env_remove("ZENOH_CONFIG")
-            .env_remove("RUST_LOG")
+        let child = catchds(args)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(err)
@@ -254,12 +260,7 @@ fn demo_args() -> Vec<String> {
 /// Runs `catchds demo ARGS` to the end (at most 5 min); returns the throw summary.
 fn run_demo(args: &[String]) -> (Value, String, Duration) {
     let started = Instant::now();
-    let mut child = Command::new(BIN)
-        .args(args)
-        .current_dir(ROOT)
-        .env("NO_COLOR", "1")
-        .env_remove("ZENOH_CONFIG")
-        .env_remove("RUST_LOG")
+    let mut child = catchds(args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
