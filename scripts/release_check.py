@@ -3,8 +3,9 @@
 `cargo test` builds the debug profile, but `cargo run --release -- demo` is the main job, and
 the release profile has once been miscompiled where the debug one was right (the ball
 smoother's covariance symmetrisation; see controller/src/ball/smoother.rs). So this trains
-every model afresh with the release binary and checks the figures the issue asks of it,
-with margins wide enough for seed noise but not for a broken build:
+every model afresh with the release binary and checks it against floors: the issue's
+figures where the catcher meets them, and far below them (a third, a half) where it does
+not yet, low enough for seed noise but not for a broken build:
 
 * `bench ball`, default ball: the learned model's 0.4 s error <= 2 cm, and below the parabola's;
 * `bench ball`, beach ball: the learned model beats the parabola at 0.4 s by >= 2x;
@@ -71,7 +72,10 @@ def main() -> int:
         check(s["trials"] == args.trials, f"{scene}: {s['trials']} of {args.trials} trials reported")
     t = demo["throw"]
     uncatchable = t["trials"] - t["catchable"]
-    check(t["caught"] * 3 >= t["catchable"], f"throw: caught {t['caught']} of {t['catchable']} catchable (>= 1/3)")
+    check(
+        t["caught_catchable"] * 3 >= t["catchable"],
+        f"throw: caught {t['caught_catchable']} of {t['catchable']} catchable (>= 1/3)",
+    )
     check(
         t["rejected_correctly"] * 2 >= uncatchable,
         f"throw: rejected {t['rejected_correctly']} of {uncatchable} uncatchable (>= 1/2)",
@@ -81,9 +85,12 @@ def main() -> int:
         f"throw: timing error p95 {t['timing_error_ms_p95']} ms <= 40 ms",
     )
     s = demo["slope"]
-    check(s["caught"] * 3 >= s["catchable"], f"slope: caught {s['caught']} of {s['catchable']} catchable (>= 1/3)")
+    check(
+        s["caught_catchable"] * 3 >= s["catchable"],
+        f"slope: caught {s['caught_catchable']} of {s['catchable']} catchable (>= 1/3)",
+    )
     w = demo["wire"]
-    check(w["caught"] >= 1, f"wire: caught {w['caught']} of {w['catchable']} (>= 1)")
+    check(w["caught_catchable"] >= 1, f"wire: caught {w['caught_catchable']} of {w['catchable']} catchable (>= 1)")
 
     if failures:
         print(f"release_check: {len(failures)} check(s) failed", file=sys.stderr)

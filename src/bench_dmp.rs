@@ -35,7 +35,8 @@ pub struct BenchDmpArgs {
     /// Steps per timed run.
     #[arg(long, default_value_t = 100_000)]
     pub steps: usize,
-    /// Print JSON `{"dims", "basis", "steps", "step_us"}` instead of a line of text.
+    /// Print JSON `{"dims", "basis", "steps", "step_us", "step_us_min", "repetitions",
+    /// "dt_s"}` instead of a line of text.
     #[arg(long)]
     pub json: bool,
 }

@@ -33,8 +33,8 @@ pub struct ControllerArgs {
     #[arg(long, value_name = "DIR")]
     models: Option<PathBuf>,
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
-    /// with the palm tilted beyond 11° waits for 10 anyway); 10 leaves all 60 uncatchable
-    /// throws of seed 1 alone instead of 58, but catches 73 of 140 instead of 101.
+    /// with the palm tilted beyond 11° waits for 10 anyway); more leaves more uncatchable
+    /// balls alone but starts later and catches fewer (README, "Catching").
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }
@@ -228,8 +228,8 @@ pub struct TrainBallArgs {
     /// Throws CSV `throw,t,x,y,z` (from `catchds record throws`).
     #[arg(long, value_name = "FILE")]
     throws: PathBuf,
-    /// Components (default: chosen by BIC).
-    #[arg(long)]
+    /// Number of Gaussian components; leave it out to choose it by BIC (K ≤ 5).
+    #[arg(long, value_parser = components)]
     k: Option<usize>,
     /// Seed of the EM initialisation.
     #[arg(long, default_value_t = 0)]
@@ -237,6 +237,16 @@ pub struct TrainBallArgs {
     /// Model file to write.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
+}
+
+/// `train ball --k`: a positive number of components (none given: BIC).
+fn components(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(k) if k > 0 => Ok(k),
+        _ => Err(format!(
+            "{s:?}: give a positive number, or leave --k out to choose K by BIC"
+        )),
+    }
 }
 
 /// Runs `catchds train ball`.

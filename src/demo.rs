@@ -67,7 +67,8 @@ pub struct DemoArgs {
     /// Seed of the first trial (trial i uses seed + i).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Directory for per-trial CSV, summary JSON and PNG plots.
+    /// Directory for per-trial CSV, summary JSON and PNG plots (without it, no files are
+    /// written).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Print the summary as JSON on stdout.
@@ -89,8 +90,8 @@ pub struct DemoArgs {
     #[arg(long, default_value = "icubSim")]
     robot: String,
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
-    /// with the palm tilted beyond 11° waits for 10 anyway); 10 leaves all 60 uncatchable
-    /// throws of seed 1 alone instead of 58, but catches 73 of 140 instead of 101.
+    /// with the palm tilted beyond 11° waits for 10 anyway); more leaves more uncatchable
+    /// balls alone but starts later and catches fewer (README, "Catching").
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }

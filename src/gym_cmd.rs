@@ -45,7 +45,7 @@ pub struct GymArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Release an env whose client sent nothing for this many seconds.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
     idle_timeout: f64,
     /// OS threads a batch step is spread over.
     #[arg(long, default_value_t = 2)]

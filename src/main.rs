@@ -44,7 +44,7 @@ enum Command {
     /// Learn models from data.
     #[command(subcommand)]
     Train(TrainCommand),
-    /// Benchmarks, with the figures of the issues, as JSON or tables.
+    /// Benchmarks, as JSON or tables (the README gives the figures they are held to).
     #[command(subcommand)]
     Bench(BenchCommand),
     /// iCub right-arm kinematics: forward kinematics and IK.

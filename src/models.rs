@@ -55,17 +55,27 @@ pub fn train_ds(demos: &Path) -> anyhow::Result<catchds_controller::ds::Ds> {
     Ok(ds)
 }
 
-/// `rel`, one of the shipped data files, checked to be there: the paths are relative to
-/// the repository root, so a binary run from elsewhere gets told so.
+/// For a relative `path` that is not there, why: the working directory it was looked for
+/// in, and that catchds runs from the repository root (the shipped data's paths are
+/// relative to it).
+pub fn not_here(path: &Path) -> Option<String> {
+    (path.is_relative() && !path.exists()).then(|| {
+        let cwd = std::env::current_dir().map_or_else(|_| "?".to_string(), |d| d.display().to_string());
+        format!("not under the working directory {cwd}: run catchds from the repository root")
+    })
+}
+
+/// `rel`, one of the shipped data files, checked to be there, so that a binary run from
+/// elsewhere gets told where to run it.
 fn shipped(rel: &str) -> anyhow::Result<&Path> {
     let path = Path::new(rel);
-    if !path.is_file() {
-        let cwd = std::env::current_dir().map_or_else(|_| "?".to_string(), |d| d.display().to_string());
+    if let Some(why) = not_here(path) {
         bail!(
-            "the shipped data file {rel} is not under the working directory {cwd}: run catchds \
-             from the repository root, or give --models a directory that already holds the \
-             trained models"
+            "the shipped data file {rel} is {why}, or give --models a directory that already holds the trained models"
         );
+    }
+    if !path.is_file() {
+        bail!("the shipped data file {rel} is not a file");
     }
     Ok(path)
 }

@@ -107,7 +107,7 @@ pub struct StatusArgs {
     #[command(flatten)]
     zenoh: ZenohArgs,
     /// How long to wait for answers, in seconds.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
     timeout: f64,
     /// Print JSON.
     #[arg(long)]

@@ -30,7 +30,7 @@ pub struct PhysicsArgs {
     /// The `{robot}` key segment (`icubSim` for simulation).
     #[arg(long, default_value = "icubSim")]
     robot: String,
-    /// The clock.
+    /// Simulation clock: the wall clock, or one period per query.
     #[arg(long, value_enum, default_value_t = ClockArg::Realtime)]
     clock: ClockArg,
     /// Scenario: a built-in name (throw, slope, wire) or a TOML file.
@@ -44,7 +44,7 @@ pub struct PhysicsArgs {
     seed: u64,
     /// Realtime clock: start the next episode this many seconds after one ends; a negative
     /// value waits for a reset instead.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
     auto_reset: f64,
 }
 

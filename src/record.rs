@@ -17,7 +17,7 @@ pub struct RecordDemosArgs {
     /// Seed: the same seed gives the same file, byte for byte.
     #[arg(long, default_value_t = 2010)]
     seed: u64,
-    /// iCub arm version of the kinematics used to place the catch points.
+    /// iCub arm version of the kinematics used to place the catch points: v1, v2 or v3.
     #[arg(long, default_value = "v2")]
     version: ArmVersion,
     /// CSV to write (`demo,t,x,y,z,ox,oy,oz,rho`).

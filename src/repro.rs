@@ -40,6 +40,12 @@ pub struct Models {
 
 /// Trains the 7-D SEDS DS (on the demonstrations relative to their targets) and the DMP.
 pub fn train(demos_path: &Path, k: usize, seed: u64) -> anyhow::Result<Models> {
+    if let Some(why) = crate::models::not_here(demos_path) {
+        bail!(
+            "{} is {why}, or make it with `catchds record demos`",
+            demos_path.display()
+        );
+    }
     let demos = Demos::read_csv(demos_path).with_context(|| {
         format!(
             "reading {} (make it with `catchds record demos`)",

@@ -5,7 +5,7 @@ use crate::net::ZenohArgs;
 
 /// `catchds router`.
 #[derive(Debug, clap::Args)]
-#[command(mut_arg("mode", |a| a.help("Session mode: router, the default and the only one allowed here")))]
+#[command(mut_arg("mode", |a| a.hide(true)))]
 pub struct RouterArgs {
     #[command(flatten)]
     zenoh: ZenohArgs,

@@ -54,6 +54,20 @@ fn a_demo_run_outside_the_repository_says_where_the_data_is_and_creates_nothing(
 }
 
 #[test]
+fn a_timing_run_outside_the_repository_says_where_to_run_it() {
+    let dir = scratch("outside-timing");
+    let out = catchds(&dir).args(["bench", "timing"]).output().unwrap();
+    let err = failed_with(&out);
+    assert!(
+        err.contains("data/catch_demos.csv is not under the working directory"),
+        "{err}"
+    );
+    assert!(err.contains(&dir.display().to_string()), "{err}");
+    assert!(err.contains("repository root"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn a_model_directory_that_is_a_file_is_refused() {
     let out = catchds(&repo())
         .args(["demo", "--trials", "1", "--log", "error", "--models", "README.md"])
