@@ -91,7 +91,7 @@ pub struct DemoArgs {
     robot: String,
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
     /// with the palm tilted beyond 11° waits for 10 anyway); more leaves more uncatchable
-    /// balls alone but starts later and catches fewer (README, "Catching").
+    /// balls alone but starts later and catches fewer (controller/CATCHER.md).
     #[arg(long, default_value_t = 1, value_name = "N")]
     accept_ticks: usize,
 }
