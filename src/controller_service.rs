@@ -8,14 +8,19 @@
 //! same against the realtime physics, the lockstep physics (which waits for that stamp) and
 //! the real robot. Nothing in it knows whether `{robot}` is simulated.
 //!
-//! A state stamped earlier than the one before, or a ball observation stamped more than
-//! 0.25 s before the one before, means the other side restarted (a new episode, or the
-//! physics service restarted): the catcher is reset. A state stamped the same as the one
-//! the last command answered is answered again, with the same targets and plan (a lockstep
-//! physics whose clock restarted at that stamp, e.g. a new physics process reset at t = 0
-//! after publishing its first state at t = 0, waits for that answer). Malformed payloads and
-//! refused observations are counted and logged (the first ten, then every hundredth) and
-//! change nothing.
+//! The joint states' stamps are the robot's clock, and the ball observations are checked
+//! against it: an observation before the first state is refused (its time cannot be
+//! checked), and one stamped more than [`MAX_BALL_LEAD_S`] after the newest state is refused
+//! as from the future. So an observation with a wrong stamp, far ahead or far behind, is
+//! refused and changes nothing, instead of clearing the ball's history. A state stamped
+//! earlier than the one before means the other side restarted (a new episode, or the
+//! physics service restarted): the catcher is reset, and leaves from the posture that state
+//! measures (see [`Catcher::reset`]). A state stamped the same as the one the last command
+//! answered is answered again, with the same targets and plan (a lockstep physics whose
+//! clock restarted at that stamp, e.g. a new physics process reset at t = 0 after publishing
+//! its first state at t = 0, waits for that answer). Malformed payloads and refused
+//! observations are counted and logged (the first ten, then every hundredth) and change
+//! nothing.
 
 use std::future::Future;
 use std::sync::{Arc, Mutex};
@@ -28,9 +33,11 @@ use catchds_schemas::messages::{BallObservation, JointCommand, JointState, Phase
 use catchds_schemas::robot::BOARD_DOF;
 use zenoh::Session;
 
-/// A ball-observation clock that jumps back by more than this means the other side
-/// restarted \[s\].
-const RESTART_JUMP_S: f64 = 0.25;
+/// A ball observation stamped more than this after the newest joint state is refused as
+/// from the future \[s\]. The sensors stamp an observation when the ball was seen, which is
+/// before it is published, so a correct one is never ahead of the robot's clock by more
+/// than the two streams' jitter.
+pub const MAX_BALL_LEAD_S: f64 = 0.1;
 
 /// What the controller service runs.
 pub struct ControllerConfig {
@@ -118,7 +125,6 @@ pub async fn run(
     tracing::info!(robot = robot.as_str(), "controller service up");
     let period = catcher.config().dt_s;
     let mut last_stamp = f64::NEG_INFINITY;
-    let mut last_ball_stamp = f64::NEG_INFINITY;
     let mut next_tick = f64::NEG_INFINITY;
     let mut seq = 0u64;
     let mut buf = Vec::with_capacity(512);
@@ -136,17 +142,13 @@ pub async fn run(
                 let result = codec::decode::<BallObservation>(&sample.payload().to_bytes())
                     .map_err(|e| e.to_string())
                     .and_then(|obs| {
-                        // A clock that jumps back by more than a restart's worth is a new
-                        // episode (hardware clocks never do); smaller steps back are
-                        // out-of-order samples and are refused by the catcher.
-                        if obs.stamp_s < last_ball_stamp - RESTART_JUMP_S {
-                            catcher.reset();
-                            next_tick = f64::NEG_INFINITY;
-                            last_stamp = f64::NEG_INFINITY;
-                            stats.lock().unwrap_or_else(|p| p.into_inner()).episodes += 1;
+                        if !last_stamp.is_finite() {
+                            return Err("no joint state yet: its time cannot be checked against the robot's clock".to_string());
                         }
-                        last_ball_stamp = obs.stamp_s;
-                        let now = last_stamp.max(obs.stamp_s);
+                        // Received at the robot's time, or up to the lead after it: one
+                        // stamped further ahead is refused as from the future, one stamped
+                        // behind as stale or out of order.
+                        let now = obs.stamp_s.clamp(last_stamp, last_stamp + MAX_BALL_LEAD_S);
                         catcher.observe_ball(&obs, now).map_err(|e| e.to_string())
                     });
                 if let Err(e) = result {
@@ -163,7 +165,6 @@ pub async fn run(
                     }
                 };
                 if js.stamp_s < last_stamp - 1e-9 {
-                    last_ball_stamp = f64::NEG_INFINITY;
                     catcher.reset();
                     next_tick = f64::NEG_INFINITY;
                     stats.lock().unwrap_or_else(|p| p.into_inner()).episodes += 1;

@@ -564,3 +564,71 @@ fn losing_the_ball_for_100_ms_keeps_the_last_plan() {
         sim.step_control(&out.command).unwrap();
     }
 }
+
+/// The arm joints of a 16-joint board vector.
+fn arm(q: &[f64]) -> [f64; 7] {
+    std::array::from_fn(|i| q[i])
+}
+
+#[test]
+fn a_reset_beside_an_arm_away_from_rest_returns_it_at_the_return_speed_instead_of_jumping() {
+    // A reach under way, then a reset (as the controller service resets on a state clock
+    // that went back) with the arm still where the reach took it.
+    let (mut c, _, mut sim) = reaching_pair(1);
+    let (mut obs, mut js) = (Vec::new(), Vec::new());
+    for _ in 0..10 {
+        sim.drain_ball_observations(&mut obs);
+        sim.drain_joint_states(&mut js);
+        let now = sim.time_s();
+        for o in obs.drain(..) {
+            c.observe_ball(&o, now).unwrap();
+        }
+        if let Some(j) = js.drain(..).next_back() {
+            c.observe_joints(&j).unwrap();
+        }
+        let out = c.tick(now);
+        sim.step_control(&out.command).unwrap();
+    }
+    sim.drain_joint_states(&mut js);
+    let measured = js.last().unwrap().clone();
+    let rest: Vec<f64> = c.rest().iter().skip(3).copied().collect();
+    let away = (0..7)
+        .map(|i| (measured.q[i] - rest[i]).abs())
+        .fold(0.0, f64::max);
+    assert!(away > 0.1, "the reach left the arm only {away} rad from rest");
+
+    let cfg = CatcherConfig::default();
+    let step = cfg.return_speed_rad_s * cfg.dt_s + 1e-9;
+    let check = |c: &mut Catcher, what: &str| {
+        c.observe_joints(&measured).unwrap();
+        let mut now = sim.time_s();
+        let first = c.tick(now);
+        assert_eq!(first.phase, Phase::Return, "{what}: first phase");
+        for i in 0..7 {
+            let d = (first.command[i] - measured.q[i]).abs();
+            assert!(d <= step, "{what}: joint {i} commanded {d} rad from where it is");
+        }
+        let mut prev = arm(&first.command);
+        for _ in 0..2000 {
+            now += cfg.dt_s;
+            let out = c.tick(now);
+            let q = arm(&out.command);
+            for i in 0..7 {
+                assert!((q[i] - prev[i]).abs() <= step, "{what}: joint {i} jumped");
+            }
+            prev = q;
+            if out.phase == Phase::Wait {
+                for i in 0..7 {
+                    assert!((q[i] - rest[i]).abs() < 1e-9, "{what}: waits off rest");
+                }
+                return;
+            }
+        }
+        panic!("{what}: never back at rest");
+    };
+    c.reset();
+    check(&mut c, "after reset");
+    // A catcher started beside the same arm does the same.
+    let mut fresh = Catcher::new(models(), CatcherConfig::default()).unwrap();
+    check(&mut fresh, "new catcher");
+}

@@ -3,8 +3,9 @@
 //! service (`--clock lockstep`) and the controller service as separate processes on
 //! loopback, driven by `catchds demo --attach`, catch as often as the in-process run of the
 //! same seeds; the controller service outlives a crash and restart of the physics service;
-//! malformed, non-finite and wrong-sized payloads on its inputs are refused, logged and
-//! counted by the controller service, which then catches as before; every process a test
+//! malformed, non-finite and wrong-sized payloads on its inputs, and ball observations
+//! stamped at wrong times in the middle of a run, are refused, logged and counted by the
+//! controller service, which catches as before; every process a test
 //! starts is killed and reaped when its guard is dropped.
 //!
 //! All sessions are zenoh clients of a router on a free loopback port (`deploy/client.json5`
@@ -435,7 +436,8 @@ fn the_controller_service_survives_the_physics_service_restarting() {
 }
 
 /// Puts `payloads` on `key` from a client session of the router at `endpoint`.
-fn publish(endpoint: &str, key: &str, payloads: Vec<Vec<u8>>) {
+/// Puts `payloads` on `key` from a client session of its own, `gap` apart.
+fn publish(endpoint: &str, key: &str, payloads: Vec<Vec<u8>>, gap: Duration) {
     common::runtime().block_on(async {
         let file = PathBuf::from(ROOT).join("deploy/client.json5");
         let mut config = zenoh::Config::from_file(&file).unwrap();
@@ -447,10 +449,14 @@ fn publish(endpoint: &str, key: &str, payloads: Vec<Vec<u8>>) {
         tokio::time::sleep(Duration::from_millis(500)).await;
         for p in payloads {
             session.put(key, p).await.unwrap();
+            tokio::time::sleep(gap).await;
         }
         session.close().await.unwrap();
     });
 }
+
+/// Observations with wrong stamps put on the controller's input during a run.
+const WRONG_TIME: usize = 20;
 
 #[test]
 fn the_controller_service_refuses_bad_payloads_and_catches_on() {
@@ -470,11 +476,13 @@ fn the_controller_service_refuses_bad_payloads_and_catches_on() {
         &d.endpoint,
         &keys::ball_observation(&robot),
         vec![not_msgpack.clone(), nan_ball.clone(), nan_ball],
+        Duration::ZERO,
     );
     publish(
         &d.endpoint,
         &keys::joint_state(&robot),
         vec![not_msgpack, codec::encode(&short), codec::encode(&nan_state)],
+        Duration::ZERO,
     );
     let controller = d.controller();
     controller.wait_log(Duration::from_secs(30), "refused the six payloads", |log| {
@@ -490,15 +498,34 @@ fn the_controller_service_refuses_bad_payloads_and_catches_on() {
         log.contains("expected 16"),
         "the short state is not named:\n{log}"
     );
+    // During the run, ball observations with wrong stamps come between the real ones, one
+    // every 100 ms: stamped a second before any episode began, or far in the future. Each
+    // is refused against the joint states' clock; none resets the catcher or enters the
+    // ball's history.
+    let wrong_time: Vec<Vec<u8>> = (0..WRONG_TIME)
+        .map(|k| {
+            let stamp = if k % 2 == 0 { -1.0 } else { 1e9 };
+            codec::encode(&BallObservation::new(stamp, [0.1, 0.2, 0.3]))
+        })
+        .collect();
+    let (endpoint, key) = (d.endpoint.clone(), keys::ball_observation(&robot));
+    let injector =
+        std::thread::spawn(move || publish(&endpoint, &key, wrong_time, Duration::from_millis(100)));
     // The bad payloads left the service as it was: the trials come out as in-process.
     let (got, _, took) = d.demo();
+    injector.join().unwrap();
     eprintln!("after the bad payloads: {got} ({:.1} s)", took.as_secs_f64());
     assert_matches("after the bad payloads", &got, want);
     let (status, log) = d.controller.take().unwrap().terminate();
     assert!(status.success(), "controller: {status}\n{log}");
+    let stats = format!("{} observations and 3 states refused", 3 + WRONG_TIME);
     assert!(
-        log.contains("3 observations and 3 states refused"),
-        "the stats line does not count the six:\n{log}"
+        log.contains(&stats),
+        "the stats line does not say {stats:?}:\n{log}"
+    );
+    assert!(
+        log.contains("is in the future"),
+        "the far-future stamp is not named:\n{log}"
     );
 }
 

@@ -23,6 +23,8 @@
 //!    nothing above should produce) keeps the last command instead.
 //!
 //! # Phases ([`Phase`])
+//! - A new or reset catcher starts in `wait` at rest; if the first posture it is given is
+//!   more than [`SETTLE_RAD`] from rest, it starts in `return` from that posture instead.
 //! - `wait`: no recent ball. → `track` when the filter has
 //!   [`CatcherConfig::min_observations`] observations.
 //! - `track`: predicting and planning from rest. [`CatcherConfig::accept_ticks`]
@@ -104,6 +106,10 @@ pub const FLOOR_CLEARANCE_M: f64 = 0.06;
 
 /// Longest predicted path \[points\].
 pub const MAX_PATH: usize = 256;
+
+/// After [`Catcher::new`] or [`Catcher::reset`], a measured arm further than this from rest
+/// on any joint returns to rest from where it is \[rad\] (nearer, it is commanded at rest).
+pub const SETTLE_RAD: f64 = 1e-3;
 
 /// Settings of the catcher.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -422,6 +428,8 @@ pub struct Catcher {
     // State.
     phase: Phase,
     measured_q: Option<JointVector>,
+    /// The first tick with a measured posture is still to come (after `new` or `reset`).
+    settle: bool,
     q_cmd: JointVector,
     hand_cmd: [f64; 9],
     command: [f64; BOARD_DOF],
@@ -647,6 +655,7 @@ impl Catcher {
             path_len: 0,
             phase: Phase::Wait,
             measured_q: None,
+            settle: true,
             q_cmd: rest,
             hand_cmd,
             command,
@@ -702,12 +711,18 @@ impl Catcher {
         &self.path[..self.path_len]
     }
 
-    /// Back to `wait` at rest with no ball history: a new episode.
+    /// Back to `wait` at rest with no ball history: a new episode. As after [`Catcher::new`],
+    /// the first tick that has a measured posture ([`Catcher::observe_joints`]) starts from
+    /// it: an arm more than [`SETTLE_RAD`] from rest on any joint goes back to rest in
+    /// `return`, at [`CatcherConfig::return_speed_rad_s`], instead of being commanded there in
+    /// one step (a robot that was not reset with the catcher, or a catcher started beside a
+    /// robot that is not at rest).
     pub fn reset(&mut self) {
         self.filter.clear();
         self.timing.reset();
         self.phase = Phase::Wait;
         self.measured_q = None;
+        self.settle = true;
         self.q_cmd = self.rest;
         self.hand_cmd = *self.hand.open();
         self.command = board_command(&self.rest, &self.hand_cmd);
@@ -1025,6 +1040,24 @@ impl Catcher {
         self.rho = 1.0;
     }
 
+    /// The first tick with a measured posture after `new` or `reset`: an arm away from
+    /// rest is commanded from where it is, and returns to rest from there.
+    fn settle(&mut self, now_s: f64) {
+        if !self.settle {
+            return;
+        }
+        if self.phase != Phase::Wait {
+            self.settle = false;
+            return;
+        }
+        let Some(q) = self.measured_q else { return };
+        self.settle = false;
+        if (q - self.rest).amax() > SETTLE_RAD {
+            self.q_cmd = q;
+            self.set_phase(Phase::Return, now_s);
+        }
+    }
+
     fn ball_gone(&self, now_s: f64) -> bool {
         self.filter
             .last_observation_s()
@@ -1035,6 +1068,7 @@ impl Catcher {
     pub fn tick(&mut self, now_s: f64) -> TickOutput {
         let now_s = if now_s.is_finite() { now_s } else { self.now_s };
         self.now_s = now_s;
+        self.settle(now_s);
         // One estimate a tick, for the floor and the prediction.
         self.estimate = if self.ball_gone(now_s) {
             None
