@@ -64,6 +64,7 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
     if args.backend == Backend::Keys && args.envs != 1 {
         bail!("--backend keys drives one robot: it serves exactly one env (--envs 1)");
     }
+    catchds_bridge::server::check_idle_timeout(args.idle_timeout)?;
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
     let scenario = load_scenario(&args.scenario)?;
     let models = if args.no_expert {

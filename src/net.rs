@@ -116,13 +116,19 @@ pub struct StatusArgs {
 
 /// Runs `catchds status`.
 pub fn status(args: StatusArgs) -> anyhow::Result<()> {
+    if !(args.timeout.is_finite() && args.timeout > 0.0 && args.timeout <= 3600.0) {
+        anyhow::bail!(
+            "--timeout {}: give a number of seconds above 0, at most 3600",
+            args.timeout
+        );
+    }
     let rt = runtime()?;
     rt.block_on(async move {
         let session = args.zenoh.open().await?;
         let replies = session
             .liveliness()
             .get(keys::alive_all())
-            .timeout(Duration::from_secs_f64(args.timeout.max(0.01)))
+            .timeout(Duration::from_secs_f64(args.timeout))
             .await
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         let mut alive = Vec::new();

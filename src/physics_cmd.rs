@@ -99,6 +99,13 @@ pub fn physics(args: PhysicsArgs) -> anyhow::Result<()> {
     };
     cfg.extra_scenarios = extra;
     cfg.seed = args.seed;
+    if !(args.auto_reset.is_finite() && args.auto_reset <= catchds_physics::service::MAX_WAIT_S) {
+        anyhow::bail!(
+            "--auto-reset {}: give seconds (at most {:e}), or a negative value to wait for a reset",
+            args.auto_reset,
+            catchds_physics::service::MAX_WAIT_S
+        );
+    }
     cfg.auto_reset_s = (args.auto_reset >= 0.0).then_some(args.auto_reset);
     crate::net::runtime()?.block_on(async move {
         let session = args.zenoh.open().await?;

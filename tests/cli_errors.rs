@@ -68,6 +68,37 @@ fn a_timing_run_outside_the_repository_says_where_to_run_it() {
 }
 
 #[test]
+fn durations_no_clock_can_hold_are_refused_before_anything_starts() {
+    for (args, want) in [
+        (
+            &["physics", "--auto-reset", "inf"][..],
+            "--auto-reset inf: give seconds",
+        ),
+        (
+            &["physics", "--auto-reset", "NaN"][..],
+            "--auto-reset NaN: give seconds",
+        ),
+        (
+            &["gym", "--idle-timeout", "1e20"][..],
+            "give a positive number of seconds, at most 1e6",
+        ),
+        (
+            &["gym", "--backend", "keys", "--idle-timeout=-1"][..],
+            "--idle-timeout -1: give a positive",
+        ),
+        (
+            &["status", "--timeout", "inf"][..],
+            "--timeout inf: give a number of seconds",
+        ),
+    ] {
+        let out = catchds(&repo()).args(args).output().unwrap();
+        let err = failed_with(&out);
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+#[test]
 fn a_model_directory_that_is_a_file_is_refused() {
     let out = catchds(&repo())
         .args(["demo", "--trials", "1", "--log", "error", "--models", "README.md"])

@@ -408,6 +408,7 @@ pub async fn run(
     cfg: KeysConfig,
     shutdown: impl Future<Output = ()>,
 ) -> Result<ServerStats, StartError> {
+    crate::server::check_idle_timeout(cfg.idle_timeout_s)?;
     let robot = cfg.robot.clone();
     let id = EnvId::index(0);
     tokio::pin!(shutdown);

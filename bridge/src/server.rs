@@ -633,6 +633,20 @@ async fn serve_batch(
     Ok(())
 }
 
+/// Longest idle timeout \[s\] (about 11.6 days; a longer one overflows the clock's sums).
+pub const MAX_IDLE_TIMEOUT_S: f64 = 1e6;
+
+/// `--idle-timeout`: a positive, finite number of seconds, at most [`MAX_IDLE_TIMEOUT_S`].
+pub fn check_idle_timeout(s: f64) -> Result<(), StartError> {
+    if s.is_finite() && s > 0.0 && s <= MAX_IDLE_TIMEOUT_S {
+        Ok(())
+    } else {
+        Err(StartError::Config(format!(
+            "--idle-timeout {s}: give a positive number of seconds, at most {MAX_IDLE_TIMEOUT_S:e}"
+        )))
+    }
+}
+
 /// Runs the env server on `session` until `shutdown` completes; returns its counters.
 ///
 /// Declares every env's queryables, then its liveliness token (a client that sees an env's
@@ -646,12 +660,7 @@ pub async fn run(
     if cfg.envs == 0 || cfg.envs > 4096 {
         return Err(StartError::Config(format!("--envs {}: give 1..=4096", cfg.envs)));
     }
-    if !(cfg.idle_timeout_s.is_finite() && cfg.idle_timeout_s > 0.0) {
-        return Err(StartError::Config(format!(
-            "--idle-timeout {}: give a positive number of seconds",
-            cfg.idle_timeout_s
-        )));
-    }
+    check_idle_timeout(cfg.idle_timeout_s)?;
     let ctx = Arc::new(ctx);
     let now = Instant::now();
     let slots: Vec<Slot> = (0..cfg.envs)

@@ -90,7 +90,33 @@ pub struct ServiceConfig {
     pub auto_reset_s: Option<f64>,
 }
 
+/// Longest [`ServiceConfig::auto_reset_s`] and [`ServiceConfig::command_wait_s`] \[s\].
+pub const MAX_WAIT_S: f64 = 1e6;
+
 impl ServiceConfig {
+    /// Checks the durations: [`ServiceConfig::watchdog_s`] positive, the others at least 0,
+    /// all finite and at most [`MAX_WAIT_S`].
+    pub fn check(&self) -> Result<(), StartError> {
+        let within = |s: f64| s.is_finite() && s <= MAX_WAIT_S;
+        let bad = |name: &str, s: f64, low: &str| {
+            Err(StartError::Config(format!(
+                "{name} {s}: give a finite number of seconds, {low} and at most {MAX_WAIT_S:e}"
+            )))
+        };
+        if !(within(self.watchdog_s) && self.watchdog_s > 0.0) {
+            return bad("watchdog_s", self.watchdog_s, "above 0");
+        }
+        if !(within(self.command_wait_s) && self.command_wait_s >= 0.0) {
+            return bad("command_wait_s", self.command_wait_s, "0 or more");
+        }
+        if let Some(s) = self.auto_reset_s
+            && !(within(s) && s >= 0.0)
+        {
+            return bad("auto_reset_s", s, "0 or more");
+        }
+        Ok(())
+    }
+
     /// A configuration for `scenario` with the defaults above.
     pub fn new(scenario: Scenario) -> Self {
         Self {
@@ -139,6 +165,9 @@ pub enum StartError {
     /// The first episode could not be built.
     #[error("building the first episode: {0}")]
     Physics(#[from] PhysicsError),
+    /// A setting of [`ServiceConfig`] is out of range.
+    #[error("{0}")]
+    Config(String),
 }
 
 fn zenoh_err(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> StartError {
@@ -462,6 +491,7 @@ pub async fn run(
     cfg: ServiceConfig,
     shutdown: impl Future<Output = ()>,
 ) -> Result<ServiceStats, StartError> {
+    cfg.check()?;
     let robot = cfg.robot.clone();
     let mut node = Node::new(cfg)?;
     let publisher = |key: String| {
