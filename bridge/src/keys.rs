@@ -678,9 +678,11 @@ pub async fn run(
                         Err(e) => reply(&q, Err(err(ErrorKind::Fault, format!("the physics service's reset reply: {e}"))), &mut env.stats).await,
                     },
                     Some(Err(e)) => {
-                        let m = codec::decode::<ServiceError>(&e.payload().to_bytes())
-                            .map_or_else(|_| "the physics service refused the reset".to_string(), |se| se.message);
-                        reply(&q, Err(err(ErrorKind::Fault, m)), &mut env.stats).await;
+                        // The physics service's own error, kind and message, as it said it.
+                        let se = codec::decode::<ServiceError>(&e.payload().to_bytes()).unwrap_or_else(|d| {
+                            err(ErrorKind::Fault, format!("the physics service refused the reset, in a reply that does not decode: {d}"))
+                        });
+                        reply(&q, Err(se), &mut env.stats).await;
                     }
                     None if sim => {
                         let m = format!("the physics service of {robot} did not answer sim/reset within {} s", env.cfg.state_timeout_s);

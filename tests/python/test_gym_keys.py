@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import subprocess
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,29 +20,35 @@ from catchds.testing import GymServer, find_binary, free_port, repo_root
 
 
 @pytest.fixture(scope="module")
-def server() -> Iterator[GymServer]:
+def physics() -> Iterator[str]:
+    """A `catchds physics --clock realtime` on a loopback port; yields its endpoint."""
     root = repo_root()
     port = free_port()
     log = open(root / "target" / "tmp" / f"physics-{port}.log", "wb")  # noqa: SIM115
-    physics = subprocess.Popen(
+    proc = subprocess.Popen(
         [str(find_binary()), "physics", "--clock", "realtime", "--auto-reset=-1",
          "--zenoh-config", str(root / "deploy" / "peer-loopback.json5"), "--listen", f"tcp/127.0.0.1:{port}"],
         cwd=root, stdout=log, stderr=subprocess.STDOUT,
     )
     try:
         try:
-            physics.wait(0.5)
-            raise RuntimeError(f"catchds physics exited with {physics.returncode}; see {log.name}")
+            proc.wait(0.5)
+            raise RuntimeError(f"catchds physics exited with {proc.returncode}; see {log.name}")
         except subprocess.TimeoutExpired:
             pass  # still running, as it should
-        gym_args = ["--backend", "keys", "--connect", f"tcp/127.0.0.1:{port}"]
-        with GymServer(envs=1, args=gym_args, ready_timeout=120) as s:
-            yield s
-            assert s.proc is not None and s.proc.poll() is None, s.log()[-3000:]
+        yield f"tcp/127.0.0.1:{port}"
+        assert proc.poll() is None, f"catchds physics stopped; see {log.name}"
     finally:
-        physics.terminate()
-        physics.wait(10)
+        proc.terminate()
+        proc.wait(10)
         log.close()
+
+
+@pytest.fixture(scope="module")
+def server(physics: str) -> Iterator[GymServer]:
+    with GymServer(envs=1, args=["--backend", "keys", "--connect", physics], ready_timeout=120) as s:
+        yield s
+        assert s.proc is not None and s.proc.poll() is None, s.log()[-3000:]
 
 
 def test_the_keys_backend_runs_episodes_on_the_realtime_physics(server: GymServer) -> None:
@@ -85,3 +92,17 @@ def test_the_keys_backend_runs_episodes_on_the_realtime_physics(server: GymServe
     obs, r, term, trunc, info = env.step(np.zeros(16, np.float32))
     assert info["steps"] == 1
     env.close()
+
+
+def test_a_reset_the_physics_service_refuses_raises_its_own_error_kind(physics: str, tmp_path: Path) -> None:
+    # A scene only the gym knows: the physics service refuses the reset as
+    # `unknown_scenario`, and the keys backend passes that on as it was said.
+    scene = tmp_path / "only_the_gym_knows.toml"
+    scene.write_text('[scene]\nkind = "throw"\n')
+    args = ["--backend", "keys", "--connect", physics, "--scenario", str(scene)]
+    with GymServer(envs=1, args=args, ready_timeout=120) as s:
+        env = catchds.CatchEnv(connect=s.endpoint, env_id="0")
+        with pytest.raises(catchds.UnknownScenarioError, match="only_the_gym_knows"):
+            env.reset(seed=1)
+        env.close()
+        assert s.proc is not None and s.proc.poll() is None, s.log()[-3000:]
