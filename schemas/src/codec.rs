@@ -2,7 +2,8 @@
 //! every message (`encode`/`decode`), strict on the way in.
 //!
 //! Decoding refuses, with an error that names the offending field:
-//! - a `version` other than [`PROTOCOL_VERSION`],
+//! - a `version` other than [`PROTOCOL_VERSION`] (said as such also when the other
+//!   version's fields do not decode here, e.g. a field added or renamed),
 //! - a missing or unknown field, or a value of the wrong type,
 //! - an array of the wrong length (every joint vector has exactly 16 entries),
 //! - a non-finite number where a finite one is required,
@@ -118,20 +119,22 @@ pub fn encode_into<M: Message>(message: &M, out: &mut Vec<u8>) {
 pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, CodecError> {
     let mut rest = bytes;
     let mut de = rmp_serde::Deserializer::new(&mut rest);
-    let message: M = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-        let path = e.path().to_string();
-        CodecError::Malformed {
-            message: M::NAME,
-            field: path,
-            reason: e.into_inner().to_string(),
+    let message: M = match serde_path_to_error::deserialize(&mut de) {
+        Ok(m) => m,
+        Err(e) => {
+            // Another version's message may not decode as this one: say which it is.
+            if let Some(got) = version_of(bytes).filter(|&v| v != PROTOCOL_VERSION) {
+                return Err(version_error::<M>(got));
+            }
+            return Err(CodecError::Malformed {
+                message: M::NAME,
+                field: e.path().to_string(),
+                reason: e.into_inner().to_string(),
+            });
         }
-    })?;
+    };
     if message.version() != PROTOCOL_VERSION {
-        return Err(CodecError::Version {
-            message: M::NAME,
-            expected: PROTOCOL_VERSION,
-            got: message.version(),
-        });
+        return Err(version_error::<M>(message.version()));
     }
     if !rest.is_empty() {
         return Err(CodecError::TrailingBytes {
@@ -141,6 +144,23 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, CodecError> {
     }
     message.validate()?;
     Ok(message)
+}
+
+fn version_error<M: Message>(got: u16) -> CodecError {
+    CodecError::Version {
+        message: M::NAME,
+        expected: PROTOCOL_VERSION,
+        got,
+    }
+}
+
+/// The `version` field of a message map, whatever its other fields, if it has one.
+fn version_of(bytes: &[u8]) -> Option<u16> {
+    #[derive(serde::Deserialize)]
+    struct Versioned {
+        version: u16,
+    }
+    rmp_serde::from_slice::<Versioned>(bytes).ok().map(|v| v.version)
 }
 
 /// Requires `value` to be finite.

@@ -260,6 +260,39 @@ fn wrong_version_is_refused_with_both_versions() {
 }
 
 #[test]
+fn another_version_with_other_fields_is_refused_as_another_version() {
+    // A later protocol that added a field (and dropped one): not "malformed", but the
+    // version it is.
+    let bytes = edited(&joint_command(), |e| {
+        set(e, "version", 2.into());
+        set(e, "stiffness", rmpv::Value::Array(vec![1.0.into(); 16]));
+        e.retain(|(k, _)| k.as_str() != Some("seq"));
+    });
+    let err = codec::decode::<JointCommand>(&bytes).unwrap_err();
+    assert_eq!(
+        err,
+        CodecError::Version {
+            message: "JointCommand",
+            expected: 1,
+            got: 2
+        }
+    );
+    // This version with the same unknown field is still malformed, and says which field.
+    let bytes = edited(&joint_command(), |e| {
+        set(e, "stiffness", rmpv::Value::Array(vec![1.0.into(); 16]))
+    });
+    match codec::decode::<JointCommand>(&bytes) {
+        Err(CodecError::Malformed { field, reason, .. }) => {
+            assert!(
+                reason.contains("stiffness") || field.contains("stiffness"),
+                "{field}: {reason}"
+            )
+        }
+        other => panic!("expected Malformed, got {other:?}"),
+    }
+}
+
+#[test]
 fn wrong_length_names_the_field() {
     let short = edited(&joint_command(), |e| {
         set(e, "q", rmpv::Value::Array(vec![0.0.into(); 15]))
