@@ -9,7 +9,7 @@
 use std::sync::OnceLock;
 
 use catchds_controller::ball::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
-use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherError, CatcherModels};
+use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherError, CatcherModels, TickOutput};
 use catchds_controller::data::Demos;
 use catchds_controller::seds::{Components, SedsParams, fit};
 use catchds_controller::timing::TimedDs;
@@ -471,23 +471,30 @@ fn after_a_miss_the_catcher_plans_again_and_reaches_once_more() {
 }
 
 /// Runs a throw until the catcher is reaching; returns the two identical catchers and sim.
+/// One control period: `c` is given what the sensors saw since the last one (every ball
+/// observation, the newest joint state), ticks, and the simulation runs its command.
+fn tick_and_step(c: &mut Catcher, sim: &mut Sim) -> TickOutput {
+    let (mut obs, mut js) = (Vec::new(), Vec::new());
+    sim.drain_ball_observations(&mut obs);
+    sim.drain_joint_states(&mut js);
+    let now = sim.time_s();
+    for o in &obs {
+        c.observe_ball(o, now).unwrap();
+    }
+    if let Some(j) = js.last() {
+        c.observe_joints(j).unwrap();
+    }
+    let out = c.tick(now);
+    sim.step_control(&out.command).unwrap();
+    out
+}
+
 fn reaching_pair(seed: u64) -> (Catcher, Catcher, Sim) {
     let scenario = Scenario::builtin("throw").unwrap();
     let mut sim = Sim::new(&scenario, seed).unwrap();
     let mut a = Catcher::new(models(), CatcherConfig::default()).unwrap();
-    let (mut obs, mut js) = (Vec::new(), Vec::new());
     for _ in 0..100 {
-        sim.drain_ball_observations(&mut obs);
-        sim.drain_joint_states(&mut js);
-        let now = sim.time_s();
-        for o in obs.drain(..) {
-            a.observe_ball(&o, now).unwrap();
-        }
-        if let Some(j) = js.drain(..).next_back() {
-            a.observe_joints(&j).unwrap();
-        }
-        let out = a.tick(now);
-        sim.step_control(&out.command).unwrap();
+        let out = tick_and_step(&mut a, &mut sim);
         if out.phase == Phase::Reach {
             let b = a.clone();
             return (a, b, sim);
@@ -575,20 +582,10 @@ fn a_reset_beside_an_arm_away_from_rest_returns_it_at_the_return_speed_instead_o
     // A reach under way, then a reset (as the controller service resets on a state clock
     // that went back) with the arm still where the reach took it.
     let (mut c, _, mut sim) = reaching_pair(1);
-    let (mut obs, mut js) = (Vec::new(), Vec::new());
     for _ in 0..10 {
-        sim.drain_ball_observations(&mut obs);
-        sim.drain_joint_states(&mut js);
-        let now = sim.time_s();
-        for o in obs.drain(..) {
-            c.observe_ball(&o, now).unwrap();
-        }
-        if let Some(j) = js.drain(..).next_back() {
-            c.observe_joints(&j).unwrap();
-        }
-        let out = c.tick(now);
-        sim.step_control(&out.command).unwrap();
+        tick_and_step(&mut c, &mut sim);
     }
+    let mut js = Vec::new();
     sim.drain_joint_states(&mut js);
     let measured = js.last().unwrap().clone();
     let rest: Vec<f64> = c.rest().iter().skip(3).copied().collect();
