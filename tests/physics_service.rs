@@ -1,7 +1,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 //! The physics service on a real Zenoh session (two peers on loopback, scouting off): the
 //! lockstep step and reset queries, typed errors for bad requests while it keeps stepping,
-//! bad commands refused with the last good one in force, the command watchdog, determinism
+//! bad commands refused with the last good one in force, commands stamped off the
+//! episode's clock refused, the command watchdog, determinism
 //! against an in-process `Sim`, and a clean exit of the `catchds physics` process on
 //! SIGTERM.
 
@@ -81,6 +82,11 @@ struct Harness {
 }
 
 async fn start(scenario: &str, seed: u64) -> Harness {
+    start_waiting(scenario, seed, 2.0).await
+}
+
+/// [`start`] with a lockstep step waiting at most `command_wait_s` for its command.
+async fn start_waiting(scenario: &str, seed: u64, command_wait_s: f64) -> Harness {
     let port = free_port();
     let server_session = open(config(Some(port), None)).await;
     let client = open(config(None, Some(port))).await;
@@ -88,7 +94,7 @@ async fn start(scenario: &str, seed: u64) -> Harness {
     let mut cfg = ServiceConfig::new(Scenario::builtin(scenario).unwrap());
     cfg.clock = Clock::Lockstep;
     cfg.seed = seed;
-    cfg.command_wait_s = 2.0;
+    cfg.command_wait_s = command_wait_s;
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let server = tokio::spawn(async move {
         let stats = service::run(&server_session, cfg, async {
@@ -228,6 +234,92 @@ fn bad_commands_are_refused_counted_and_the_last_good_one_stays_in_force() {
         let stats = h.stop().await;
         assert_eq!(stats.commands_refused, 3);
         assert_eq!(stats.watchdog_trips, 0);
+    });
+}
+
+#[test]
+fn commands_stamped_off_the_episode_clock_move_nothing_and_release_no_step() {
+    runtime().block_on(async {
+        let h = start_waiting("throw", 4, 0.3).await;
+        let publisher = h
+            .client
+            .declare_publisher(keys::joint_command(&h.robot))
+            .await
+            .unwrap();
+        let states = h
+            .client
+            .declare_subscriber(keys::joint_state(&h.robot))
+            .await
+            .unwrap();
+        let newest_elbow = || {
+            let mut newest = None;
+            while let Ok(Some(s)) = states.try_recv() {
+                newest = Some(codec::decode::<JointState>(&s.payload().to_bytes()).unwrap().q[3]);
+            }
+            newest.expect("joint states are published")
+        };
+        let hold = Sim::new(&Scenario::builtin("throw").unwrap(), 5)
+            .unwrap()
+            .hold_command();
+        let (mut near, mut far) = (hold, hold);
+        near[3] = hold[3] + 10f64.to_radians();
+        far[3] = 95f64.to_radians();
+        // An episode of 0.2 s under good commands.
+        for k in 0..10u64 {
+            let stamp = k as f64 * 0.02;
+            publisher
+                .put(codec::encode(&JointCommand::new(stamp, k, near)))
+                .await
+                .unwrap();
+            let r = h.step(StepRequest::new(1).after_command(stamp)).await.unwrap();
+            assert!(!r.command_late, "step {k}");
+        }
+        h.reset("throw", 5).await.unwrap();
+        // The old episode's last answer arrives after the reset, stamped on its clock.
+        publisher
+            .put(codec::encode(&JointCommand::new(0.2, 10, far)))
+            .await
+            .unwrap();
+        let r = h.step(StepRequest::new(5).after_command(0.0)).await.unwrap();
+        assert!(r.command_late, "the stale command released the step");
+        assert_eq!(r.commands_refused, 1);
+        let elbow = newest_elbow();
+        assert!(
+            (elbow - hold[3]).abs() < 2f64.to_radians(),
+            "the elbow went to {}° (hold {}°) on a command from before the reset",
+            elbow.to_degrees(),
+            hold[3].to_degrees()
+        );
+        // This episode's commands are taken; one older than the newest is not.
+        publisher
+            .put(codec::encode(&JointCommand::new(0.1, 11, near)))
+            .await
+            .unwrap();
+        publisher
+            .put(codec::encode(&JointCommand::new(0.08, 12, far)))
+            .await
+            .unwrap();
+        for k in 0..5u64 {
+            let stamp = 0.1 + k as f64 * 0.02;
+            if k > 0 {
+                publisher
+                    .put(codec::encode(&JointCommand::new(stamp, 12 + k, near)))
+                    .await
+                    .unwrap();
+            }
+            let r = h.step(StepRequest::new(1).after_command(stamp)).await.unwrap();
+            assert!(!r.command_late, "step {k} after the reset");
+        }
+        let elbow = newest_elbow();
+        assert!(
+            (elbow - near[3]).abs() < 2f64.to_radians(),
+            "elbow {}°, commanded {}°",
+            elbow.to_degrees(),
+            near[3].to_degrees()
+        );
+        let stats = h.stop().await;
+        assert_eq!(stats.commands_refused, 2);
+        assert_eq!(stats.commands_accepted, 15);
     });
 }
 

@@ -32,6 +32,12 @@
 //! the measured joint angles) until a command arrives again. Malformed, non-finite and
 //! wrong-length commands never reach the arm: they are counted ([`ServiceStats`]), logged
 //! (the first ten, then every hundredth) and refused; the last good command stays in force.
+//! So are commands whose stamp is not on the episode's clock. A command is stamped with the
+//! joint state it answers, so its stamp is at most the simulated time: one stamped later
+//! comes from before a reset (in flight while the episode ended, its stamp on the old
+//! episode's clock) or from a publisher on another clock, and one stamped before the
+//! newest accepted command arrived out of order. Neither moves the arm, and neither counts
+//! as the command a lockstep step waits for.
 //! Commands outside the joint limits are clamped into them by the world.
 //!
 //! # Faults
@@ -137,7 +143,8 @@ impl ServiceConfig {
 pub struct ServiceStats {
     /// Commands accepted.
     pub commands_accepted: u64,
-    /// Commands refused (malformed, non-finite, wrong length).
+    /// Commands refused (malformed, non-finite, wrong length, stamped after the robot's
+    /// clock or before the newest accepted command).
     pub commands_refused: u64,
     /// Episodes started (resets, including the first and automatic ones).
     pub episodes: u64,
@@ -176,6 +183,23 @@ fn zenoh_err(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> StartError
         what,
         reason: e.to_string(),
     }
+}
+
+/// Slack of the command stamp checks \[s\]: stamps are copies of the states' stamps, so
+/// any slack above rounding would do.
+const STAMP_TOLERANCE_S: f64 = 1e-6;
+
+/// Why a `right_arm/command` was refused.
+#[derive(Debug, thiserror::Error)]
+enum CommandRefused {
+    #[error("{0}")]
+    Malformed(#[from] catchds_schemas::codec::CodecError),
+    #[error(
+        "stamped {stamp_s} s, after the robot's clock ({now_s} s): a command from before a reset, or stamped on another clock (stamp commands with the joint state they answer)"
+    )]
+    Future { stamp_s: f64, now_s: f64 },
+    #[error("stamped {stamp_s} s, before the newest accepted command ({newest_s} s): out of order")]
+    OutOfOrder { stamp_s: f64, newest_s: f64 },
 }
 
 /// A step query waiting for its command.
@@ -277,18 +301,39 @@ impl Node {
         })
     }
 
+    /// Checks a command: it decodes (the codec checks the version, the length 16 and
+    /// finiteness), and its stamp, the stamp of the joint state it answers, is on this
+    /// episode's clock: not after the current time (a command from before a reset, or from
+    /// a controller on another clock) and not before the newest accepted command (out of
+    /// order).
+    fn check_command(&self, bytes: &[u8]) -> Result<JointCommand, CommandRefused> {
+        let cmd = codec::decode::<JointCommand>(bytes)?;
+        let now_s = self.sim.time_s();
+        if cmd.stamp_s > now_s + STAMP_TOLERANCE_S {
+            return Err(CommandRefused::Future {
+                stamp_s: cmd.stamp_s,
+                now_s,
+            });
+        }
+        if let Some(newest_s) = self.last_command_stamp_s
+            && cmd.stamp_s < newest_s - STAMP_TOLERANCE_S
+        {
+            return Err(CommandRefused::OutOfOrder {
+                stamp_s: cmd.stamp_s,
+                newest_s,
+            });
+        }
+        Ok(cmd)
+    }
+
     fn accept_command(&mut self, bytes: &[u8]) {
-        match codec::decode::<JointCommand>(bytes) {
+        match self.check_command(bytes) {
             Ok(cmd) => {
-                // The codec has checked the length (16) and finiteness.
                 for (c, v) in self.command.iter_mut().zip(&cmd.q) {
                     *c = *v;
                 }
                 self.last_command_at_s = self.sim.time_s();
-                self.last_command_stamp_s = Some(
-                    self.last_command_stamp_s
-                        .map_or(cmd.stamp_s, |s| s.max(cmd.stamp_s)),
-                );
+                self.last_command_stamp_s = Some(cmd.stamp_s);
                 if self.holding {
                     tracing::info!("command stream is back; watchdog released");
                 }
