@@ -34,6 +34,10 @@ use crate::expert::Expert;
 use crate::messages::{ActionMode, GymInfo, ResetParams, Timing, Transition};
 use crate::spec::{OBS_AGE, OBS_BALL, OBS_DETECTED, OBS_DIM, OBS_QD, OBS_TIME, ObsSpace, RewardConfig};
 
+/// How the `ended` text (and a faulted item's `info.reason`) of an episode that a physics
+/// fault stopped begins.
+pub const FAULT_PREFIX: &str = "physics fault: ";
+
 /// Why a reset or a step was refused. The env is unchanged by a refused request.
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
@@ -420,6 +424,41 @@ impl CatchEnv {
         result
     }
 
+    /// The transition that ends the episode a physics fault stopped: the last observation,
+    /// reward 0, truncated, `info.reason` "physics fault: …". `None` if the episode did not
+    /// end on a fault (or there is none). A batch answers a faulted item with it, so that
+    /// the other items' transitions reach the client (see [`crate::server`]).
+    pub fn fault_transition(&self, started: Instant) -> Option<Transition> {
+        let ep = self.episode.as_ref()?;
+        let how = ep.ended.as_ref().filter(|h| h.starts_with(FAULT_PREFIX))?;
+        let mut info = self.info(ep);
+        info.reason = Some(how.clone());
+        self.expert_info(ep, &mut info);
+        Some(Transition {
+            version: PROTOCOL_VERSION,
+            env: self.id.clone(),
+            episode: self.episodes,
+            obs: self.observe(ep),
+            reward: 0.0,
+            terminated: false,
+            truncated: true,
+            info,
+            timing: Timing {
+                physics_us: 0.0,
+                env_us: started.elapsed().as_secs_f64() * 1e6,
+                server_us: 0.0,
+            },
+        })
+    }
+
+    /// Makes the episode's world fault on its next step (tests of the fault paths).
+    #[cfg(test)]
+    pub(crate) fn inject_fault(&mut self) {
+        if let Some(ep) = self.episode.as_mut() {
+            ep.sim.inject_fault("injected by a test");
+        }
+    }
+
     fn step_episode(
         &mut self,
         ep: &mut Episode,
@@ -447,7 +486,7 @@ impl CatchEnv {
         let stepped = ep.sim.step_control(&command);
         let physics_us = t0.elapsed().as_secs_f64() * 1e6;
         if let Err(e) = stepped {
-            ep.ended = Some(format!("physics fault: {e}"));
+            ep.ended = Some(format!("{FAULT_PREFIX}{e}"));
             return Err(e.into());
         }
         ep.steps += 1;

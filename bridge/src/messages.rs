@@ -364,6 +364,8 @@ pub struct BatchItem {
 
 /// `catchds/gym/batch/step`: steps (or resets) many envs in one query, spread over the
 /// server's worker threads. All items are checked first; if one is refused, none runs.
+/// A physics fault while an item runs ends that env's episode: its item comes back
+/// truncated, with `info.reason` "physics fault: …", and the other items as usual.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BatchStep {

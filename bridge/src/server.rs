@@ -31,6 +31,13 @@
 //! and only then runs them on up to [`ServerConfig::threads`] scoped OS threads (the
 //! receiving thread is one of them; one per 4 envs at most) that take the items from a
 //! shared queue, resets first, so a 64-env batch keeps both cores busy.
+//!
+//! # Faults
+//! A step the physics faults on ends its env's episode. A single step is answered `fault`;
+//! in a batch, whose other envs have moved on, the item comes back as a truncated
+//! transition whose `info.reason` starts with "physics fault: " (reward 0, the last
+//! observation), so that the other items' transitions are not lost with it. Either way
+//! the next reset rebuilds the env's world.
 
 use std::collections::HashMap;
 use std::future::Future;
@@ -88,6 +95,8 @@ pub struct ServerStats {
     pub refused: u64,
     /// Envs taken back from idle clients.
     pub reclaimed: u64,
+    /// Batch items answered truncated after a physics fault.
+    pub faults: u64,
 }
 
 /// Why the server could not start.
@@ -116,6 +125,7 @@ struct Counters {
     batches: AtomicU64,
     refused: AtomicU64,
     reclaimed: AtomicU64,
+    faults: AtomicU64,
 }
 
 #[derive(Default)]
@@ -172,6 +182,36 @@ fn bad_request(e: impl std::fmt::Display) -> ServiceError {
 }
 
 impl Shared {
+    /// `cfg.envs` fresh envs on `ctx`, none claimed.
+    fn new(ctx: Arc<EnvContext>, cfg: ServerConfig) -> Self {
+        let now = Instant::now();
+        let slots: Vec<Slot> = (0..cfg.envs)
+            .map(|i| Slot {
+                id: EnvId::index(i),
+                state: Mutex::new(SlotState {
+                    env: CatchEnv::new(ctx.clone(), i),
+                    claim: None,
+                    last_used: now,
+                    stats: SlotStats::default(),
+                }),
+            })
+            .collect();
+        let env_ids: Vec<String> = slots.iter().map(|s| s.id.to_string()).collect();
+        let index = env_ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| (id.clone(), i))
+            .collect();
+        Shared {
+            cfg,
+            ctx,
+            slots,
+            index,
+            counters: Counters::default(),
+            env_ids,
+        }
+    }
+
     fn timeout(&self) -> Duration {
         Duration::from_secs_f64(self.cfg.idle_timeout_s.max(0.0))
     }
@@ -446,6 +486,19 @@ impl Shared {
             by_item[k] = Some(r);
         }
         for (k, st) in guards.iter_mut() {
+            // A step the physics faulted on ends its env's episode; the item comes back
+            // truncated so that the other items' transitions, whose envs moved on, are not
+            // lost with a refused batch.
+            if let Some(Err(EnvError::Physics(e))) = &by_item[*k]
+                && let Some(t) = st.env.fault_transition(started)
+            {
+                tracing::warn!(
+                    env = items[*k].env.as_str(),
+                    "batch item {k}: physics fault ({e}); its episode ends truncated"
+                );
+                self.counters.faults.fetch_add(1, Ordering::Relaxed);
+                by_item[*k] = Some(Ok(t));
+            }
             if let Some(Ok(t)) = &by_item[*k] {
                 let step = items[*k].action.is_some();
                 self.record(st, t, step);
@@ -504,6 +557,7 @@ impl Shared {
             batches: c.batches.load(Ordering::Relaxed),
             refused: c.refused.load(Ordering::Relaxed),
             reclaimed: c.reclaimed.load(Ordering::Relaxed),
+            faults: c.faults.load(Ordering::Relaxed),
         }
     }
 }
@@ -661,33 +715,7 @@ pub async fn run(
         return Err(StartError::Config(format!("--envs {}: give 1..=4096", cfg.envs)));
     }
     check_idle_timeout(cfg.idle_timeout_s)?;
-    let ctx = Arc::new(ctx);
-    let now = Instant::now();
-    let slots: Vec<Slot> = (0..cfg.envs)
-        .map(|i| Slot {
-            id: EnvId::index(i),
-            state: Mutex::new(SlotState {
-                env: CatchEnv::new(ctx.clone(), i),
-                claim: None,
-                last_used: now,
-                stats: SlotStats::default(),
-            }),
-        })
-        .collect();
-    let env_ids: Vec<String> = slots.iter().map(|s| s.id.to_string()).collect();
-    let index = env_ids
-        .iter()
-        .enumerate()
-        .map(|(i, id)| (id.clone(), i))
-        .collect();
-    let shared = Arc::new(Shared {
-        cfg,
-        ctx,
-        slots,
-        index,
-        counters: Counters::default(),
-        env_ids,
-    });
+    let shared = Arc::new(Shared::new(Arc::new(ctx), cfg));
     let mut tasks = tokio::task::JoinSet::new();
     // Every declaring task reports Ok once its queryables (and token) are declared, or its
     // error; the server is up when all have.
@@ -751,4 +779,87 @@ pub async fn run(
     let stats = shared.stats();
     tracing::info!(?stats, "gym server stopped");
     result.map(|()| stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::messages::{BatchItem, ResetParams};
+    use catchds_physics::scenario::Scenario;
+
+    fn shared(envs: usize) -> Shared {
+        let ctx = EnvContext::new(Scenario::builtin("throw").unwrap(), vec![], None, 7).unwrap();
+        let cfg = ServerConfig {
+            envs,
+            ..ServerConfig::default()
+        };
+        Shared::new(Arc::new(ctx), cfg)
+    }
+
+    fn batch(s: &Shared, items: Vec<BatchItem>) -> Result<BatchReply, ServiceError> {
+        let req = BatchStep {
+            version: PROTOCOL_VERSION,
+            client: 1,
+            items,
+        };
+        s.batch(&codec::encode(&req), Instant::now())
+            .map(|bytes| codec::decode::<BatchReply>(&bytes).unwrap())
+    }
+
+    fn resets(n: usize) -> Vec<BatchItem> {
+        (0..n)
+            .map(|i| BatchItem {
+                env: i.to_string(),
+                action: None,
+                reset: Some(ResetParams {
+                    seed: Some(40 + i as u64),
+                    ..ResetParams::default()
+                }),
+            })
+            .collect()
+    }
+
+    fn steps(n: usize) -> Vec<BatchItem> {
+        (0..n)
+            .map(|i| BatchItem {
+                env: i.to_string(),
+                action: Some(vec![0.1; 16]),
+                reset: None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_physics_fault_in_one_batch_item_truncates_that_env_and_keeps_the_others_results() {
+        let s = shared(3);
+        batch(&s, resets(3)).unwrap();
+        batch(&s, steps(3)).unwrap();
+        s.slots[1].lock().env.inject_fault();
+        let r = batch(&s, steps(3)).unwrap();
+        assert_eq!(r.len(), 3);
+        for k in [0, 2] {
+            let t = r.transition(k);
+            assert!(!t.truncated && !t.terminated, "item {k}");
+            assert_eq!(t.info.steps, 2, "item {k} stepped");
+            assert_eq!(t.info.reason, None);
+        }
+        let t = r.transition(1);
+        assert!(t.truncated && !t.terminated);
+        assert_eq!(t.reward, 0.0);
+        let reason = t.info.reason.unwrap_or_default();
+        assert!(reason.starts_with(crate::env::FAULT_PREFIX), "{reason}");
+        assert!(reason.contains("injected by a test"), "{reason}");
+        assert!(t.obs.iter().all(|v| v.is_finite()));
+        assert_eq!(s.stats().faults, 1);
+        // The faulted env's episode is over; a reset rebuilds its world and it steps again.
+        let e = batch(&s, steps(3)).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::WrongMode, "{}", e.message);
+        assert!(e.message.contains("env 1"), "{}", e.message);
+        let mut items = steps(3);
+        items[1] = resets(3).remove(1);
+        batch(&s, items).unwrap();
+        let r = batch(&s, steps(3)).unwrap();
+        assert_eq!(r.transition(1).info.steps, 1);
+        assert_eq!(r.transition(0).info.steps, 4);
+    }
 }

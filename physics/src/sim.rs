@@ -214,6 +214,12 @@ impl Sim {
         &self.world
     }
 
+    /// [`World::inject_fault`] (feature `fault-injection`, for tests).
+    #[cfg(feature = "fault-injection")]
+    pub fn inject_fault(&mut self, reason: &str) {
+        self.world.inject_fault(reason);
+    }
+
     /// What the scene drew for this episode (throw, slope layout, wire motion).
     pub fn scene_init(&self) -> &SceneInit {
         &self.scene.init

@@ -627,6 +627,16 @@ impl World {
         &self.config
     }
 
+    /// Makes the world fault as Rapier would: from the next step on, every step returns
+    /// [`PhysicsError::Fault`] with `reason` (feature `fault-injection`, for tests).
+    #[cfg(feature = "fault-injection")]
+    pub fn inject_fault(&mut self, reason: &str) {
+        self.fault = Some(PhysicsError::Fault {
+            time_s: self.time_s(),
+            reason: reason.to_string(),
+        });
+    }
+
     /// Simulated time since construction \[s\].
     pub fn time_s(&self) -> f64 {
         self.steps as f64 * PHYSICS_DT_S

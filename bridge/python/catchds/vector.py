@@ -70,7 +70,8 @@ class CatchVectorEnv(VectorEnv):
 
     Autoreset: ``AutoresetMode.NEXT_STEP`` (gymnasium's default): the step after an env
     terminated or truncated resets it (its action is ignored, its reward is 0) inside the
-    same batch query.
+    same batch query. An env whose physics faults on a step ends its episode truncated, with
+    ``infos["reason"]`` starting ``"physics fault: "``; the other envs' results stand.
 
     Args:
         num_envs: How many envs (ignored if ``env_ids`` is given).
