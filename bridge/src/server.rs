@@ -225,14 +225,21 @@ impl Shared {
         }
     }
 
-    /// Lets `client` use the env: free, its own, or held by an idle client (reclaimed).
-    fn admit(&self, slot: &Slot, st: &mut SlotState, client: u64, now: Instant) -> Result<(), ServiceError> {
+    /// Whether `client` may use the env, changing nothing: `Ok(false)` if it is free or the
+    /// client's own, `Ok(true)` if another client holds it but was idle past the timeout (so
+    /// it is to be reclaimed first), an `unavailable` error if another client holds it.
+    fn admissible(
+        &self,
+        slot: &Slot,
+        st: &SlotState,
+        client: u64,
+        now: Instant,
+    ) -> Result<bool, ServiceError> {
         match st.claim {
             Some(c) if c != client => {
                 let idle = now.saturating_duration_since(st.last_used);
                 if idle > self.timeout() {
-                    self.reclaim(slot, st, "its client was idle past the timeout");
-                    Ok(())
+                    Ok(true)
                 } else {
                     Err(ServiceError::new(
                         ErrorKind::Unavailable,
@@ -245,7 +252,7 @@ impl Shared {
                     ))
                 }
             }
-            _ => Ok(()),
+            _ => Ok(false),
         }
     }
 
@@ -295,9 +302,10 @@ impl Shared {
             Err(e) => return Err(self.refuse(&mut st, bad_request(e))),
         };
         let now = Instant::now();
-        if let Err(e) = self.admit(slot, &mut st, req.client, now) {
-            return Err(self.refuse(&mut st, e));
-        }
+        let reclaim = match self.admissible(slot, &st, req.client, now) {
+            Ok(r) => r,
+            Err(e) => return Err(self.refuse(&mut st, e)),
+        };
         if req.release {
             if st.claim == Some(req.client) {
                 st.claim = None;
@@ -309,6 +317,13 @@ impl Shared {
                 env: slot.id.to_string(),
                 episodes: st.env.episodes(),
             }));
+        }
+        // A reset that will be refused leaves an idle client's env to the sweep.
+        if let Err(e) = st.env.check_reset(&req.params) {
+            return Err(self.refuse(&mut st, env_error(e)));
+        }
+        if reclaim {
+            self.reclaim(slot, &mut st, "its client was idle past the timeout");
         }
         match st.env.reset(&req.params) {
             Ok(mut t) => {
@@ -334,9 +349,11 @@ impl Shared {
             Err(e) => return Err(self.refuse(&mut st, bad_request(e))),
         };
         let now = Instant::now();
+        // An env an idle client holds is not this client's episode either: refused, and
+        // left to the sweep.
         if let Err(e) = self
-            .admit(slot, &mut st, req.client, now)
-            .and_then(|()| self.own(slot, &st, req.client))
+            .admissible(slot, &st, req.client, now)
+            .and_then(|_| self.own(slot, &st, req.client))
         {
             return Err(self.refuse(&mut st, e));
         }
@@ -410,22 +427,36 @@ impl Shared {
         let mut guards: Vec<(usize, MutexGuard<'_, SlotState>)> =
             order.iter().map(|&(i, k)| (k, self.slots[i].lock())).collect();
         let now = Instant::now();
+        // Checked without changing anything, so that a refused batch leaves every env as it
+        // was; the envs of idle clients that the batch resets are reclaimed after.
+        let mut reclaims = Vec::new();
         for (&(i, k), (_, st)) in order.iter().zip(guards.iter_mut()) {
             let slot = &self.slots[i];
             let item = &req.items[k];
-            let checked =
-                self.admit(slot, st, req.client, now)
-                    .and_then(|()| match (&item.action, &item.reset) {
-                        (Some(a), _) => {
-                            self.own(slot, st, req.client)?;
-                            st.env.check_step(a).map_err(env_error)
-                        }
-                        (None, Some(p)) => st.env.check_reset(p).map_err(env_error),
-                        (None, None) => Err(bad_request("a batch item without action or reset")),
-                    });
-            if let Err(e) = checked {
-                let e = ServiceError::new(e.kind, format!("batch item {k} (env {}): {}", slot.id, e.message));
-                return Err(self.refuse(st, e));
+            let checked = self.admissible(slot, st, req.client, now).and_then(|reclaim| {
+                match (&item.action, &item.reset) {
+                    (Some(a), _) => {
+                        // An idle client's env is not this client's episode either.
+                        self.own(slot, st, req.client)?;
+                        st.env.check_step(a).map_err(env_error).map(|()| false)
+                    }
+                    (None, Some(p)) => st.env.check_reset(p).map_err(env_error).map(|()| reclaim),
+                    (None, None) => Err(bad_request("a batch item without action or reset")),
+                }
+            });
+            match checked {
+                Ok(true) => reclaims.push(i),
+                Ok(false) => {}
+                Err(e) => {
+                    let e =
+                        ServiceError::new(e.kind, format!("batch item {k} (env {}): {}", slot.id, e.message));
+                    return Err(self.refuse(st, e));
+                }
+            }
+        }
+        for (&(i, _), (_, st)) in order.iter().zip(guards.iter_mut()) {
+            if reclaims.contains(&i) {
+                self.reclaim(&self.slots[i], st, "its client was idle past the timeout");
             }
         }
         let n = guards.len();
@@ -827,6 +858,50 @@ mod tests {
                 reset: None,
             })
             .collect()
+    }
+
+    #[test]
+    fn a_refused_request_reclaims_no_idle_clients_env_and_an_accepted_one_does() {
+        let ctx = EnvContext::new(Scenario::builtin("throw").unwrap(), vec![], None, 7).unwrap();
+        let cfg = ServerConfig {
+            envs: 2,
+            idle_timeout_s: 0.05,
+            ..ServerConfig::default()
+        };
+        let s = Shared::new(Arc::new(ctx), cfg);
+        batch(&s, resets(2)).unwrap();
+        std::thread::sleep(Duration::from_millis(120));
+        // Client 2 resets env 0 and steps env 1, both held by the idle client 1: env 1 has
+        // no episode of client 2's, so the batch is refused.
+        let mut items = resets(2);
+        items[1] = steps(2).remove(1);
+        let req = |items: Vec<BatchItem>| {
+            codec::encode(&BatchStep {
+                version: PROTOCOL_VERSION,
+                client: 2,
+                items,
+            })
+        };
+        let e = s.batch(&req(items), Instant::now()).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::WrongMode, "{}", e.message);
+        assert_eq!(s.slots[0].lock().claim, Some(1), "the refused batch took env 0");
+        assert!(s.slots[0].lock().env.has_episode());
+        // So does a single reset that names a scenario the server does not know.
+        let unknown = GymReset::new(
+            2,
+            ResetParams {
+                scenario: Some("trampoline".into()),
+                ..ResetParams::default()
+            },
+        );
+        let e = s.reset(0, &codec::encode(&unknown), Instant::now()).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::UnknownScenario, "{}", e.message);
+        assert_eq!(s.slots[0].lock().claim, Some(1), "the refused reset took env 0");
+        assert_eq!(s.stats().reclaimed, 0);
+        // Resetting both is accepted: both are reclaimed and now client 2's.
+        s.batch(&req(resets(2)), Instant::now()).unwrap();
+        assert_eq!(s.stats().reclaimed, 2);
+        assert!(s.slots.iter().all(|sl| sl.lock().claim == Some(2)));
     }
 
     #[test]
