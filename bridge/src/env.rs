@@ -18,13 +18,14 @@
 //! ```
 
 use std::collections::BTreeMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::time::Instant;
 
 use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
-use catchds_physics::world::{CONTROL_DT_S, PhysicsError};
+use catchds_physics::world::{CONTROL_DT_S, PhysicsError, panic_message};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::messages::{BallObservation, ErrorKind, JointState, Outcome};
 use catchds_schemas::robot::BOARD_DOF;
@@ -74,6 +75,19 @@ pub enum EnvError {
     /// The physics failed; the next reset rebuilds the world.
     #[error("{0}")]
     Physics(#[from] PhysicsError),
+    /// The env panicked (a bug in catchds): the episode was ended (a step) or dropped (a
+    /// reset); the next reset starts afresh.
+    #[error(
+        "env {env}: internal error while {during}: {message}; the episode was ended, send a reset (this is a bug in catchds: please report it)"
+    )]
+    Internal {
+        /// Env id.
+        env: String,
+        /// `stepping` or `resetting`.
+        during: &'static str,
+        /// The panic's message.
+        message: String,
+    },
 }
 
 impl EnvError {
@@ -83,7 +97,7 @@ impl EnvError {
             Self::Action(_) => ErrorKind::BadRequest,
             Self::UnknownScenario { .. } => ErrorKind::UnknownScenario,
             Self::NotReset { .. } | Self::Ended { .. } | Self::NoExpert => ErrorKind::WrongMode,
-            Self::Physics(_) => ErrorKind::Fault,
+            Self::Physics(_) | Self::Internal { .. } => ErrorKind::Fault,
         }
     }
 }
@@ -218,6 +232,8 @@ struct Episode {
     distance_m: f64,
     command: [f64; BOARD_DOF],
     ended: Option<String>,
+    /// Ended by a physics fault or a panic, not by the task ([`CatchEnv::fault_transition`]).
+    faulted: bool,
 }
 
 /// One env (see the module docs).
@@ -232,6 +248,9 @@ pub struct CatchEnv {
     expert: Option<Expert>,
     balls: Vec<BallObservation>,
     states: Vec<JointState>,
+    /// The next step panics (tests of the panic paths).
+    #[cfg(test)]
+    panic_next_step: bool,
 }
 
 impl CatchEnv {
@@ -249,6 +268,9 @@ impl CatchEnv {
             balls: Vec::with_capacity(16),
             states: Vec::with_capacity(16),
             ctx,
+
+            #[cfg(test)]
+            panic_next_step: false,
         }
     }
 
@@ -342,8 +364,23 @@ impl CatchEnv {
         &self.ctx
     }
 
-    /// Starts an episode.
+    /// Starts an episode. A panic while resetting (a bug) drops the episode and is answered
+    /// [`EnvError::Internal`].
     pub fn reset(&mut self, params: &ResetParams) -> Result<Transition, EnvError> {
+        match catch_unwind(AssertUnwindSafe(|| self.start_episode(params))) {
+            Ok(r) => r,
+            Err(panic) => {
+                self.episode = None;
+                Err(EnvError::Internal {
+                    env: self.id.clone(),
+                    during: "resetting",
+                    message: panic_message(panic.as_ref()),
+                })
+            }
+        }
+    }
+
+    fn start_episode(&mut self, params: &ResetParams) -> Result<Transition, EnvError> {
         let started = Instant::now();
         let name = params.scenario.clone().unwrap_or_else(|| self.scenario.clone());
         let Some(scenario) = self.ctx.scenarios.get(&name) else {
@@ -388,6 +425,7 @@ impl CatchEnv {
             distance_m: 0.0,
             command: [0.0; BOARD_DOF],
             ended: None,
+            faulted: false,
         };
         ep.command = ep.sim.hold_command();
         ep.distance_m = distance(&ep.sim);
@@ -419,18 +457,31 @@ impl CatchEnv {
         let Some(mut ep) = self.episode.take() else {
             return Err(EnvError::NotReset { env: self.id.clone() });
         };
-        let result = self.step_episode(&mut ep, action, started);
+        let result = match catch_unwind(AssertUnwindSafe(|| self.step_episode(&mut ep, action, started))) {
+            Ok(r) => r,
+            Err(panic) => {
+                let message = panic_message(panic.as_ref());
+                ep.ended = Some(format!("internal error: {message}"));
+                ep.faulted = true;
+                Err(EnvError::Internal {
+                    env: self.id.clone(),
+                    during: "stepping",
+                    message,
+                })
+            }
+        };
         self.episode = Some(ep);
         result
     }
 
-    /// The transition that ends the episode a physics fault stopped: the last observation,
-    /// reward 0, truncated, `info.reason` "physics fault: …". `None` if the episode did not
-    /// end on a fault (or there is none). A batch answers a faulted item with it, so that
-    /// the other items' transitions reach the client (see [`crate::server`]).
+    /// The transition that ends the episode a physics fault (or a panic) stopped: the last
+    /// observation, reward 0, truncated, `info.reason` "physics fault: …" ("internal error:
+    /// …"). `None` if the episode did not end that way (or there is none). A batch answers a
+    /// faulted item with it, so that the other items' transitions reach the client (see
+    /// [`crate::server`]).
     pub fn fault_transition(&self, started: Instant) -> Option<Transition> {
-        let ep = self.episode.as_ref()?;
-        let how = ep.ended.as_ref().filter(|h| h.starts_with(FAULT_PREFIX))?;
+        let ep = self.episode.as_ref().filter(|ep| ep.faulted)?;
+        let how = ep.ended.as_ref()?;
         let mut info = self.info(ep);
         info.reason = Some(how.clone());
         self.expert_info(ep, &mut info);
@@ -459,6 +510,12 @@ impl CatchEnv {
         }
     }
 
+    /// Makes the next step panic (tests of the panic paths).
+    #[cfg(test)]
+    pub(crate) fn inject_panic(&mut self) {
+        self.panic_next_step = true;
+    }
+
     fn step_episode(
         &mut self,
         ep: &mut Episode,
@@ -470,6 +527,10 @@ impl CatchEnv {
                 env: self.id.clone(),
                 how: how.clone(),
             });
+        }
+        #[cfg(test)]
+        if std::mem::take(&mut self.panic_next_step) {
+            panic!("injected by a test");
         }
         let expert_cmd = if ep.expert_on {
             Some(
@@ -487,6 +548,7 @@ impl CatchEnv {
         let physics_us = t0.elapsed().as_secs_f64() * 1e6;
         if let Err(e) = stepped {
             ep.ended = Some(format!("{FAULT_PREFIX}{e}"));
+            ep.faulted = true;
             return Err(e.into());
         }
         ep.steps += 1;

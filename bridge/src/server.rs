@@ -33,11 +33,12 @@
 //! shared queue, resets first, so a 64-env batch keeps both cores busy.
 //!
 //! # Faults
-//! A step the physics faults on ends its env's episode. A single step is answered `fault`;
-//! in a batch, whose other envs have moved on, the item comes back as a truncated
-//! transition whose `info.reason` starts with "physics fault: " (reward 0, the last
-//! observation), so that the other items' transitions are not lost with it. Either way
-//! the next reset rebuilds the env's world.
+//! A step the physics faults on ends its env's episode, and so does a step that panics (a
+//! bug; the env catches it). A single step is answered `fault`; in a batch, whose other
+//! envs have moved on, the item comes back as a truncated transition whose `info.reason`
+//! starts with "physics fault: " ("internal error: " for a panic; reward 0, the last
+//! observation), so that the other items' transitions are not lost with it. Either way the
+//! next reset rebuilds the env's world.
 
 use std::collections::HashMap;
 use std::future::Future;
@@ -151,7 +152,8 @@ struct Slot {
 
 impl Slot {
     fn lock(&self) -> MutexGuard<'_, SlotState> {
-        // A panic while stepping leaves a consistent env (steps mutate only on success).
+        // The envs catch their own panics (`CatchEnv::step`, `reset`), so a poisoned lock
+        // means a panic elsewhere under it, which leaves the env usable.
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 }
@@ -520,12 +522,12 @@ impl Shared {
             // A step the physics faulted on ends its env's episode; the item comes back
             // truncated so that the other items' transitions, whose envs moved on, are not
             // lost with a refused batch.
-            if let Some(Err(EnvError::Physics(e))) = &by_item[*k]
+            if let Some(Err(e @ (EnvError::Physics(_) | EnvError::Internal { .. }))) = &by_item[*k]
                 && let Some(t) = st.env.fault_transition(started)
             {
                 tracing::warn!(
                     env = items[*k].env.as_str(),
-                    "batch item {k}: physics fault ({e}); its episode ends truncated"
+                    "batch item {k}: {e}; its episode ends truncated"
                 );
                 self.counters.faults.fetch_add(1, Ordering::Relaxed);
                 by_item[*k] = Some(Ok(t));
@@ -815,7 +817,7 @@ pub async fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::messages::{BatchItem, ResetParams};
+    use crate::messages::{BatchItem, GymStep, ResetParams};
     use catchds_physics::scenario::Scenario;
 
     fn shared(envs: usize) -> Shared {
@@ -858,6 +860,41 @@ mod tests {
                 reset: None,
             })
             .collect()
+    }
+
+    #[test]
+    fn a_panicking_step_ends_its_episode_with_a_fault_and_the_server_serves_on() {
+        let s = shared(2);
+        batch(&s, resets(2)).unwrap();
+        s.slots[0].lock().env.inject_panic();
+        let step = GymStep {
+            version: PROTOCOL_VERSION,
+            client: 1,
+            action: vec![0.1; 16],
+        };
+        let e = s.step(0, &codec::encode(&step), Instant::now()).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::Fault, "{}", e.message);
+        assert!(
+            e.message
+                .contains("internal error while stepping: injected by a test"),
+            "{}",
+            e.message
+        );
+        let e = s.step(0, &codec::encode(&step), Instant::now()).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::WrongMode, "{}", e.message);
+        // In a batch the panicking item is truncated and the other stepped.
+        batch(&s, resets(2)).unwrap();
+        s.slots[1].lock().env.inject_panic();
+        let r = batch(&s, steps(2)).unwrap();
+        let t = r.transition(1);
+        assert!(t.truncated, "the panicking item");
+        let reason = t.info.reason.unwrap_or_default();
+        assert!(
+            reason.starts_with("internal error: injected by a test"),
+            "{reason}"
+        );
+        assert_eq!(r.transition(0).info.steps, 1);
+        assert!(!r.transition(0).truncated);
     }
 
     #[test]

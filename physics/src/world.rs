@@ -278,6 +278,15 @@ pub struct World {
     fault: Option<PhysicsError>,
 }
 
+/// The message of a caught panic (`catch_unwind`'s payload): its text, or "(no message)".
+pub fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".into())
+}
+
 fn to_vec(v: &Vector3<f64>) -> Vector {
     Vector::new(v.x as f32, v.y as f32, v.z as f32)
 }
@@ -689,14 +698,7 @@ impl World {
             let stepped = catch_unwind(AssertUnwindSafe(|| self.step_once()));
             let reason = match stepped {
                 Ok(()) => self.non_finite_state(),
-                Err(panic) => Some(format!(
-                    "Rapier panicked: {}",
-                    panic
-                        .downcast_ref::<&str>()
-                        .map(|s| s.to_string())
-                        .or_else(|| panic.downcast_ref::<String>().cloned())
-                        .unwrap_or_else(|| "(no message)".into())
-                )),
+                Err(panic) => Some(format!("Rapier panicked: {}", panic_message(panic.as_ref()))),
             };
             if let Some(reason) = reason {
                 let fault = PhysicsError::Fault {
