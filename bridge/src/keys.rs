@@ -148,24 +148,27 @@ impl KeysEnv {
         Some((palm - nalgebra::Vector3::from(b.position_m)).norm())
     }
 
-    fn admit(&mut self, client: u64) -> Result<(), ServiceError> {
-        if let Some(c) = self.claim
-            && c != client
-        {
-            let idle = self.last_used.elapsed().as_secs_f64();
-            if idle > self.cfg.idle_timeout_s {
-                self.reclaim();
-            } else {
-                return Err(err(
-                    ErrorKind::Unavailable,
-                    format!(
-                        "env 0 is in use by another client (idle {idle:.1} s); it is freed when that client closes it or after {} s without requests; use another env_id",
-                        self.cfg.idle_timeout_s
-                    ),
-                ));
+    /// Whether `client` may use the env, changing nothing: `Ok(false)` if it is free or the
+    /// client's own, `Ok(true)` if another client holds it but was idle past the timeout (to
+    /// be reclaimed before a reset), an `unavailable` error if another client holds it.
+    fn admissible(&self, client: u64) -> Result<bool, ServiceError> {
+        match self.claim {
+            Some(c) if c != client => {
+                let idle = self.last_used.elapsed().as_secs_f64();
+                if idle > self.cfg.idle_timeout_s {
+                    Ok(true)
+                } else {
+                    Err(err(
+                        ErrorKind::Unavailable,
+                        format!(
+                            "env 0 is in use by another client (idle {idle:.1} s); it is freed when that client closes it or after {} s without requests; use another env_id",
+                            self.cfg.idle_timeout_s
+                        ),
+                    ))
+                }
             }
+            _ => Ok(false),
         }
-        Ok(())
     }
 
     fn reclaim(&mut self) {
@@ -587,7 +590,9 @@ pub async fn run(
                     Ok(r) => r,
                     Err(e) => { reply(&q, Err(err(ErrorKind::BadRequest, e.to_string())), &mut env.stats).await; continue; }
                 };
-                if let Err(e) = env.admit(req.client) { reply(&q, Err(e), &mut env.stats).await; continue; }
+                // An env an idle client holds is not this client's episode either: refused,
+                // and left to the sweep.
+                if let Err(e) = env.admissible(req.client) { reply(&q, Err(e), &mut env.stats).await; continue; }
                 if env.claim != Some(req.client) {
                     reply(&q, Err(err(ErrorKind::WrongMode, "env 0 has no episode of this client: send a reset first")), &mut env.stats).await;
                     continue;
@@ -634,7 +639,10 @@ pub async fn run(
                     Ok(r) => r,
                     Err(e) => { reply(&q, Err(err(ErrorKind::BadRequest, e.to_string())), &mut env.stats).await; continue; }
                 };
-                if let Err(e) = env.admit(req.client) { reply(&q, Err(e), &mut env.stats).await; continue; }
+                let reclaim = match env.admissible(req.client) {
+                    Ok(r) => r,
+                    Err(e) => { reply(&q, Err(e), &mut env.stats).await; continue; }
+                };
                 if req.release {
                     if env.claim == Some(req.client) {
                         env.claim = None;
@@ -645,6 +653,10 @@ pub async fn run(
                     continue;
                 }
                 if let Err(e) = env.check_reset(&req.params) { reply(&q, Err(e), &mut env.stats).await; continue; }
+                // Checked: the idle client's env is taken only by a reset that goes ahead.
+                if reclaim {
+                    env.reclaim();
+                }
                 env.claim = Some(req.client);
                 env.last_used = Instant::now();
                 let seed = req.params.seed.unwrap_or(env.next_seed);
