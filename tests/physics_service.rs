@@ -2,7 +2,8 @@
 //! The physics service on a real Zenoh session (two peers on loopback, scouting off): the
 //! lockstep step and reset queries, typed errors for bad requests while it keeps stepping,
 //! bad commands refused with the last good one in force, commands stamped off the
-//! episode's clock refused, the command watchdog, determinism
+//! episode's clock refused, a physics fault (injected) answered and recovered from by a
+//! reset, the command watchdog, determinism
 //! against an in-process `Sim`, and a clean exit of the `catchds physics` process on
 //! SIGTERM.
 
@@ -82,11 +83,17 @@ struct Harness {
 }
 
 async fn start(scenario: &str, seed: u64) -> Harness {
-    start_waiting(scenario, seed, 2.0).await
+    start_with(scenario, seed, |_| {}).await
 }
 
 /// [`start`] with a lockstep step waiting at most `command_wait_s` for its command.
 async fn start_waiting(scenario: &str, seed: u64, command_wait_s: f64) -> Harness {
+    start_with(scenario, seed, |c| c.command_wait_s = command_wait_s).await
+}
+
+/// [`start`] with `edit` applied to the service's configuration (lockstep, a step waiting
+/// at most 2 s for its command).
+async fn start_with(scenario: &str, seed: u64, edit: impl FnOnce(&mut ServiceConfig)) -> Harness {
     let port = free_port();
     let server_session = open(config(Some(port), None)).await;
     let client = open(config(None, Some(port))).await;
@@ -94,7 +101,8 @@ async fn start_waiting(scenario: &str, seed: u64, command_wait_s: f64) -> Harnes
     let mut cfg = ServiceConfig::new(Scenario::builtin(scenario).unwrap());
     cfg.clock = Clock::Lockstep;
     cfg.seed = seed;
-    cfg.command_wait_s = command_wait_s;
+    cfg.command_wait_s = 2.0;
+    edit(&mut cfg);
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let server = tokio::spawn(async move {
         let stats = service::run(&server_session, cfg, async {
@@ -320,6 +328,42 @@ fn commands_stamped_off_the_episode_clock_move_nothing_and_release_no_step() {
         let stats = h.stop().await;
         assert_eq!(stats.commands_refused, 2);
         assert_eq!(stats.commands_accepted, 15);
+    });
+}
+
+#[test]
+fn a_physics_fault_ends_the_episode_with_an_event_and_the_next_reset_rebuilds_the_world() {
+    runtime().block_on(async {
+        let h = start_with("throw", 6, |c| c.fault_at_s = Some(0.1)).await;
+        let events = h
+            .client
+            .declare_subscriber(keys::sim_events(&h.robot))
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let r = h.step(StepRequest::new(5)).await.unwrap();
+        assert!(r.outcome.is_none() && (r.stamp_s - 0.1).abs() < 1e-9);
+        let e = h.step(StepRequest::new(1)).await.unwrap_err();
+        assert_eq!(e.kind, ErrorKind::Fault);
+        assert!(e.message.contains("injected by a test"), "{}", e.message);
+        let e = h.step(StepRequest::new(1)).await.unwrap_err();
+        assert_eq!(e.kind, ErrorKind::Fault);
+        assert!(e.message.contains("send a reset"), "{}", e.message);
+        let event = tokio::time::timeout(Duration::from_secs(5), events.recv_async())
+            .await
+            .expect("no sim/events after the fault")
+            .unwrap();
+        let event = codec::decode::<EpisodeEvent>(&event.payload().to_bytes()).unwrap();
+        assert_eq!((event.episode, event.outcome), (1, Outcome::Missed));
+        assert!(event.reason.starts_with("physics fault"), "{}", event.reason);
+        // The service serves on: the next reset rebuilds the world, and it steps again.
+        let r = h.reset("throw", 7).await.unwrap();
+        assert_eq!(r.episode, 2);
+        let r = h.step(StepRequest::new(2)).await.unwrap();
+        assert!((r.stamp_s - 0.04).abs() < 1e-9, "{}", r.stamp_s);
+        assert!(r.outcome.is_none());
+        let stats = h.stop().await;
+        assert_eq!((stats.faults, stats.requests_refused), (1, 2));
     });
 }
 

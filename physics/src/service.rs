@@ -94,6 +94,10 @@ pub struct ServiceConfig {
     /// Realtime only: start the next episode (seed + 1) this long after one ends \[s\];
     /// `None` waits for a reset (default `Some(1.0)`).
     pub auto_reset_s: Option<f64>,
+    /// Every episode's world faults once its time reaches this \[s\] (feature
+    /// `fault-injection`, for tests of the fault path; default `None`).
+    #[cfg(feature = "fault-injection")]
+    pub fault_at_s: Option<f64>,
 }
 
 /// Longest [`ServiceConfig::auto_reset_s`] and [`ServiceConfig::command_wait_s`] \[s\].
@@ -134,6 +138,8 @@ impl ServiceConfig {
             watchdog_s: 0.1,
             command_wait_s: 1.0,
             auto_reset_s: Some(1.0),
+            #[cfg(feature = "fault-injection")]
+            fault_at_s: None,
         }
     }
 }
@@ -365,6 +371,10 @@ impl Node {
                 "no valid command for {} s: the arm holds its position",
                 self.cfg.watchdog_s
             );
+        }
+        #[cfg(feature = "fault-injection")]
+        if self.cfg.fault_at_s.is_some_and(|t| self.sim.time_s() >= t - 1e-9) {
+            self.sim.inject_fault("injected by a test");
         }
         let result = self.sim.step_control(&self.command);
         self.stats.periods += 1;
