@@ -12,7 +12,8 @@
 //! each step waiting for the controller's command stamped at the previous step's time, until
 //! `sim/events` reports the end; then the trial waits until it has seen the controller's
 //! answer to the last state, so that answer reaches the physics before the next reset
-//! (arriving after it, a command of the old episode would pass for the answer to the new
+//! (arriving after it, a command of the old episode would be refused as stamped after the
+//! new episode's clock, or, after a shorter episode, pass for the answer to the new
 //! episode's first steps, and the physics would run ahead of the controller). Seeing it
 //! here means the physics has it when both share this session or a router's link order; on
 //! a direct peer link between them it is all but certain. With both handshakes,

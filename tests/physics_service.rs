@@ -248,7 +248,7 @@ fn bad_commands_are_refused_counted_and_the_last_good_one_stays_in_force() {
 #[test]
 fn commands_stamped_off_the_episode_clock_move_nothing_and_release_no_step() {
     runtime().block_on(async {
-        let h = start_waiting("throw", 4, 0.3).await;
+        let h = start_waiting("throw", 4, 1.0).await;
         let publisher = h
             .client
             .declare_publisher(keys::joint_command(&h.robot))

@@ -39,7 +39,9 @@ use crate::spec::{OBS_AGE, OBS_BALL, OBS_DETECTED, OBS_DIM, OBS_QD, OBS_TIME, Ob
 /// fault stopped begins.
 pub const FAULT_PREFIX: &str = "physics fault: ";
 
-/// Why a reset or a step was refused. The env is unchanged by a refused request.
+/// Why a reset or a step was refused. A refused request leaves the env unchanged, except
+/// that a physics fault or a panic while stepping ends the episode, and a panic while
+/// resetting leaves no episode.
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
     /// The action does not fit the episode's mode.
@@ -78,7 +80,7 @@ pub enum EnvError {
     /// The env panicked (a bug in catchds): the episode was ended (a step) or dropped (a
     /// reset); the next reset starts afresh.
     #[error(
-        "env {env}: internal error while {during}: {message}; the episode was ended, send a reset (this is a bug in catchds: please report it)"
+        "env {env}: internal error while {during}: {message}; no episode runs now, send a reset (this is a bug in catchds: please report it)"
     )]
     Internal {
         /// Env id.
@@ -480,6 +482,11 @@ impl CatchEnv {
     /// faulted item with it, so that the other items' transitions reach the client (see
     /// [`crate::server`]).
     pub fn fault_transition(&self, started: Instant) -> Option<Transition> {
+        // After a panic the same code may panic again: then there is no transition to give.
+        catch_unwind(AssertUnwindSafe(|| self.build_fault_transition(started))).unwrap_or(None)
+    }
+
+    fn build_fault_transition(&self, started: Instant) -> Option<Transition> {
         let ep = self.episode.as_ref().filter(|ep| ep.faulted)?;
         let how = ep.ended.as_ref()?;
         let mut info = self.info(ep);

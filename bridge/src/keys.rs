@@ -171,6 +171,16 @@ impl KeysEnv {
         }
     }
 
+    /// Claims the env for `client` for a reset that goes ahead, first reclaiming it from an
+    /// idle client if [`Self::admissible`] said so.
+    fn take_for(&mut self, client: u64, reclaim: bool) {
+        if reclaim {
+            self.reclaim();
+        }
+        self.claim = Some(client);
+        self.last_used = Instant::now();
+    }
+
     fn reclaim(&mut self) {
         if self.claim.take().is_some() {
             self.episode = None;
@@ -653,12 +663,6 @@ pub async fn run(
                     continue;
                 }
                 if let Err(e) = env.check_reset(&req.params) { reply(&q, Err(e), &mut env.stats).await; continue; }
-                // Checked: the idle client's env is taken only by a reset that goes ahead.
-                if reclaim {
-                    env.reclaim();
-                }
-                env.claim = Some(req.client);
-                env.last_used = Instant::now();
                 let seed = req.params.seed.unwrap_or(env.next_seed);
                 let scenario = req.params.scenario.clone().unwrap_or_else(|| env.scenario.clone());
                 // Simulation (the physics service's token is alive): ask it for the episode.
@@ -679,6 +683,9 @@ pub async fn run(
                 match answer.map(|r| r.into_result()) {
                     Some(Ok(sample)) => match codec::decode::<ResetReply>(&sample.payload().to_bytes()) {
                         Ok(r) => {
+                            // The physics has reset: the env is now this client's (an idle
+                            // client's is taken only by a reset that goes ahead).
+                            env.take_for(req.client, reclaim);
                             // Everything received before the reply belongs to the old episode.
                             while states.try_recv().ok().flatten().is_some() {}
                             while balls.try_recv().ok().flatten().is_some() {}
@@ -702,6 +709,7 @@ pub async fn run(
                     }
                     None => {
                         // Hardware: move to rest, then wait for the next ball.
+                        env.take_for(req.client, reclaim);
                         env.next_seed = seed;
                         let params = ResetParams { seed: Some(seed), ..req.params.clone() };
                         pending = Some(Pending::Home { query: q, deadline: TokioInstant::now() + Duration::from_secs(5), started, at_rest: false, params });

@@ -522,7 +522,8 @@ impl Shared {
             // A step the physics faulted on ends its env's episode; the item comes back
             // truncated so that the other items' transitions, whose envs moved on, are not
             // lost with a refused batch.
-            if let Some(Err(e @ (EnvError::Physics(_) | EnvError::Internal { .. }))) = &by_item[*k]
+            if items[*k].action.is_some()
+                && let Some(Err(e @ (EnvError::Physics(_) | EnvError::Internal { .. }))) = &by_item[*k]
                 && let Some(t) = st.env.fault_transition(started)
             {
                 tracing::warn!(

@@ -37,7 +37,10 @@
 //! comes from before a reset (in flight while the episode ended, its stamp on the old
 //! episode's clock) or from a publisher on another clock, and one stamped before the
 //! newest accepted command arrived out of order. Neither moves the arm, and neither counts
-//! as the command a lockstep step waits for.
+//! as the command a lockstep step waits for. Commands carry no episode number: an old
+//! episode's command stamped at or before the new episode's time (a reset soon after
+//! another) passes these checks, so a client waits for the answer to an episode's last
+//! state before it resets (as `catchds demo` does).
 //! Commands outside the joint limits are clamped into them by the world.
 //!
 //! # Faults

@@ -59,7 +59,10 @@ impl Message for JointState {
 pub struct JointCommand {
     /// Protocol version ([`PROTOCOL_VERSION`]).
     pub version: u16,
-    /// Time the command was computed \[s\].
+    /// The stamp of the joint state the command answers, on the robot's clock \[s\]. The
+    /// physics service refuses a command stamped after its simulated time (sent before a
+    /// reset, or on another clock, such as the wall clock) or before the newest command it
+    /// accepted (out of order).
     pub stamp_s: f64,
     /// Sequence number, increasing by one per command from one publisher.
     pub seq: u64,

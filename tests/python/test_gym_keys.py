@@ -96,13 +96,19 @@ def test_the_keys_backend_runs_episodes_on_the_realtime_physics(server: GymServe
 
 def test_a_reset_the_physics_service_refuses_raises_its_own_error_kind(physics: str, tmp_path: Path) -> None:
     # A scene only the gym knows: the physics service refuses the reset as
-    # `unknown_scenario`, and the keys backend passes that on as it was said.
+    # `unknown_scenario`, and the keys backend passes that on as it was said, and leaves
+    # the env free.
     scene = tmp_path / "only_the_gym_knows.toml"
     scene.write_text('[scene]\nkind = "throw"\n')
     args = ["--backend", "keys", "--connect", physics, "--scenario", str(scene)]
     with GymServer(envs=1, args=args, ready_timeout=120) as s:
-        env = catchds.CatchEnv(connect=s.endpoint, env_id="0")
+        env = catchds.CatchEnv(connect=s.endpoint, env_id="0", client_id=101)
         with pytest.raises(catchds.UnknownScenarioError, match="only_the_gym_knows"):
             env.reset(seed=1)
+        # The refused reset claimed nothing: another client resets the env at once.
+        other = catchds.CatchEnv(connect=s.endpoint, env_id="0", scenario="throw", client_id=102)
+        obs, info = other.reset(seed=2)
+        assert obs in other.observation_space and info["scenario"] == "throw"
+        other.close()
         env.close()
         assert s.proc is not None and s.proc.poll() is None, s.log()[-3000:]
