@@ -20,6 +20,9 @@ use catchds_schemas::codec;
 use catchds_schemas::keys::{self, RobotName};
 use catchds_schemas::messages::*;
 use zenoh::Session;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::sample::Sample;
 
 fn config(listen: Option<u16>, connect: Option<u16>) -> zenoh::Config {
     let mut c = zenoh::Config::default();
@@ -40,6 +43,15 @@ async fn open(c: zenoh::Config) -> Session {
         .await
         .unwrap()
         .unwrap()
+}
+
+/// Every message `sub` has received so far, decoded, oldest first.
+fn drain<M: codec::Message>(sub: &Subscriber<FifoChannelHandler<Sample>>) -> Vec<M> {
+    let mut out = Vec::new();
+    while let Ok(Some(s)) = sub.try_recv() {
+        out.push(codec::decode(&s.payload().to_bytes()).unwrap());
+    }
+    out
 }
 
 /// Sends a query and returns Ok(payload) or Err(ServiceError).
@@ -141,6 +153,19 @@ impl Harness {
         .await
     }
 
+    /// A publisher on the robot's `right_arm/command`.
+    async fn commands(&self) -> Publisher<'static> {
+        self.client
+            .declare_publisher(keys::joint_command(&self.robot))
+            .await
+            .unwrap()
+    }
+
+    /// A subscriber on `key`.
+    async fn subscribe(&self, key: String) -> Subscriber<FifoChannelHandler<Sample>> {
+        self.client.declare_subscriber(key).await.unwrap()
+    }
+
     async fn stop(mut self) -> service::ServiceStats {
         let _ = self.stop.take().unwrap().send(());
         let stats = self.server.take().unwrap().await.unwrap();
@@ -188,13 +213,8 @@ fn bad_requests_get_typed_errors_and_the_service_keeps_stepping() {
 fn bad_commands_are_refused_counted_and_the_last_good_one_stays_in_force() {
     runtime().block_on(async {
         let h = start("throw", 2).await;
-        let command_key = keys::joint_command(&h.robot);
-        let publisher = h.client.declare_publisher(command_key.clone()).await.unwrap();
-        let states = h
-            .client
-            .declare_subscriber(keys::joint_state(&h.robot))
-            .await
-            .unwrap();
+        let publisher = h.commands().await;
+        let states = h.subscribe(keys::joint_state(&h.robot)).await;
 
         // A good command: the elbow to 60°.
         let sim = Sim::new(&Scenario::builtin("throw").unwrap(), 2).unwrap();
@@ -228,11 +248,9 @@ fn bad_commands_are_refused_counted_and_the_last_good_one_stays_in_force() {
         assert_eq!(last.commands_refused, 3);
         assert!(!last.command_late);
         // The newest published state has the elbow at 60°.
-        let mut newest = None;
-        while let Ok(Some(s)) = states.try_recv() {
-            newest = Some(codec::decode::<JointState>(&s.payload().to_bytes()).unwrap());
-        }
-        let newest = newest.expect("joint states are published");
+        let newest = drain::<JointState>(&states)
+            .pop()
+            .expect("joint states are published");
         assert!(
             (newest.q[3] - q[3]).abs() < 1f64.to_radians(),
             "elbow {}",
@@ -249,22 +267,13 @@ fn bad_commands_are_refused_counted_and_the_last_good_one_stays_in_force() {
 fn commands_stamped_off_the_episode_clock_move_nothing_and_release_no_step() {
     runtime().block_on(async {
         let h = start_waiting("throw", 4, 1.0).await;
-        let publisher = h
-            .client
-            .declare_publisher(keys::joint_command(&h.robot))
-            .await
-            .unwrap();
-        let states = h
-            .client
-            .declare_subscriber(keys::joint_state(&h.robot))
-            .await
-            .unwrap();
+        let publisher = h.commands().await;
+        let states = h.subscribe(keys::joint_state(&h.robot)).await;
         let newest_elbow = || {
-            let mut newest = None;
-            while let Ok(Some(s)) = states.try_recv() {
-                newest = Some(codec::decode::<JointState>(&s.payload().to_bytes()).unwrap().q[3]);
-            }
-            newest.expect("joint states are published")
+            drain::<JointState>(&states)
+                .pop()
+                .expect("joint states are published")
+                .q[3]
         };
         let hold = Sim::new(&Scenario::builtin("throw").unwrap(), 5)
             .unwrap()
@@ -335,11 +344,7 @@ fn commands_stamped_off_the_episode_clock_move_nothing_and_release_no_step() {
 fn a_physics_fault_ends_the_episode_with_an_event_and_the_next_reset_rebuilds_the_world() {
     runtime().block_on(async {
         let h = start_with("throw", 6, |c| c.fault_at_s = Some(0.1)).await;
-        let events = h
-            .client
-            .declare_subscriber(keys::sim_events(&h.robot))
-            .await
-            .unwrap();
+        let events = h.subscribe(keys::sim_events(&h.robot)).await;
         tokio::time::sleep(Duration::from_millis(100)).await;
         let r = h.step(StepRequest::new(5)).await.unwrap();
         assert!(r.outcome.is_none() && (r.stamp_s - 0.1).abs() < 1e-9);
@@ -371,11 +376,7 @@ fn a_physics_fault_ends_the_episode_with_an_event_and_the_next_reset_rebuilds_th
 fn the_watchdog_holds_the_arm_when_commands_stop() {
     runtime().block_on(async {
         let h = start("throw", 3).await;
-        let publisher = h
-            .client
-            .declare_publisher(keys::joint_command(&h.robot))
-            .await
-            .unwrap();
+        let publisher = h.commands().await;
         let sim = Sim::new(&Scenario::builtin("throw").unwrap(), 3).unwrap();
         let start_q = sim.hold_command();
         // Command a fast elbow move once, then go silent.
@@ -386,17 +387,10 @@ fn the_watchdog_holds_the_arm_when_commands_stop() {
             .await
             .unwrap();
         h.step(StepRequest::new(1).after_command(0.0)).await.unwrap();
-        let states = h
-            .client
-            .declare_subscriber(keys::joint_state(&h.robot))
-            .await
-            .unwrap();
+        let states = h.subscribe(keys::joint_state(&h.robot)).await;
         // 100 ms later the watchdog trips: the elbow stops where it is, short of 95°.
         h.step(StepRequest::new(30)).await.unwrap();
-        let mut seen = Vec::new();
-        while let Ok(Some(s)) = states.try_recv() {
-            seen.push(codec::decode::<JointState>(&s.payload().to_bytes()).unwrap());
-        }
+        let seen = drain::<JointState>(&states);
         let last = seen.last().expect("states");
         assert!(
             last.q[3] < 90f64.to_radians() && last.q[3] > start_q[3] + 5f64.to_radians(),
@@ -422,22 +416,10 @@ fn lockstep_service_traces_match_the_in_process_sim_bit_for_bit() {
     runtime().block_on(async {
         for (scenario, seed) in [("throw", 11u64), ("wire", 12)] {
             let h = start(scenario, seed + 1000).await;
-            let states = h
-                .client
-                .declare_subscriber(keys::joint_state(&h.robot))
-                .await
-                .unwrap();
-            let balls = h
-                .client
-                .declare_subscriber(keys::ball_observation(&h.robot))
-                .await
-                .unwrap();
+            let states = h.subscribe(keys::joint_state(&h.robot)).await;
+            let balls = h.subscribe(keys::ball_observation(&h.robot)).await;
             h.reset(scenario, seed).await.unwrap();
-            let publisher = h
-                .client
-                .declare_publisher(keys::joint_command(&h.robot))
-                .await
-                .unwrap();
+            let publisher = h.commands().await;
             let mut sim = Sim::new(&Scenario::builtin(scenario).unwrap(), seed).unwrap();
             let base = sim.hold_command();
             let mut expect_states = Vec::new();
@@ -461,14 +443,8 @@ fn lockstep_service_traces_match_the_in_process_sim_bit_for_bit() {
             }
             // Zenoh on one link delivers in order; give the last samples a moment.
             tokio::time::sleep(Duration::from_millis(200)).await;
-            let mut got_states = Vec::new();
-            while let Ok(Some(s)) = states.try_recv() {
-                got_states.push(codec::decode::<JointState>(&s.payload().to_bytes()).unwrap());
-            }
-            let mut got_balls = Vec::new();
-            while let Ok(Some(s)) = balls.try_recv() {
-                got_balls.push(codec::decode::<BallObservation>(&s.payload().to_bytes()).unwrap());
-            }
+            let got_states = drain::<JointState>(&states);
+            let got_balls = drain::<BallObservation>(&balls);
             // The service's first episode (another seed) may have published before we
             // subscribed; the reset's episode is the tail of what arrived.
             assert!(!expect_states.is_empty() && !expect_balls.is_empty());

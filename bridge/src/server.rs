@@ -96,7 +96,7 @@ pub struct ServerStats {
     pub refused: u64,
     /// Envs taken back from idle clients.
     pub reclaimed: u64,
-    /// Batch items answered truncated after a physics fault.
+    /// Batch items answered truncated after a physics fault or a panic in their env.
     pub faults: u64,
 }
 
@@ -822,9 +822,15 @@ mod tests {
     use catchds_physics::scenario::Scenario;
 
     fn shared(envs: usize) -> Shared {
+        shared_idle(envs, ServerConfig::default().idle_timeout_s)
+    }
+
+    /// `envs` envs on the throw scene, an idle client's reclaimed after `idle_timeout_s`.
+    fn shared_idle(envs: usize, idle_timeout_s: f64) -> Shared {
         let ctx = EnvContext::new(Scenario::builtin("throw").unwrap(), vec![], None, 7).unwrap();
         let cfg = ServerConfig {
             envs,
+            idle_timeout_s,
             ..ServerConfig::default()
         };
         Shared::new(Arc::new(ctx), cfg)
@@ -900,13 +906,7 @@ mod tests {
 
     #[test]
     fn a_refused_request_reclaims_no_idle_clients_env_and_an_accepted_one_does() {
-        let ctx = EnvContext::new(Scenario::builtin("throw").unwrap(), vec![], None, 7).unwrap();
-        let cfg = ServerConfig {
-            envs: 2,
-            idle_timeout_s: 0.05,
-            ..ServerConfig::default()
-        };
-        let s = Shared::new(Arc::new(ctx), cfg);
+        let s = shared_idle(2, 0.05);
         batch(&s, resets(2)).unwrap();
         std::thread::sleep(Duration::from_millis(120));
         // Client 2 resets env 0 and steps env 1, both held by the idle client 1: env 1 has
