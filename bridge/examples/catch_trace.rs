@@ -2,11 +2,12 @@
 //! prints, after the first ball–hand contact, the ball in the palm frame every control
 //! period: the palm surface's velocity under the ball, the ball's position and velocity, gravity, the hand closure and every contact
 //! (`*`: touching). `cargo run --release -p catchds-bridge --example catch_trace -- [scenario]
-//! [seeds] [--ticks | --phases | --exits]`: `--ticks` tick times by phase, `--phases` the
-//! catcher's phase every period, `--exits` one line per seed: how the ball met the palm
-//! (the palm's slope from horizontal, how far the palm and the plan's palm direction were
-//! from −v̂, the ball's velocity along the palm just before the touch) and where (palm
-//! frame) and when it left the hand.
+//! [seeds] [--ticks | --phases | --exits] [--from S]`: seeds S … S + seeds − 1 (S = 1 unless
+//! given); `--ticks` tick times by phase, `--phases` the catcher's phase every period,
+//! `--exits` one line per seed: how the ball met the palm (the palm's slope from
+//! horizontal, how far the palm and the plan's palm direction were from −v̂, the ball's
+//! velocity along the palm and the palm centre's velocity, palm frame, just before the
+//! touch) and where (palm frame) and when it left the hand, then how many were caught.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
 use catchds_bridge::expert::Expert;
@@ -19,13 +20,20 @@ fn main() {
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     let models = catchds_bridge::models::load(std::path::Path::new("target/models")).unwrap();
     let proto = Catcher::new(models, CatcherConfig::default()).unwrap();
-    let quiet = args.get(3).is_some_and(|a| a == "--ticks");
-    let phases = args.get(3).is_some_and(|a| a == "--phases");
+    let flag = |f: &str| args.iter().skip(3).any(|a| a == f);
+    let quiet = flag("--ticks");
+    let phases = flag("--phases");
     // One line per seed: where (palm frame) and when the ball left the hand.
-    let exits = args.get(3).is_some_and(|a| a == "--exits");
+    let exits = flag("--exits");
+    let from: u64 = args
+        .iter()
+        .position(|a| a == "--from")
+        .and_then(|i| args.get(i + 1))
+        .map_or(1, |s| s.parse().expect("--from takes a seed number"));
+    let mut caught = 0usize;
     let quiet = quiet || exits;
     let mut times: Vec<(f64, String)> = Vec::new();
-    for seed in 1..=seeds {
+    for seed in from..from + seeds {
         let mut sim = Sim::new(&scen, seed).unwrap();
         let mut ex = Expert::new(&proto);
         let (mut balls, mut states, mut contacts) = (Vec::new(), Vec::new(), Vec::new());
@@ -87,10 +95,13 @@ fn main() {
                 });
                 let (v, off) = last_in_palm;
                 touch = format!(
-                    "slope {:.0} deg, palm {off:.0} deg off -v (plan {plan:.0}), along palm ({:+.2},{:+.2}) m/s,",
+                    "slope {:.0} deg, palm {off:.0} deg off -v (plan {plan:.0}), along palm ({:+.2},{:+.2}) m/s, palm moving ({:+.2},{:+.2},{:+.2}) m/s,",
                     normal.z.clamp(-1.0, 1.0).acos().to_degrees(),
                     v.x,
-                    v.y
+                    v.y,
+                    last_surface.x,
+                    last_surface.y,
+                    last_surface.z
                 );
                 if !quiet {
                     println!(
@@ -193,6 +204,7 @@ fn main() {
             if sim.outcome().is_some() {
                 if exits {
                     let o = sim.outcome().map(|o| o.outcome);
+                    caught += usize::from(o == Some(catchds_schemas::messages::Outcome::Caught));
                     println!(
                         "seed {seed} {o:?} touched {} {touch} {}",
                         touched.is_some(),
@@ -209,6 +221,9 @@ fn main() {
                 break;
             }
         }
+    }
+    if exits {
+        println!("caught {caught} of {seeds} (seeds {from}–{})", from + seeds - 1);
     }
     if quiet {
         // Tick wall time by the phase the tick ended in: p50, p99, max over all seeds.
