@@ -223,7 +223,10 @@ fn main() {
         }
     }
     if exits {
-        println!("caught {caught} of {seeds} (seeds {from}–{})", from + seeds - 1);
+        println!(
+            "caught {caught} of {seeds} (seeds {from}–{})",
+            (from + seeds).saturating_sub(1)
+        );
     }
     if quiet {
         // Tick wall time by the phase the tick ended in: p50, p99, max over all seeds.
