@@ -339,11 +339,21 @@ impl MixtureFields {
     }
 }
 
-/// Writes a model file's text.
+/// Writes a model file's text: into a temporary file beside `path`, then renamed over it,
+/// so a process loading `path` meanwhile (a second `demo` training the same missing model)
+/// reads the old file or the whole new one, never half of one.
 pub(crate) fn write_text(path: &Path, text: &str) -> Result<(), ModelError> {
-    std::fs::write(path, text).map_err(|source| ModelError::Io {
+    let io = |source| ModelError::Io {
         path: path.display().to_string(),
         source,
+    };
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!(".tmp-{}", std::process::id()));
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io(e)
     })
 }
 
@@ -395,6 +405,25 @@ mod tests {
         for x in [[0.5, 0.2], [3.0, -1.0], [10.0, 7.0]] {
             assert_eq!(ds.velocity(&x), back.velocity(&x));
         }
+    }
+
+    #[test]
+    fn a_model_file_is_replaced_whole_and_no_temporary_file_is_left() {
+        let dir = std::env::temp_dir().join(format!("catchds-write-text-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("m.json");
+        write_text(&path, "{\"old\": 1}").unwrap();
+        write_text(&path, "{\"new\": 2}").unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "{\"new\": 2}");
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["m.json"]);
+        let err = write_text(&dir.join("missing").join("m.json"), "{}").unwrap_err();
+        assert!(err.to_string().contains("missing"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     fn edit(text: &str, f: impl FnOnce(&mut serde_json::Value)) -> String {
