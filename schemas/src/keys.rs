@@ -127,6 +127,10 @@ pub fn ball_observation(robot: &RobotName) -> String {
 pub fn catch_plan(robot: &RobotName) -> String {
     format!("{ROOT}/{robot}/catch/plan")
 }
+/// `catchds/{robot}/catch/prediction`
+pub fn catch_prediction(robot: &RobotName) -> String {
+    format!("{ROOT}/{robot}/catch/prediction")
+}
 /// `catchds/{robot}/sim/reset` (simulation only)
 pub fn sim_reset(robot: &RobotName) -> String {
     format!("{ROOT}/{robot}/sim/reset")
@@ -175,6 +179,7 @@ mod tests {
         assert_eq!(joint_command(&r), "catchds/icubSim/right_arm/command");
         assert_eq!(ball_observation(&r), "catchds/icubSim/ball/observation");
         assert_eq!(catch_plan(&r), "catchds/icubSim/catch/plan");
+        assert_eq!(catch_prediction(&r), "catchds/icubSim/catch/prediction");
         assert_eq!(sim_reset(&r), "catchds/icubSim/sim/reset");
         assert_eq!(sim_events(&r), "catchds/icubSim/sim/events");
         let e = EnvId::index(3);

@@ -1,8 +1,8 @@
 //! catchds-schemas: what crosses a process boundary in catchds.
 //!
 //! - [`messages`]: the payloads of the keys in DESIGN.md's table ([`JointState`],
-//!   [`JointCommand`], [`BallObservation`], [`CatchPlan`], [`ResetRequest`]/[`ResetReply`],
-//!   [`EpisodeEvent`]).
+//!   [`JointCommand`], [`BallObservation`], [`CatchPlan`], [`BallPrediction`],
+//!   [`ResetRequest`]/[`ResetReply`], [`EpisodeEvent`]).
 //! - [`codec`]: the only way to turn them into bytes and back (MessagePack with named
 //!   fields, strict typed decoding, [`PROTOCOL_VERSION`]).
 //! - [`keys`]: every Zenoh key expression, built from a validated [`keys::RobotName`].

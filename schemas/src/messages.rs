@@ -183,6 +183,76 @@ impl Message for CatchPlan {
     }
 }
 
+/// Most points a [`BallPrediction`] carries.
+pub const MAX_PREDICTION_POINTS: usize = 64;
+
+/// `catchds/{robot}/catch/prediction`: the ball path the catcher planned on this tick,
+/// published beside `catch/plan` while it tracks or reaches (for plots and for clients;
+/// nothing in catchds acts on it). Point k is the predicted ball centre at
+/// `stamp_s + k · dt_s`, root frame \[m\].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BallPrediction {
+    /// Protocol version ([`PROTOCOL_VERSION`]).
+    pub version: u16,
+    /// Controller time of the first point \[s\].
+    pub stamp_s: f64,
+    /// Time between points \[s\], > 0.
+    pub dt_s: f64,
+    /// Predicted ball centres \[m\], at most [`MAX_PREDICTION_POINTS`].
+    pub positions_m: Vec<[f64; 3]>,
+}
+
+impl BallPrediction {
+    /// An empty prediction with room for [`MAX_PREDICTION_POINTS`] points.
+    pub fn new(stamp_s: f64, dt_s: f64) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            stamp_s,
+            dt_s,
+            positions_m: Vec::with_capacity(MAX_PREDICTION_POINTS),
+        }
+    }
+}
+
+impl Message for BallPrediction {
+    const NAME: &'static str = "BallPrediction";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), CodecError> {
+        finite(Self::NAME, "stamp_s", self.stamp_s)?;
+        finite(Self::NAME, "dt_s", self.dt_s)?;
+        if self.dt_s <= 0.0 {
+            return Err(CodecError::Invalid {
+                message: Self::NAME,
+                field: "dt_s",
+                reason: format!("{} s between points: must be > 0", self.dt_s),
+            });
+        }
+        if self.positions_m.len() > MAX_PREDICTION_POINTS {
+            return Err(CodecError::Invalid {
+                message: Self::NAME,
+                field: "positions_m",
+                reason: format!(
+                    "{} points: at most {MAX_PREDICTION_POINTS}",
+                    self.positions_m.len()
+                ),
+            });
+        }
+        for (k, p) in self.positions_m.iter().enumerate() {
+            if let Some(i) = p.iter().position(|v| !v.is_finite()) {
+                return Err(CodecError::NonFinite {
+                    message: Self::NAME,
+                    field: format!("positions_m[{k}][{i}]"),
+                    value: p[i],
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Longest scenario name accepted in a [`ResetRequest`].
 pub const MAX_SCENARIO_NAME: usize = 128;
 

@@ -347,6 +347,32 @@ fn non_finite_values_are_refused_with_their_index() {
 }
 
 #[test]
+fn a_prediction_with_a_bad_step_too_many_points_or_a_non_finite_point_is_refused() {
+    let mut p = BallPrediction::new(0.5, 0.05);
+    p.positions_m.extend([[-1.0, 0.2, 0.3], [-0.9, 0.2, 0.28]]);
+    assert_eq!(codec::decode::<BallPrediction>(&codec::encode(&p)).unwrap(), p);
+    let mut nan = p.clone();
+    nan.positions_m[1][2] = f64::NAN;
+    let err = codec::decode::<BallPrediction>(&codec::encode(&nan)).unwrap_err();
+    assert!(
+        matches!(&err, CodecError::NonFinite { field, .. } if field == "positions_m[1][2]"),
+        "{err:?}"
+    );
+    for dt in [0.0, -0.01, f64::NAN] {
+        let mut bad = p.clone();
+        bad.dt_s = dt;
+        let err = codec::decode::<BallPrediction>(&codec::encode(&bad)).unwrap_err();
+        assert!(err.to_string().contains("dt_s"), "{err}");
+    }
+    let mut long = p.clone();
+    long.positions_m = vec![[0.0; 3]; MAX_PREDICTION_POINTS + 1];
+    let err = codec::decode::<BallPrediction>(&codec::encode(&long)).unwrap_err();
+    assert!(err.to_string().contains("at most 64"), "{err}");
+    long.positions_m.pop();
+    assert!(codec::decode::<BallPrediction>(&codec::encode(&long)).is_ok());
+}
+
+#[test]
 fn trailing_bytes_missing_and_unknown_fields_are_refused() {
     let mut bytes = codec::encode(&reset_reply());
     bytes.push(0xc0);
@@ -424,6 +450,14 @@ proptest! {
     }
 
     #[test]
+    fn ball_prediction_round_trips(stamp in finite(), dt in 1e-3f64..1.0,
+                                   pts in prop::collection::vec(prop::array::uniform3(finite()), 0..=64)) {
+        let mut m = BallPrediction::new(stamp, dt);
+        m.positions_m = pts;
+        prop_assert_eq!(codec::decode::<BallPrediction>(&codec::encode(&m)).unwrap(), m);
+    }
+
+    #[test]
     fn reset_round_trips(name in "[A-Za-z0-9_-]{1,40}", seed in any::<u64>(), ep in any::<u64>(), stamp in finite()) {
         let r = ResetRequest::new(name.clone(), seed);
         prop_assert_eq!(codec::decode::<ResetRequest>(&codec::encode(&r)).unwrap(), r);
@@ -446,5 +480,6 @@ proptest! {
         let _ = codec::decode::<JointState>(&bytes);
         let _ = codec::decode::<EpisodeEvent>(&bytes);
         let _ = codec::decode::<CatchPlan>(&bytes);
+        let _ = codec::decode::<BallPrediction>(&bytes);
     }
 }
