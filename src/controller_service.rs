@@ -1,8 +1,9 @@
 //! The controller service (issue 6, deliverable 5): the [`Catcher`] behind the robot's keys.
 //!
 //! Subscribes `catchds/{robot}/ball/observation` and `catchds/{robot}/right_arm/state`,
-//! publishes `catchds/{robot}/right_arm/command` (50 Hz) and `catchds/{robot}/catch/plan`,
-//! and holds the liveliness token `catchds/@alive/{robot}/controller`. It is driven by the
+//! publishes `catchds/{robot}/right_arm/command` (50 Hz), `catchds/{robot}/catch/plan` and,
+//! while the catcher tracks or reaches, the ball path it planned on,
+//! `catchds/{robot}/catch/prediction` ([`BallPrediction`]), and holds the liveliness token `catchds/@alive/{robot}/controller`. It is driven by the
 //! joint-state stream alone: it ticks on the first state at or after each 20 ms boundary of
 //! the states' own clock and stamps its command with that state's stamp, so it runs the
 //! same against the realtime physics, the lockstep physics (which waits for that stamp) and
@@ -26,10 +27,13 @@ use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
+use catchds_controller::ball::PathPoint;
 use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
-use catchds_schemas::messages::{BallObservation, JointCommand, JointState, Phase};
+use catchds_schemas::messages::{
+    BallObservation, BallPrediction, JointCommand, JointState, MAX_PREDICTION_POINTS, Phase,
+};
 use catchds_schemas::robot::BOARD_DOF;
 use zenoh::Session;
 
@@ -89,6 +93,32 @@ fn refuse(
     }
 }
 
+/// Fills `out` with `path`, the catcher's prediction, if it was made at `stamp_s` (its
+/// first point is then): every k-th point, k as small as keeps it within
+/// [`MAX_PREDICTION_POINTS`]. False, `out` unchanged, for an older or a non-finite path.
+fn fill_prediction(path: &[PathPoint], stamp_s: f64, out: &mut BallPrediction) -> bool {
+    let (Some(first), Some(second)) = (path.first(), path.get(1)) else {
+        return false;
+    };
+    let stride = path.len().div_ceil(MAX_PREDICTION_POINTS);
+    let dt_s = (second.t_s - first.t_s) * stride as f64;
+    if (first.t_s - stamp_s).abs() > 1e-6
+        || !(dt_s.is_finite() && dt_s > 0.0)
+        || path.iter().any(|p| !p.position_m.iter().all(|v| v.is_finite()))
+    {
+        return false;
+    }
+    out.stamp_s = first.t_s;
+    out.dt_s = dt_s;
+    out.positions_m.clear();
+    out.positions_m.extend(
+        path.iter()
+            .step_by(stride)
+            .map(|p| <[f64; 3]>::from(p.position_m)),
+    );
+    true
+}
+
 /// Runs the controller on `session` until `shutdown` completes.
 pub async fn run(
     session: &Session,
@@ -106,6 +136,11 @@ pub async fn run(
         .map_err(z)?;
     let plans = session
         .declare_publisher(keys::catch_plan(&robot))
+        .encoding(ENCODING)
+        .await
+        .map_err(z)?;
+    let predictions = session
+        .declare_publisher(keys::catch_prediction(&robot))
         .encoding(ENCODING)
         .await
         .map_err(z)?;
@@ -132,6 +167,8 @@ pub async fn run(
     let mut answered_s = f64::NAN;
     let mut answered_q = [0.0; BOARD_DOF];
     let mut answered_plan = Vec::with_capacity(512);
+    let mut prediction = BallPrediction::new(0.0, period);
+    let mut prediction_buf = Vec::with_capacity(2048);
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
@@ -203,6 +240,14 @@ pub async fn run(
                 if let Err(e) = plans.put(answered_plan.as_slice()).await {
                     tracing::warn!("publishing a plan: {e}");
                 }
+                if matches!(out.phase, Phase::Track | Phase::Reach)
+                    && fill_prediction(catcher.predicted_path(), js.stamp_s, &mut prediction)
+                {
+                    codec::encode_into(&prediction, &mut prediction_buf);
+                    if let Err(e) = predictions.put(prediction_buf.as_slice()).await {
+                        tracing::warn!("publishing a prediction: {e}");
+                    }
+                }
                 answered_s = js.stamp_s;
                 answered_q = out.command;
                 let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
@@ -217,4 +262,58 @@ pub async fn run(
     drop(token);
     tracing::info!("controller service stopped");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn path(t0: f64, n: usize) -> Vec<PathPoint> {
+        (0..n)
+            .map(|k| {
+                let t = t0 + 0.01 * k as f64;
+                PathPoint {
+                    t_s: t,
+                    position_m: Vector3::new(-1.0 + t, 0.2, 0.5 - 4.9 * t * t),
+                    velocity_m_s: Vector3::new(1.0, 0.0, -9.8 * t),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_prediction_is_the_path_of_this_tick_thinned_to_at_most_64_points() {
+        let mut out = BallPrediction::new(0.0, 0.02);
+        let p = path(0.4, 151);
+        assert!(fill_prediction(&p, 0.4, &mut out));
+        assert_eq!(out.positions_m.len(), 51);
+        assert!((out.dt_s - 0.03).abs() < 1e-9, "{}", out.dt_s);
+        assert_eq!(out.stamp_s, 0.4);
+        assert_eq!(out.positions_m[50], <[f64; 3]>::from(p[150].position_m));
+        assert!(codec::decode::<BallPrediction>(&codec::encode(&out)).is_ok());
+        let short = path(0.4, 64);
+        assert!(fill_prediction(&short, 0.4, &mut out));
+        assert_eq!(out.positions_m.len(), 64);
+        assert!((out.dt_s - 0.01).abs() < 1e-9);
+    }
+
+    #[test]
+    fn an_older_path_or_a_non_finite_one_is_not_published() {
+        let mut out = BallPrediction::new(0.0, 0.02);
+        assert!(
+            !fill_prediction(&path(0.4, 100), 0.42, &mut out),
+            "made a tick earlier"
+        );
+        assert!(
+            !fill_prediction(&path(0.4, 1), 0.4, &mut out),
+            "one point has no step"
+        );
+        assert!(!fill_prediction(&[], 0.4, &mut out));
+        let mut bad = path(0.4, 100);
+        bad[7].position_m.y = f64::NAN;
+        assert!(!fill_prediction(&bad, 0.4, &mut out));
+        assert!(out.positions_m.is_empty(), "out is unchanged");
+    }
 }
