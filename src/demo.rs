@@ -43,8 +43,8 @@ use catchds_physics::sim::Sim;
 use catchds_schemas::codec::{self, Message};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{
-    CatchPlan, EpisodeEvent, JointCommand, JointState, Outcome, Phase, ResetReply, ResetRequest,
-    ServiceError, StepReply, StepRequest,
+    BallPrediction, CatchPlan, EpisodeEvent, JointCommand, JointState, Outcome, Phase, ResetReply,
+    ResetRequest, ServiceError, StepReply, StepRequest,
 };
 use catchds_schemas::robot::ArmVersion;
 use serde::Serialize;
@@ -419,6 +419,11 @@ async fn wait_alive(
     )
 }
 
+/// Drops whatever `sub` has queued, undecoded.
+fn discard(sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>) {
+    while let Ok(Some(_)) = sub.try_recv() {}
+}
+
 fn drain<M: Message>(
     sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
 ) -> Vec<M> {
@@ -435,6 +440,9 @@ fn drain<M: Message>(
 pub struct Seen {
     /// The controller's plans.
     pub plans: Vec<CatchPlan>,
+    /// The ball paths the controller planned on (`catch/prediction`), kept for the trials
+    /// the plots draw ([`crate::demo_plot::SHOWN`] per scene, with `--out`), else empty.
+    pub predictions: Vec<BallPrediction>,
     /// The end-of-episode event.
     pub event: Option<EpisodeEvent>,
     /// The joint states.
@@ -564,6 +572,7 @@ type Fifo = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh:
 struct Wire {
     events: Fifo,
     plans: Fifo,
+    predictions: Fifo,
     states: Fifo,
     commands: Fifo,
 }
@@ -581,7 +590,8 @@ async fn command_seen(sub: &Fifo, stamp_s: f64, timeout: Duration) -> bool {
     false
 }
 
-/// Runs one trial over the keys; returns what was seen and the end time.
+/// Runs one trial over the keys; returns what was seen (the predictions only if
+/// `keep_predictions`) and the end time.
 async fn run_trial(
     session: &Session,
     robot: &RobotName,
@@ -589,9 +599,11 @@ async fn run_trial(
     scenario: &Scenario,
     seed: u64,
     realtime: bool,
+    keep_predictions: bool,
 ) -> anyhow::Result<(Seen, f64)> {
     let timeout = Duration::from_secs(10);
     let _ = drain::<CatchPlan>(&wire.plans);
+    discard(&wire.predictions);
     let _ = drain::<EpisodeEvent>(&wire.events);
     let _ = drain::<JointState>(&wire.states);
     let _ = drain::<JointCommand>(&wire.commands);
@@ -663,8 +675,22 @@ async fn run_trial(
     // Plans of the last tick may still be in flight.
     tokio::time::sleep(Duration::from_millis(5)).await;
     let plans = drain::<CatchPlan>(&wire.plans);
+    let predictions = if keep_predictions {
+        drain::<BallPrediction>(&wire.predictions)
+    } else {
+        discard(&wire.predictions);
+        Vec::new()
+    };
     let states = drain::<JointState>(&wire.states);
-    Ok((Seen { plans, event, states }, end))
+    Ok((
+        Seen {
+            plans,
+            predictions,
+            event,
+            states,
+        },
+        end,
+    ))
 }
 
 /// Runs `catchds demo`.
@@ -757,6 +783,11 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
                 .with(fifo())
                 .await
                 .map_err(z)?,
+            predictions: session
+                .declare_subscriber(keys::catch_prediction(&robot))
+                .with(fifo())
+                .await
+                .map_err(z)?,
             states: session
                 .declare_subscriber(keys::joint_state(&robot))
                 .with(fifo())
@@ -782,7 +813,8 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
             for i in 0..args.trials {
                 let seed = args.seed + i as u64;
                 let truth = judge.truth(scenario, seed)?;
-                let (seen, end) = run_trial(&session, &robot, &wire, scenario, seed, args.realtime)
+                let keep = args.out.is_some() && i < crate::demo_plot::SHOWN;
+                let (seen, end) = run_trial(&session, &robot, &wire, scenario, seed, args.realtime, keep)
                     .await
                     .with_context(|| format!("trial {} of `{}` (seed {seed})", i + 1, scenario.name))?;
                 let trial = trial_metrics(&scenario.name, seed, &truth, &seen, end);
@@ -938,6 +970,8 @@ pub struct TrialView<'a> {
     pub truth: &'a [PathPoint],
     /// Planned catch points over time: (stamp, target position).
     pub plans: Vec<(f64, [f64; 3])>,
+    /// The ball paths the controller planned on, oldest first.
+    pub predictions: &'a [BallPrediction],
     /// Joint states seen (for the hand's path by FK).
     pub states: &'a [JointState],
 }
@@ -954,6 +988,7 @@ pub fn views(rows: &[(Trial, Truth, Seen)]) -> Vec<TrialView<'_>> {
                 .filter(|p| p.catchable)
                 .map(|p| (p.stamp_s, [p.target[0], p.target[1], p.target[2]]))
                 .collect(),
+            predictions: &seen.predictions,
             states: &seen.states,
         })
         .collect()

@@ -1,20 +1,54 @@
 //! The plots of `catchds demo --out DIR`: for the first trials of each scene, the hand's
-//! path (FK of the joint states that crossed the network) against the true ball path and
-//! the catch points the controller planned over time, seen from the side (x–z) and from
-//! above (x–y); and the success rates by scene.
+//! path (FK of the joint states that crossed the network) against the true ball path, the
+//! ball paths the controller predicted (`catch/prediction`, one every 0.1 s of tracking and
+//! reaching, at most [`PREDICTIONS_SHOWN`]) and the catch points it planned over time, seen
+//! from the side (x–z) and from above (x–y); and the success rates by scene.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context as _;
 use catchds_controller::kinematics::ArmKinematics;
+use catchds_schemas::messages::BallPrediction;
 use catchds_schemas::robot::{ARM_DOF, ArmVersion, TORSO_DOF};
 
 use crate::demo::{SceneSummary, Trial, Truth, views};
 use crate::plot::{self, Color, Figure, Legend, Panel, Series};
 
 /// Trials drawn per scene.
-const SHOWN: usize = 3;
+pub const SHOWN: usize = 3;
+/// The x range of the path plots \[m\] (front is −x).
+const X_RANGE: (f64, f64) = (-1.5, 0.3);
+/// Predicted paths drawn per trial, at most.
+pub const PREDICTIONS_SHOWN: usize = 12;
+/// Least time between two predicted paths drawn \[s\].
+const PREDICTION_SPACING_S: f64 = 0.1;
+
+/// The predictions to draw: those of the trial's own episode (after the last time its
+/// stamps went back), one at least [`PREDICTION_SPACING_S`] after the one before, thinned
+/// evenly to [`PREDICTIONS_SHOWN`].
+fn predictions_to_draw(all: &[BallPrediction]) -> Vec<&BallPrediction> {
+    let start = all
+        .windows(2)
+        .rposition(|w| w[1].stamp_s < w[0].stamp_s)
+        .map_or(0, |i| i + 1);
+    let mut spaced: Vec<&BallPrediction> = Vec::new();
+    for p in &all[start..] {
+        if spaced
+            .last()
+            .is_none_or(|q| p.stamp_s - q.stamp_s >= PREDICTION_SPACING_S - 1e-9)
+            && !p.positions_m.is_empty()
+        {
+            spaced.push(p);
+        }
+    }
+    if spaced.len() <= PREDICTIONS_SHOWN {
+        return spaced;
+    }
+    (0..PREDICTIONS_SHOWN)
+        .map(|k| spaced[k * (spaced.len() - 1) / (PREDICTIONS_SHOWN - 1)])
+        .collect()
+}
 
 /// Writes `paths_<scene>.png` (+ `.svg`) per scene and `success.png`.
 pub fn write<'a>(
@@ -25,7 +59,7 @@ pub fn write<'a>(
     let kin = ArmKinematics::icub(ArmVersion::V2);
     for (name, rows) in scenes {
         let mut fig = Figure::new(format!(
-            "{name}: hand path (blue) vs true ball path (grey) and planned catch points (green)"
+            "{name}: hand (blue), ball true (grey) / predicted (orange), planned catch (green)"
         ))
         .columns(2)
         .size(1400, 500 * SHOWN.min(rows.len()).max(1) as u32);
@@ -44,6 +78,7 @@ pub fn write<'a>(
                 .collect();
             let ball: Vec<[f64; 3]> = v.truth.iter().map(|p| p.position_m.into()).collect();
             let plans: Vec<[f64; 3]> = v.plans.iter().map(|p| p.1).collect();
+            let predicted = predictions_to_draw(v.predictions);
             let title = format!(
                 "seed {}: {:?}{}",
                 v.trial.seed,
@@ -52,14 +87,33 @@ pub fn write<'a>(
             );
             for (ax, label) in [(2usize, "z [m]"), (1, "y [m]")] {
                 let pick = |pts: &[[f64; 3]]| pts.iter().map(|p| (p[0], p[ax])).collect::<Vec<_>>();
-                let panel = Panel::new(format!("{title} — x–{}", if ax == 2 { "z" } else { "y" }))
+                // The vertical range of what was, not of what was predicted: a prediction
+                // runs on below the floor and past the robot, and is cut at the frame.
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for (x, y) in pick(&ball).into_iter().chain(pick(&hand)).chain(pick(&plans)) {
+                    if (X_RANGE.0..=X_RANGE.1).contains(&x) && y.is_finite() {
+                        lo = lo.min(y);
+                        hi = hi.max(y);
+                    }
+                }
+                let pad = (0.1 * (hi - lo)).max(0.05);
+                let mut panel = Panel::new(format!("{title} — x–{}", if ax == 2 { "z" } else { "y" }))
                     .xlabel("x [m] (front is −x)")
                     .ylabel(label)
                     .series(
                         Series::new(pick(&ball), Color::GREY)
                             .width(2.0)
                             .label("ball (true)"),
-                    )
+                    );
+                for (k, p) in predicted.iter().enumerate() {
+                    let line = Series::new(pick(&p.positions_m), plot::palette(3)).width(0.8);
+                    panel = panel.series(if k == 0 {
+                        line.label("ball (predicted, every 0.1 s)")
+                    } else {
+                        line
+                    });
+                }
+                let panel = panel
                     .series(
                         Series::new(pick(&hand), plot::palette(0))
                             .width(2.2)
@@ -71,12 +125,17 @@ pub fn write<'a>(
                             .dashed()
                             .label("planned catch point"),
                     )
-                    .x_range(-1.5, 0.3)
+                    .x_range(X_RANGE.0, X_RANGE.1)
                     .legend(if ax == 2 {
                         Legend::UpperLeft
                     } else {
                         Legend::Hidden
                     });
+                let panel = if lo.is_finite() && hi.is_finite() {
+                    panel.y_range(lo - pad, hi + pad)
+                } else {
+                    panel
+                };
                 fig = fig.panel(panel);
             }
         }
