@@ -187,3 +187,47 @@ pub fn write<'a>(
         .context("writing the success plot")?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(stamps: &[f64]) -> Vec<BallPrediction> {
+        stamps
+            .iter()
+            .map(|&t| {
+                let mut p = BallPrediction::new(t, 0.03);
+                p.positions_m.push([t, 0.0, 0.0]);
+                p
+            })
+            .collect()
+    }
+
+    fn stamps(drawn: &[&BallPrediction]) -> Vec<f64> {
+        drawn.iter().map(|p| p.stamp_s).collect()
+    }
+
+    #[test]
+    fn predictions_drawn_are_the_episode_s_own_one_every_tenth_of_a_second() {
+        // A late one of the episode before (stamp 2.0), then 0.0, 0.02, … 0.3.
+        let mut all = at(&[2.0]);
+        all.extend(at(&(0..16).map(|k| 0.02 * k as f64).collect::<Vec<_>>()));
+        assert_eq!(stamps(&predictions_to_draw(&all)), [0.0, 0.1, 0.2, 0.3]);
+        // An empty prediction is skipped.
+        let mut gap = at(&[0.0, 0.1]);
+        gap[1].positions_m.clear();
+        gap.extend(at(&[0.12]));
+        assert_eq!(stamps(&predictions_to_draw(&gap)), [0.0, 0.12]);
+        assert!(predictions_to_draw(&[]).is_empty());
+    }
+
+    #[test]
+    fn a_long_trial_s_predictions_are_thinned_evenly_to_the_most_drawn() {
+        let all = at(&(0..80).map(|k| 0.1 * k as f64).collect::<Vec<_>>());
+        let drawn = stamps(&predictions_to_draw(&all));
+        assert_eq!(drawn.len(), PREDICTIONS_SHOWN);
+        assert_eq!(drawn[0], 0.0);
+        assert!((drawn[PREDICTIONS_SHOWN - 1] - 7.9).abs() < 1e-9, "{drawn:?}");
+        assert!(drawn.windows(2).all(|w| w[1] > w[0]), "{drawn:?}");
+    }
+}
