@@ -3,11 +3,12 @@
 //! Subscribes `catchds/{robot}/ball/observation` and `catchds/{robot}/right_arm/state`,
 //! publishes `catchds/{robot}/right_arm/command` (50 Hz), `catchds/{robot}/catch/plan` and,
 //! while the catcher tracks or reaches, the ball path it planned on,
-//! `catchds/{robot}/catch/prediction` ([`BallPrediction`]), and holds the liveliness token `catchds/@alive/{robot}/controller`. It is driven by the
-//! joint-state stream alone: it ticks on the first state at or after each 20 ms boundary of
-//! the states' own clock and stamps its command with that state's stamp, so it runs the
-//! same against the realtime physics, the lockstep physics (which waits for that stamp) and
-//! the real robot. Nothing in it knows whether `{robot}` is simulated.
+//! `catchds/{robot}/catch/prediction` ([`BallPrediction`]), and holds the liveliness token
+//! `catchds/@alive/{robot}/controller`. It is driven by the joint-state stream alone: it
+//! ticks on the first state at or after each 20 ms boundary of the states' own clock and
+//! stamps its command with that state's stamp, so it runs the same against the realtime
+//! physics, the lockstep physics (which waits for that stamp) and the real robot. Nothing
+//! in it knows whether `{robot}` is simulated.
 //!
 //! The joint states' stamps are the robot's clock, and the ball observations are checked
 //! against it: an observation before the first state is refused (its time cannot be

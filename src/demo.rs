@@ -420,7 +420,7 @@ async fn wait_alive(
 }
 
 /// Drops whatever `sub` has queued, undecoded.
-fn discard(sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>) {
+fn discard(sub: &Fifo) {
     while let Ok(Some(_)) = sub.try_recv() {}
 }
 

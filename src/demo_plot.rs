@@ -20,7 +20,7 @@ pub const SHOWN: usize = 3;
 /// The x range of the path plots \[m\] (front is −x).
 const X_RANGE: (f64, f64) = (-1.5, 0.3);
 /// Predicted paths drawn per trial, at most.
-pub const PREDICTIONS_SHOWN: usize = 12;
+const PREDICTIONS_SHOWN: usize = 12;
 /// Least time between two predicted paths drawn \[s\].
 const PREDICTION_SPACING_S: f64 = 0.1;
 
@@ -108,7 +108,7 @@ pub fn write<'a>(
                 for (k, p) in predicted.iter().enumerate() {
                     let line = Series::new(pick(&p.positions_m), plot::palette(3)).width(0.8);
                     panel = panel.series(if k == 0 {
-                        line.label("ball (predicted, every 0.1 s)")
+                        line.label(format!("ball (predicted, every {PREDICTION_SPACING_S} s)"))
                     } else {
                         line
                     });
