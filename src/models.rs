@@ -151,11 +151,13 @@ pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
         ));
         surfaces
     };
-    Ok(CatcherModels {
-        ds: TimedDs::new(&ds)?,
-        ball,
-        surfaces,
-    })
+    let ds = TimedDs::new(&ds).with_context(|| {
+        format!(
+            "refusing the DS model {}: the catcher needs the 7-D DS of ξ = [x; o; ρ] (delete it to retrain from {DEMOS})",
+            ds_path.display()
+        )
+    })?;
+    Ok(CatcherModels { ds, ball, surfaces })
 }
 
 /// The model directory: the flag, or the default.

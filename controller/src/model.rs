@@ -191,7 +191,7 @@ pub fn save_ds(ds: &Ds, training: Option<TrainReport>, path: &Path) -> Result<()
 
 /// Parses and checks a DS from JSON text; `origin` names it in errors.
 pub fn parse_ds(text: &str, origin: &str) -> Result<Ds, ModelError> {
-    from_json::<DsFile>(text, origin)?.into_ds(origin)
+    from_json::<DsFile>(text, origin, KIND_DS)?.into_ds(origin)
 }
 
 /// Reads, checks and builds a DS from `path`.
@@ -358,11 +358,29 @@ pub(crate) fn write_text(path: &Path, text: &str) -> Result<(), ModelError> {
 }
 
 /// Parses a model file's JSON text into its file form; `origin` names it in errors.
-pub(crate) fn from_json<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> Result<T, ModelError> {
-    serde_json::from_str(text).map_err(|e| ModelError::Json {
+pub(crate) fn from_json<T: serde::de::DeserializeOwned>(
+    text: &str,
+    origin: &str,
+    kind: &str,
+) -> Result<T, ModelError> {
+    let json = |e: serde_json::Error| ModelError::Json {
         path: origin.to_string(),
         reason: e.to_string(),
-    })
+    };
+    // The header first, so that a model of another kind (a ball model given as the DS)
+    // is named as such rather than reported as missing the fields of this kind.
+    let header: Header = serde_json::from_str(text).map_err(json)?;
+    if let (Some(version), Some(got)) = (header.format_version, header.kind.as_deref()) {
+        check_header(origin, version, got, kind)?;
+    }
+    serde_json::from_str(text).map_err(json)
+}
+
+/// The fields every model file starts with; the rest is left to the kind's own layout.
+#[derive(Deserialize)]
+struct Header {
+    format_version: Option<u32>,
+    kind: Option<String>,
 }
 
 #[cfg(test)]
@@ -430,6 +448,20 @@ mod tests {
         let mut v: serde_json::Value = serde_json::from_str(text).unwrap();
         f(&mut v);
         v.to_string()
+    }
+
+    #[test]
+    fn a_model_of_another_kind_is_named_by_its_kind_not_its_missing_fields() {
+        let ball = r#"{"format_version": 1, "kind": "ball_dynamics", "k": 1, "vrmse": 0.1}"#;
+        let err = parse_ds(ball, "m.json").unwrap_err().to_string();
+        assert!(err.contains("m.json: field `kind`"), "{err}");
+        assert!(
+            err.contains("\"ball_dynamics\", expected \"dynamical_system\""),
+            "{err}"
+        );
+        // Without a header, the layout's own error still names what is missing.
+        let err = parse_ds(r#"{"k": 1}"#, "m.json").unwrap_err().to_string();
+        assert!(err.contains("missing field"), "{err}");
     }
 
     #[test]

@@ -275,7 +275,7 @@ impl BallModel {
 
     /// Parses and checks a model from JSON text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ModelError> {
-        crate::model::from_json::<BallFile>(text, origin)?.into_model(origin)
+        crate::model::from_json::<BallFile>(text, origin, KIND_BALL)?.into_model(origin)
     }
 
     /// Reads, checks and builds a model from `path`.

@@ -432,7 +432,7 @@ impl Surfaces {
     }
     /// Parses and checks surfaces from JSON text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ModelError> {
-        crate::model::from_json::<SurfaceFile>(text, origin)?.into_surfaces(origin)
+        crate::model::from_json::<SurfaceFile>(text, origin, KIND_SURFACES)?.into_surfaces(origin)
     }
     /// Reads, checks and builds surfaces from `path`.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
