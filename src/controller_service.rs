@@ -29,7 +29,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use catchds_controller::ball::PathPoint;
-use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
+use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherError, CatcherModels};
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{
@@ -77,6 +77,32 @@ pub type SharedStats = Arc<Mutex<ControllerStats>>;
 
 /// Counts a refused message in the field of `stats` that `counter` picks, and logs it (the
 /// first ten, then every hundredth).
+/// Ball observations held for the next joint state at most (the first 80 ms of an episode
+/// at the physics service's 100 Hz, if the state of its first step is that late).
+const PENDING_OBSERVATIONS: usize = 8;
+
+/// Why an observation held for a joint state that never came is refused.
+const NO_STATE: &str = "no joint state yet: its time cannot be checked against the robot's clock";
+
+/// Gives `obs` to the catcher as received at the robot's time `last_stamp`, or up to the
+/// lead after it: one stamped further ahead is refused as from the future, one stamped
+/// behind as stale or out of order.
+fn observe_at(catcher: &mut Catcher, obs: &BallObservation, last_stamp: f64) -> Result<(), String> {
+    if !last_stamp.is_finite() {
+        return Err(NO_STATE.to_string());
+    }
+    let now = obs.stamp_s.clamp(last_stamp, last_stamp + MAX_BALL_LEAD_S);
+    catcher.observe_ball(obs, now).map_err(|e| match e {
+        // "refused a ball observation: " already says what the catcher's error would.
+        CatcherError::Observation(why) => why.to_string(),
+        other => other.to_string(),
+    })
+}
+
+fn refuse_observation(stats: &SharedStats, e: &dyn std::fmt::Display) {
+    refuse(stats, |s| &mut s.observations_refused, "ball observation", e);
+}
+
 fn refuse(
     stats: &SharedStats,
     counter: fn(&mut ControllerStats) -> &mut u64,
@@ -129,7 +155,7 @@ pub async fn run(
 ) -> anyhow::Result<()> {
     let robot = cfg.robot.clone();
     let mut catcher = Catcher::new(cfg.models, cfg.catcher)?;
-    let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
+    let z = crate::net::zenoh_error::<zenoh::Error>;
     let commands = session
         .declare_publisher(keys::joint_command(&robot))
         .encoding(ENCODING)
@@ -170,6 +196,9 @@ pub async fn run(
     let mut answered_plan = Vec::with_capacity(512);
     let mut prediction = BallPrediction::new(0.0, period);
     let mut prediction_buf = Vec::with_capacity(2048);
+    // Ball observations waiting for the next joint state (see the ball arm below).
+    let mut pending: Vec<BallObservation> = Vec::with_capacity(PENDING_OBSERVATIONS);
+    let max_age_s = catcher.config().filter.max_age_s;
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
@@ -177,20 +206,25 @@ pub async fn run(
             () = &mut shutdown => break,
             sample = balls.recv_async() => {
                 let Ok(sample) = sample else { break };
-                let result = codec::decode::<BallObservation>(&sample.payload().to_bytes())
-                    .map_err(|e| e.to_string())
-                    .and_then(|obs| {
-                        if !last_stamp.is_finite() {
-                            return Err("no joint state yet: its time cannot be checked against the robot's clock".to_string());
+                match codec::decode::<BallObservation>(&sample.payload().to_bytes()) {
+                    // Before the first joint state, or too old for the robot's clock: the
+                    // clock may have restarted (a new episode) with its first state still
+                    // on the way. Judged when the next state arrives.
+                    Ok(obs) if !last_stamp.is_finite() || last_stamp - obs.stamp_s > max_age_s => {
+                        if pending.len() == pending.capacity() {
+                            let oldest = pending.remove(0);
+                            if let Err(e) = observe_at(&mut catcher, &oldest, last_stamp) {
+                                refuse_observation(&stats, &e);
+                            }
                         }
-                        // Received at the robot's time, or up to the lead after it: one
-                        // stamped further ahead is refused as from the future, one stamped
-                        // behind as stale or out of order.
-                        let now = obs.stamp_s.clamp(last_stamp, last_stamp + MAX_BALL_LEAD_S);
-                        catcher.observe_ball(&obs, now).map_err(|e| e.to_string())
-                    });
-                if let Err(e) = result {
-                    refuse(&stats, |s| &mut s.observations_refused, "ball observation", &e);
+                        pending.push(obs);
+                    }
+                    Ok(obs) => {
+                        if let Err(e) = observe_at(&mut catcher, &obs, last_stamp) {
+                            refuse_observation(&stats, &e);
+                        }
+                    }
+                    Err(e) => refuse_observation(&stats, &e),
                 }
             },
             sample = states.recv_async() => {
@@ -212,6 +246,11 @@ pub async fn run(
                 if let Err(e) = catcher.observe_joints(&js) {
                     refuse(&stats, |s| &mut s.states_refused, "joint state", &e);
                     continue;
+                }
+                for obs in pending.drain(..) {
+                    if let Err(e) = observe_at(&mut catcher, &obs, last_stamp) {
+                        refuse_observation(&stats, &e);
+                    }
                 }
                 if js.stamp_s + 1e-6 < next_tick {
                     if (js.stamp_s - answered_s).abs() <= 1e-9 {

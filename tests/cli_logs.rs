@@ -39,3 +39,32 @@ fn the_demo_logs_nothing_by_default_and_never_colours_a_pipe() {
     );
     assert!(!loud.contains('\u{1b}'), "escape codes in a pipe:\n{loud:?}");
 }
+
+#[test]
+fn a_realtime_demo_refuses_no_observation_at_the_start_of_an_episode() {
+    // In real time the physics service does not wait for the controller: the first ball
+    // observation of an episode can reach the controller before the episode's first joint
+    // state, which resets the catcher. It must wait for that state, not be refused against
+    // the last episode's clock (or against none, at the start).
+    let out = common::catchds()
+        .env_remove("RUST_LOG")
+        .env_remove("ZENOH_CONFIG")
+        .args([
+            "demo",
+            "--scenario",
+            "throw",
+            "--trials",
+            "2",
+            "--realtime",
+            "--log",
+            "warn",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "demo failed ({}):\n{err}", out.status);
+    assert!(
+        !err.contains("refused a ball observation"),
+        "observations refused in a clean realtime run:\n{err}"
+    );
+}
