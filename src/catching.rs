@@ -35,12 +35,17 @@ pub struct ControllerArgs {
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
     /// with the palm tilted beyond 11° waits for 10 anyway); more leaves more uncatchable
     /// balls alone but starts later and catches fewer (controller/CATCHER.md).
-    #[arg(long, default_value_t = 1, value_name = "N")]
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     accept_ticks: usize,
 }
 
 /// Runs `catchds controller`.
 pub fn controller(args: ControllerArgs) -> anyhow::Result<()> {
+    let catcher = CatcherConfig {
+        accept_ticks: args.accept_ticks,
+        ..CatcherConfig::default()
+    };
+    catcher.validate()?;
     let models = crate::models::load_or_train(&crate::models::dir(&args.models))?;
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
     let rt = crate::net::runtime()?;
@@ -50,10 +55,7 @@ pub fn controller(args: ControllerArgs) -> anyhow::Result<()> {
         let cfg = ControllerConfig {
             robot,
             models,
-            catcher: CatcherConfig {
-                accept_ticks: args.accept_ticks,
-                ..CatcherConfig::default()
-            },
+            catcher,
         };
         controller_service::run(&session, cfg, stats.clone(), shutdown_signal()).await?;
         let s = stats.lock().unwrap_or_else(|p| p.into_inner()).clone();
@@ -62,7 +64,7 @@ pub fn controller(args: ControllerArgs) -> anyhow::Result<()> {
             "controller: {} ticks (p50 {p50:.0} µs, p99 {p99:.0} µs), {} episodes, {} observations and {} states refused",
             s.ticks, s.episodes, s.observations_refused, s.states_refused
         );
-        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        session.close().await.map_err(crate::net::zenoh_error)?;
         Ok(())
     })
 }
@@ -210,6 +212,7 @@ pub fn record_throws(args: RecordThrowsArgs) -> anyhow::Result<()> {
         bail!("--count {}: give 1..=10000 throws", args.count);
     }
     let scenario = load_scenario(&args.scenario)?;
+    crate::outputs::file("--out", &args.out)?;
     let (observed, _) = record_many(&scenario, args.count, args.seed)?;
     observed.save(&args.out)?;
     eprintln!(
@@ -252,6 +255,7 @@ fn components(s: &str) -> Result<usize, String> {
 /// Runs `catchds train ball`.
 pub fn train_ball(args: TrainBallArgs) -> anyhow::Result<()> {
     let throws = Throws::load(&args.throws)?;
+    crate::outputs::file("--out", &args.out)?;
     let cfg = BallModelConfig {
         k: args.k,
         seed: args.seed,
@@ -293,6 +297,7 @@ pub struct TrainSurfacesArgs {
 pub fn train_surfaces(args: TrainSurfacesArgs) -> anyhow::Result<()> {
     let throws = Throws::load(&args.throws)?;
     let flight = BallModel::load(&args.ball)?;
+    crate::outputs::file("--out", &args.out)?;
     let surfaces = Surfaces::fit(&throws, &flight, &SurfaceConfig::default())
         .with_context(|| format!("learning the surfaces of {}", args.throws.display()))?;
     surfaces.save(&args.out)?;
@@ -341,6 +346,9 @@ impl std::str::FromStr for ObjectSpec {
             mass_kg: None,
             drag: None,
         };
+        if s.trim().is_empty() {
+            return Err("give at least one of radius=R, mass=M, drag=C".into());
+        }
         for part in s.split(',').filter(|p| !p.trim().is_empty()) {
             let (k, v) = part
                 .split_once('=')
@@ -351,11 +359,14 @@ impl std::str::FromStr for ObjectSpec {
                 .ok()
                 .filter(|x: &f64| x.is_finite() && *x > 0.0)
                 .ok_or_else(|| format!("{part:?}: the value must be a positive number"))?;
-            match k.trim() {
-                "radius" => o.radius_m = Some(v),
-                "mass" => o.mass_kg = Some(v),
-                "drag" => o.drag = Some(v),
+            let slot = match k.trim() {
+                "radius" => &mut o.radius_m,
+                "mass" => &mut o.mass_kg,
+                "drag" => &mut o.drag,
                 other => return Err(format!("unknown object key {other:?}: use radius, mass, drag")),
+            };
+            if slot.replace(v).is_some() {
+                return Err(format!("{:?} is given twice", k.trim()));
             }
         }
         Ok(o)
@@ -388,6 +399,13 @@ pub struct BenchBallArgs {
 
 /// Runs `catchds bench ball`.
 pub fn bench_ball(args: BenchBallArgs) -> anyhow::Result<()> {
+    if args.train == 0 || args.test == 0 {
+        bail!(
+            "--train {} --test {}: give at least one throw of each",
+            args.train,
+            args.test
+        );
+    }
     let mut scenario = load_scenario(&args.scenario)?;
     if let Some(o) = args.object {
         let b = &mut scenario.world.ball;
@@ -408,8 +426,15 @@ pub fn bench_ball(args: BenchBallArgs) -> anyhow::Result<()> {
         args.train, args.test, scenario.name
     ));
     pb.enable_steady_tick(std::time::Duration::from_millis(120));
-    let (train, _) = record_many(&scenario, args.train, args.seed)?;
-    let (test, truth) = record_many(&scenario, args.test, args.seed + 100_000)?;
+    let object = |e: anyhow::Error| {
+        let b = &scenario.world.ball;
+        e.context(format!(
+            "simulating throws of the object r = {} m, m = {} kg, C_d = {} (an object this light or large for its mass can make the simulation diverge)",
+            b.radius_m, b.mass_kg, b.drag_coefficient
+        ))
+    };
+    let (train, _) = record_many(&scenario, args.train, args.seed).map_err(object)?;
+    let (test, truth) = record_many(&scenario, args.test, args.seed + 100_000).map_err(object)?;
     pb.finish_and_clear();
     // The recorded stamps are measurement times; the predictor at t₀ has only what the
     // sensor delivered by then, i.e. what was measured by t₀ − latency.
@@ -466,6 +491,47 @@ pub fn bench_ball(args: BenchBallArgs) -> anyhow::Result<()> {
                 p.mean_m / l.mean_m
             );
         }
+        let unscored: Vec<String> = eval
+            .learned
+            .horizons
+            .iter()
+            .filter(|h| h.count == 0)
+            .map(|h| format!("{} s", h.horizon_s))
+            .collect();
+        if !unscored.is_empty() {
+            println!(
+                "NaN: no held-out throw stays in flight long enough to score a prediction {} ahead",
+                unscored.join(", ")
+            );
+        }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ObjectSpec;
+
+    #[test]
+    fn an_object_spec_is_read_or_refused_with_the_reason() {
+        let o: ObjectSpec = "radius=0.2, mass=0.1,drag=0.47".parse().unwrap();
+        assert_eq!(
+            (o.radius_m, o.mass_kg, o.drag),
+            (Some(0.2), Some(0.1), Some(0.47))
+        );
+        let o: ObjectSpec = "mass=0.05".parse().unwrap();
+        assert_eq!((o.radius_m, o.mass_kg, o.drag), (None, Some(0.05), None));
+        for (spec, why) in [
+            ("", "at least one"),
+            (" ", "at least one"),
+            ("radius=0.2,radius=0.3", "given twice"),
+            ("radius", "key=value"),
+            ("radius=-1", "positive number"),
+            ("radius=nan", "positive number"),
+            ("colour=1", "unknown object key"),
+        ] {
+            let err = spec.parse::<ObjectSpec>().unwrap_err();
+            assert!(err.contains(why), "{spec:?}: {err}");
+        }
+    }
 }

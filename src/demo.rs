@@ -93,7 +93,7 @@ pub struct DemoArgs {
     /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
     /// with the palm tilted beyond 11° waits for 10 anyway); more leaves more uncatchable
     /// balls alone but starts later and catches fewer (controller/CATCHER.md).
-    #[arg(long, default_value_t = 1, value_name = "N")]
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     accept_ticks: usize,
 }
 
@@ -357,7 +357,7 @@ fn embedded_config() -> anyhow::Result<zenoh::Config> {
         ("scouting/multicast/enabled", "false"),
     ] {
         c.insert_json5(k, v)
-            .map_err(|e| anyhow::anyhow!("{e}"))
+            .map_err(crate::net::zenoh_error)
             .with_context(|| format!("embedded zenoh config {k}"))?;
     }
     Ok(c)
@@ -374,7 +374,7 @@ async fn ask<M: Message>(
         .payload(payload)
         .timeout(timeout)
         .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(crate::net::zenoh_error)?;
     let reply = replies
         .recv_async()
         .await
@@ -407,7 +407,7 @@ async fn wait_alive(
             .get(&key)
             .timeout(Duration::from_millis(300))
             .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            .map_err(crate::net::zenoh_error)?;
         if replies.recv_async().await.is_ok() {
             return Ok(());
         }
@@ -699,6 +699,9 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         bail!("--trials {}: give 1..=100000", args.trials);
     }
     let scenes = scenes(&args.scenario)?;
+    if let Some(dir) = &args.out {
+        crate::outputs::dir("--out", dir)?;
+    }
     if !args.attach && args.zenoh.is_set() {
         tracing::warn!(
             "--connect, --listen, --zenoh-config (ZENOH_CONFIG) and --mode apply only with --attach; \
@@ -710,6 +713,7 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         accept_ticks: args.accept_ticks,
         ..CatcherConfig::default()
     };
+    catcher_cfg.validate()?;
     let judge = Judge::new(catcher_cfg.catch)?;
     let models = if args.attach {
         None
@@ -724,7 +728,7 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         } else {
             zenoh::open(embedded_config()?)
                 .await
-                .map_err(|e| anyhow::anyhow!("{e}"))
+                .map_err(crate::net::zenoh_error)
                 .context("opening the in-process zenoh session")?
         };
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -766,9 +770,20 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
             }));
         }
         let wait = Duration::from_secs(if args.attach { 10 } else { 30 });
-        wait_alive(&session, &robot, "physics", wait).await?;
-        wait_alive(&session, &robot, "controller", wait).await?;
-        let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
+        let alive = async {
+            wait_alive(&session, &robot, "physics", wait).await?;
+            wait_alive(&session, &robot, "controller", wait).await
+        };
+        if let Err(e) = alive.await {
+            // An in-process service that stopped says why better than its silence does.
+            for task in tasks.iter_mut().filter(|t| t.is_finished()) {
+                if let Ok(Err(why)) = task.await {
+                    return Err(why.context("an in-process service stopped before it came up"));
+                }
+            }
+            return Err(e);
+        }
+        let z = crate::net::zenoh_error::<zenoh::Error>;
         // Deep queues: they are drained once per trial, and a full FIFO would block the
         // publisher (the physics service) until it is drained.
         let fifo = || zenoh::handlers::FifoChannel::new(1 << 16);
@@ -835,7 +850,7 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         for t in tasks {
             t.await??;
         }
-        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        session.close().await.map_err(crate::net::zenoh_error)?;
         anyhow::Ok((results, summaries))
     })?;
 

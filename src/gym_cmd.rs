@@ -65,6 +65,7 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
         bail!("--backend keys drives one robot: it serves exactly one env (--envs 1)");
     }
     catchds_bridge::server::check_idle_timeout(args.idle_timeout)?;
+    catchds_bridge::server::check_envs(args.envs)?;
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
     let scenario = load_scenario(&args.scenario)?;
     let models = if args.no_expert {
@@ -73,7 +74,7 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
         Some(crate::models::load_or_train(&crate::models::dir(&args.models))?)
     };
     let ctx = EnvContext::new(scenario, Vec::new(), models, args.seed)
-        .map_err(|e| anyhow::anyhow!("{e}"))
+        .map_err(anyhow::Error::msg)
         .context("building the envs")?;
     let cfg = ServerConfig {
         envs: args.envs,
@@ -98,7 +99,7 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
             "gym: {} resets, {} steps, {} batches, {} requests refused, {} envs reclaimed",
             stats.resets, stats.steps, stats.batches, stats.refused, stats.reclaimed
         );
-        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        session.close().await.map_err(crate::net::zenoh_error)?;
         Ok(())
     })
 }

@@ -10,6 +10,7 @@ mod gym_cmd;
 mod kin;
 mod models;
 mod net;
+mod outputs;
 mod physics_cmd;
 mod plot;
 mod progress;

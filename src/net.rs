@@ -10,7 +10,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::Context as _;
+use anyhow::{Context as _, bail};
 use catchds_schemas::keys;
 
 /// Zenoh session mode.
@@ -64,18 +64,42 @@ impl ZenohArgs {
     pub fn config(&self) -> anyhow::Result<zenoh::Config> {
         let mut config = match &self.zenoh_config {
             Some(path) => zenoh::Config::from_file(path)
-                .map_err(|e| anyhow::anyhow!("{e}"))
+                .map_err(zenoh_error)
                 .with_context(|| format!("reading zenoh configuration {}", path.display()))?,
             None => zenoh::Config::default(),
         };
         if let Some(mode) = self.mode {
             insert(&mut config, "mode", &format!("{:?}", mode.as_str()))?;
         }
+        for (flag, endpoints) in [("--connect", &self.connect), ("--listen", &self.listen)] {
+            for e in endpoints {
+                if let Err(why) = e.parse::<zenoh::config::EndPoint>() {
+                    bail!(
+                        "{flag} {e}: not a zenoh endpoint ({}); give PROTOCOL/ADDRESS:PORT, such as tcp/192.168.1.10:7447",
+                        zenoh_error(why)
+                    );
+                }
+            }
+        }
         if !self.connect.is_empty() {
             insert(&mut config, "connect/endpoints", &json_list(&self.connect))?;
         }
         if !self.listen.is_empty() {
             insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
+        }
+        // Zenoh's own message for a missing password file does not name it.
+        let key = "transport/auth/usrpwd/dictionary_file";
+        let dictionary = config
+            .get_json(key)
+            .ok()
+            .and_then(|v| serde_json::from_str::<Option<String>>(&v).ok());
+        if let Some(file) = dictionary.flatten()
+            && !std::path::Path::new(&file).is_file()
+        {
+            bail!(
+                "the zenoh configuration's {key} {file:?} does not exist (a relative path is taken from the working directory, {})",
+                std::env::current_dir().map_or_else(|_| "unknown".into(), |d| d.display().to_string())
+            );
         }
         Ok(config)
     }
@@ -85,8 +109,29 @@ impl ZenohArgs {
         let config = self.config()?;
         zenoh::open(config)
             .await
-            .map_err(|e| anyhow::anyhow!("{e}"))
+            .map_err(zenoh_error)
             .context("opening the zenoh session (check the --connect/--listen endpoints, --zenoh-config, and for a secured router the user name and password)")
+    }
+}
+
+/// A zenoh error as a user should read it: its message without the ` at …/file.rs:N.`
+/// with which zenoh ends it (the source line of the crate that raised it).
+pub fn zenoh_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("{}", without_source_location(&e.to_string()))
+}
+
+fn without_source_location(text: &str) -> &str {
+    let Some(at) = text.rfind(" at ") else {
+        return text;
+    };
+    let tail = text[at + 4..].trim_end_matches('.');
+    let is_location = tail.rsplit_once(':').is_some_and(|(file, line)| {
+        file.ends_with(".rs") && !line.is_empty() && line.bytes().all(|b| b.is_ascii_digit())
+    });
+    if is_location {
+        text[..at].trim_end_matches('.')
+    } else {
+        text
     }
 }
 
@@ -97,7 +142,7 @@ fn json_list(items: &[String]) -> String {
 fn insert(config: &mut zenoh::Config, key: &str, json5: &str) -> anyhow::Result<()> {
     config
         .insert_json5(key, json5)
-        .map_err(|e| anyhow::anyhow!("{e}"))
+        .map_err(zenoh_error)
         .with_context(|| format!("setting zenoh config `{key}` to {json5}"))
 }
 
@@ -130,7 +175,7 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
             .get(keys::alive_all())
             .timeout(Duration::from_secs_f64(args.timeout))
             .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            .map_err(zenoh_error)?;
         let mut alive = Vec::new();
         while let Ok(reply) = replies.recv_async().await {
             if let Ok(sample) = reply.result() {
@@ -147,7 +192,7 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
                 println!("{a}");
             }
         }
-        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        session.close().await.map_err(zenoh_error)?;
         Ok(())
     })
 }

@@ -44,7 +44,12 @@ pub struct PhysicsArgs {
     seed: u64,
     /// Realtime clock: start the next episode this many seconds after one ends; a negative
     /// value waits for a reset instead.
-    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_name = "SECONDS",
+        allow_negative_numbers = true
+    )]
     auto_reset: f64,
 }
 
@@ -80,7 +85,8 @@ pub async fn shutdown_signal() {
     {
         let _ = ctrl_c.await;
     }
-    tracing::info!("shutting down");
+    // Every service waits here: the line names the binary, not this module.
+    tracing::info!(target: "catchds", "shutting down");
 }
 
 /// Runs `catchds physics`.
@@ -119,7 +125,7 @@ pub fn physics(args: PhysicsArgs) -> anyhow::Result<()> {
             stats.watchdog_trips,
             stats.faults
         );
-        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        session.close().await.map_err(crate::net::zenoh_error)?;
         Ok(())
     })
 }
@@ -133,8 +139,8 @@ pub struct SimArgs {
     /// Seed of the episode.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Simulated duration, in seconds.
-    #[arg(long, default_value_t = 2.0)]
+    /// Simulated duration, in seconds (at most an hour).
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     duration: f64,
     /// Hold the start posture (the default when no command file is given).
     #[arg(long, conflicts_with = "command_file")]
@@ -193,16 +199,24 @@ fn read_commands(path: &Path) -> anyhow::Result<Vec<(f64, [f64; BOARD_DOF])>> {
     Ok(rows)
 }
 
+/// The longest `sim --duration` and `bench physics --seconds` [s]: an hour of simulated
+/// time, whose trace (about 600 bytes per control period) is about 100 MB.
+const MAX_SIMULATED_S: f64 = 3600.0;
+
 /// Runs `catchds sim`.
 pub fn sim(args: SimArgs) -> anyhow::Result<()> {
     let scenario = load_scenario(&args.scenario)?;
-    if !(args.duration.is_finite() && args.duration > 0.0) {
-        bail!("--duration {} : give a positive number of seconds", args.duration);
+    if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= MAX_SIMULATED_S) {
+        bail!(
+            "--duration {}: give a positive number of seconds, at most {MAX_SIMULATED_S}",
+            args.duration
+        );
     }
     let commands = match &args.command_file {
         Some(p) => read_commands(p)?,
         None => Vec::new(),
     };
+    crate::outputs::file("--trace", &args.trace)?;
     let mut sim = Sim::new(&scenario, args.seed)?;
     let mut command = sim.hold_command();
     let periods = (args.duration / catchds_physics::CONTROL_DT_S).round() as usize;
@@ -244,8 +258,8 @@ pub struct BenchPhysicsArgs {
     /// Scenario: a built-in name or a TOML file.
     #[arg(long, default_value = "throw")]
     scenario: String,
-    /// Simulated seconds to time.
-    #[arg(long, default_value_t = 20.0)]
+    /// Simulated seconds to time (at most an hour).
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
     seconds: f64,
     /// Seed.
     #[arg(long, default_value_t = 0)]
@@ -271,8 +285,11 @@ fn report_json(r: &catchds_physics::BenchReport) -> serde_json::Value {
 /// Runs `catchds bench physics`.
 pub fn bench_physics(args: BenchPhysicsArgs) -> anyhow::Result<()> {
     let scenario = load_scenario(&args.scenario)?;
-    if !(args.seconds.is_finite() && args.seconds > 0.0) {
-        bail!("--seconds {}: give a positive number", args.seconds);
+    if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= MAX_SIMULATED_S) {
+        bail!(
+            "--seconds {}: give a positive number of seconds, at most {MAX_SIMULATED_S}",
+            args.seconds
+        );
     }
     let report = catchds_physics::bench::bench_scenario(&scenario, args.seed, args.seconds)?;
     let parts = if args.breakdown {

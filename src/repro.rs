@@ -400,9 +400,9 @@ pub fn fig3(models: &Models) -> anyhow::Result<(Fig3, [Run; 4], [Wish; 3])> {
 
 /// Runs `catchds repro fig3`.
 pub fn run_fig3(args: Fig3Args) -> anyhow::Result<()> {
+    crate::outputs::dir("--out", &args.out)?;
     let models = train(&args.demos, args.k, args.seed)?;
     let (fig, runs, wishes) = fig3(&models)?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let figure = fig3_figure(&models.demos, &runs, &wishes);
     let svg = args.out.join("fig3.svg");
     let png = args.out.join("fig3.png");
@@ -522,6 +522,9 @@ fn distribution(errors: &[(f64, f64)]) -> Distribution {
 /// up to 3 cm; arrival error |arrival − T|. Both update laws run on the same scenarios: the
 /// paper's Eq. 5 and the scaled law with onset feed-forward (`TimingLaw::Scaled`).
 pub fn run_timing_grid(args: TimingGridArgs) -> anyhow::Result<()> {
+    if args.runs == 0 {
+        bail!("--runs must be at least 1");
+    }
     let models = train(&args.demos, args.k, args.seed)?;
     let laws = [
         ("paper", TimingParams::default()),
@@ -623,6 +626,9 @@ pub struct BenchTimingArgs {
 /// SEDS DS at Δt' = 2 ms until ‖ξ − ξᵍ‖ < ε, plus the λ update — from each demonstration's
 /// start toward its catch point (the longest horizons of a motion), timed one by one.
 pub fn run_bench_timing(args: BenchTimingArgs) -> anyhow::Result<()> {
+    if args.ticks == 0 {
+        bail!("--ticks must be at least 1");
+    }
     let models = train(&args.demos, 6, 0)?;
     let params = TimingParams::default();
     let ctl0 = TimingController::new(params)?;

@@ -24,7 +24,7 @@ pub fn router(mut args: RouterArgs) -> anyhow::Result<()> {
         let session = args.zenoh.open().await?;
         tracing::info!(zid = %session.zid(), "zenoh router up; Ctrl-C or SIGTERM stops it");
         crate::physics_cmd::shutdown_signal().await;
-        session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        session.close().await.map_err(crate::net::zenoh_error)?;
         Ok(())
     })
 }

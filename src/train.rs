@@ -24,7 +24,7 @@ pub struct TrainDsArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Slowest contraction rate ε [1/s] (SEDS only; default 0.5 / mean demo duration).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     min_rate: Option<f64>,
     /// Rounds of gating refinement (SEDS only; 0 keeps the EM gating).
     #[arg(long, default_value_t = 40)]
@@ -43,6 +43,7 @@ pub struct TrainDsArgs {
 /// Runs `catchds train ds`.
 pub fn train_ds(args: TrainDsArgs) -> anyhow::Result<()> {
     let demos = Demos::read_csv(&args.demos)?;
+    crate::outputs::file("--out", &args.out)?;
     tracing::info!(
         demos = demos.demos.len(),
         dim = demos.dim(),
@@ -62,9 +63,6 @@ pub fn train_ds(args: TrainDsArgs) -> anyhow::Result<()> {
         fit(&demos, &params).with_context(|| format!("learning from {}", args.demos.display()))?;
     let cert = ds.certificate();
     let certified = ds.stability_certificate(0.0).is_ok();
-    if let Some(dir) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     save_ds(&ds, Some(report.clone()), &args.out)?;
     if args.json {
         let out = serde_json::json!({

@@ -332,6 +332,13 @@ fn settings_out_of_range_are_refused_by_name() {
             },
             "abort_pause_s",
         ),
+        (
+            CatcherConfig {
+                accept_ticks: 0,
+                ..CatcherConfig::default()
+            },
+            "accept_ticks",
+        ),
     ] {
         let err = Catcher::new(models(), cfg).unwrap_err();
         assert!(

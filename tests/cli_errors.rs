@@ -90,6 +90,29 @@ fn durations_no_clock_can_hold_are_refused_before_anything_starts() {
             &["status", "--timeout", "inf"][..],
             "--timeout inf: give a number of seconds",
         ),
+        // A negative number is a value, not a flag: the command's own check answers.
+        (
+            &["sim", "--trace", "t.csv", "--duration", "-1"][..],
+            "--duration -1: give a positive number of seconds",
+        ),
+        (
+            &["sim", "--trace", "t.csv", "--duration", "1e9"][..],
+            "at most 3600",
+        ),
+        (&["bench", "physics", "--seconds", "1e12"][..], "at most 3600"),
+        (
+            &["bench", "timing", "--ticks", "0"][..],
+            "--ticks must be at least 1",
+        ),
+        (
+            &["repro", "timing-grid", "--runs", "0"][..],
+            "--runs must be at least 1",
+        ),
+        (&["gym", "--envs", "0"][..], "--envs 0: give 1..=4096"),
+        (
+            &["demo", "--accept-ticks", "0"][..],
+            "'0' for '--accept-ticks <N>'",
+        ),
     ] {
         let out = catchds(&repo()).args(args).output().unwrap();
         let err = failed_with(&out);
@@ -135,5 +158,100 @@ fn an_unknown_scene_lists_what_the_demo_takes() {
     let err = failed_with(&out);
     for word in ["nosuch", "throw", "slope", "wire", "all", ".toml"] {
         assert!(err.contains(word), "`{word}` missing from: {err}");
+    }
+}
+
+#[test]
+fn an_output_path_of_the_wrong_kind_is_refused_before_the_work() {
+    let dir = scratch("outputs");
+    let file = dir.join("afile");
+    std::fs::write(&file, "x").unwrap();
+    // Refused before the models are trained: the fresh model directory is never made.
+    let fresh = dir.join("models");
+    let out = catchds(&repo())
+        .args(["demo", "--trials", "200", "--log", "error", "--out"])
+        .arg(&file)
+        .arg("--models")
+        .arg(&fresh)
+        .output()
+        .unwrap();
+    let err = failed_with(&out);
+    assert!(err.contains("a file, not a directory"), "{err}");
+    assert!(
+        !fresh.exists(),
+        "the demo trained models before refusing its --out"
+    );
+
+    let out = catchds(&dir)
+        .args(["sim", "--trace", ".", "--duration", "1"])
+        .output()
+        .unwrap();
+    let err = failed_with(&out);
+    assert!(err.contains("--trace .: a directory, not a file"), "{err}");
+
+    // A fit's missing output directory is made, as `train ds` makes its own.
+    let out = catchds(&repo())
+        .args(["train", "ball", "--throws", "data/throws.csv", "--out"])
+        .arg(dir.join("new").join("ball.json"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(dir.join("new").join("ball.json").is_file());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_model_of_the_wrong_kind_or_dimension_in_the_model_directory_is_named() {
+    let dir = scratch("kinds");
+    let models = dir.join("models");
+    std::fs::create_dir_all(&models).unwrap();
+    // A 2-D DS, trained from the shipped example, where the catcher's 7-D one belongs.
+    let ds2 = dir.join("ds2.json");
+    let out = catchds(&repo())
+        .args(["train", "ds", "--demos", "data/example_demos.csv", "--out"])
+        .arg(&ds2)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    std::fs::copy(&ds2, models.join("ds.json")).unwrap();
+    let run = || {
+        catchds(&repo())
+            .args(["controller", "--log", "error", "--models"])
+            .arg(&models)
+            .output()
+            .unwrap()
+    };
+    let err = failed_with(&run());
+    assert!(err.contains("refusing the DS model"), "{err}");
+    assert!(err.contains("7-D"), "{err}");
+    // A ball model given as the DS: named by its kind, not by the fields it lacks.
+    let ball = std::fs::read_to_string(repo().join("target/models/ball.json"))
+        .unwrap_or_else(|_| r#"{"format_version": 1, "kind": "ball_dynamics"}"#.to_string());
+    std::fs::write(models.join("ds.json"), ball).unwrap();
+    let err = failed_with(&run());
+    assert!(err.contains("field `kind`"), "{err}");
+    assert!(
+        err.contains("\"ball_dynamics\", expected \"dynamical_system\""),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn zenoh_errors_name_the_flag_and_not_zenoh_source_lines() {
+    for (args, want) in [
+        (
+            &["status", "--connect", "notanendpoint"][..],
+            "--connect notanendpoint: not a zenoh endpoint",
+        ),
+        (
+            &["status", "--zenoh-config", "/nonexistent/z.json5"][..],
+            "reading zenoh configuration /nonexistent/z.json5",
+        ),
+    ] {
+        let out = catchds(&repo()).args(args).output().unwrap();
+        let err = failed_with(&out);
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!err.contains(".rs:"), "{args:?}: a source location in: {err}");
     }
 }

@@ -721,6 +721,18 @@ async fn serve_batch(
     Ok(())
 }
 
+/// Most envs one server holds.
+pub const MAX_ENVS: usize = 4096;
+
+/// `--envs`: 1 to [`MAX_ENVS`].
+pub fn check_envs(n: usize) -> Result<(), StartError> {
+    if (1..=MAX_ENVS).contains(&n) {
+        Ok(())
+    } else {
+        Err(StartError::Config(format!("--envs {n}: give 1..={MAX_ENVS}")))
+    }
+}
+
 /// Longest idle timeout \[s\] (about 11.6 days; a longer one overflows the clock's sums).
 pub const MAX_IDLE_TIMEOUT_S: f64 = 1e6;
 
@@ -745,9 +757,7 @@ pub async fn run(
     cfg: ServerConfig,
     shutdown: impl Future<Output = ()>,
 ) -> Result<ServerStats, StartError> {
-    if cfg.envs == 0 || cfg.envs > 4096 {
-        return Err(StartError::Config(format!("--envs {}: give 1..=4096", cfg.envs)));
-    }
+    check_envs(cfg.envs)?;
     check_idle_timeout(cfg.idle_timeout_s)?;
     let shared = Arc::new(Shared::new(Arc::new(ctx), cfg));
     let mut tasks = tokio::task::JoinSet::new();

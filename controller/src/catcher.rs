@@ -486,6 +486,12 @@ impl CatcherConfig {
             self.min_observations >= 3,
             "at least 3 observations are needed to fit a velocity",
         )?;
+        check(
+            "accept_ticks",
+            self.accept_ticks as f64,
+            self.accept_ticks >= 1,
+            "must be at least 1 (1 starts the motion on the first catchable verdict)",
+        )?;
         check("lost_s", self.lost_s, self.lost_s > 0.0, "must be > 0 s")?;
         check("stale_s", self.stale_s, self.stale_s > 0.0, "must be > 0 s")?;
         check(
