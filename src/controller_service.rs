@@ -75,8 +75,6 @@ pub struct ControllerStats {
 /// Shared handle on the counters.
 pub type SharedStats = Arc<Mutex<ControllerStats>>;
 
-/// Counts a refused message in the field of `stats` that `counter` picks, and logs it (the
-/// first ten, then every hundredth).
 /// Ball observations held for the next joint state at most (the first 80 ms of an episode
 /// at the physics service's 100 Hz, if the state of its first step is that late).
 const PENDING_OBSERVATIONS: usize = 8;
@@ -103,6 +101,8 @@ fn refuse_observation(stats: &SharedStats, e: &dyn std::fmt::Display) {
     refuse(stats, |s| &mut s.observations_refused, "ball observation", e);
 }
 
+/// Counts a refused message in the field of `stats` that `counter` picks, and logs it (the
+/// first ten, then every hundredth).
 fn refuse(
     stats: &SharedStats,
     counter: fn(&mut ControllerStats) -> &mut u64,

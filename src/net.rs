@@ -205,3 +205,26 @@ pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .enable_all()
         .build()?)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::without_source_location;
+
+    #[test]
+    fn zenoh_s_source_location_is_cut_and_nothing_else() {
+        let cases = [
+            (
+                "No such file (os error 2) at /root/.cargo/registry/src/x/zenoh-config/src/lib.rs:1507.",
+                "No such file (os error 2)",
+            ),
+            ("bad endpoint at src/api/config.rs:86", "bad endpoint"),
+            ("meet at noon", "meet at noon"),
+            ("listen at tcp/127.0.0.1:7447", "listen at tcp/127.0.0.1:7447"),
+            ("odd at lib.rs:", "odd at lib.rs:"),
+            ("", ""),
+        ];
+        for (text, want) in cases {
+            assert_eq!(without_source_location(text), want, "{text:?}");
+        }
+    }
+}
