@@ -45,7 +45,6 @@ pub fn controller(args: ControllerArgs) -> anyhow::Result<()> {
         accept_ticks: args.accept_ticks,
         ..CatcherConfig::default()
     };
-    catcher.validate()?;
     let models = crate::models::load_or_train(&crate::models::dir(&args.models))?;
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
     let rt = crate::net::runtime()?;

@@ -713,7 +713,6 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         accept_ticks: args.accept_ticks,
         ..CatcherConfig::default()
     };
-    catcher_cfg.validate()?;
     let judge = Judge::new(catcher_cfg.catch)?;
     let models = if args.attach {
         None

@@ -6,13 +6,14 @@
 
 mod common;
 
-/// Stderr of a one-trial demo with `extra` arguments, neither RUST_LOG nor NO_COLOR set.
-fn demo_stderr(extra: &[&str]) -> String {
+/// Stderr of a demo of `trials` throws with `extra` arguments, neither RUST_LOG nor NO_COLOR
+/// set.
+fn demo_stderr(trials: u32, extra: &[&str]) -> String {
     let out = common::catchds()
         .env_remove("RUST_LOG")
         .env_remove("NO_COLOR")
         .env_remove("ZENOH_CONFIG")
-        .args(["demo", "--scenario", "throw", "--trials", "1"])
+        .args(["demo", "--scenario", "throw", "--trials", &trials.to_string()])
         .args(extra)
         .output()
         .unwrap();
@@ -23,7 +24,7 @@ fn demo_stderr(extra: &[&str]) -> String {
 
 #[test]
 fn the_demo_logs_nothing_by_default_and_never_colours_a_pipe() {
-    let quiet = demo_stderr(&[]);
+    let quiet = demo_stderr(1, &[]);
     for level in [" INFO ", " WARN ", " ERROR "] {
         assert!(
             !quiet.contains(level),
@@ -32,7 +33,7 @@ fn the_demo_logs_nothing_by_default_and_never_colours_a_pipe() {
     }
     assert!(!quiet.contains('\u{1b}'), "escape codes in a pipe:\n{quiet:?}");
 
-    let loud = demo_stderr(&["--log", "info"]);
+    let loud = demo_stderr(1, &["--log", "info"]);
     assert!(
         loud.contains(" INFO catchds_physics::service: reset episode="),
         "--log info did not log the episode's reset:\n{loud}"
@@ -46,23 +47,7 @@ fn a_realtime_demo_refuses_no_observation_at_the_start_of_an_episode() {
     // observation of an episode can reach the controller before the episode's first joint
     // state, which resets the catcher. It must wait for that state, not be refused against
     // the last episode's clock (or against none, at the start).
-    let out = common::catchds()
-        .env_remove("RUST_LOG")
-        .env_remove("ZENOH_CONFIG")
-        .args([
-            "demo",
-            "--scenario",
-            "throw",
-            "--trials",
-            "2",
-            "--realtime",
-            "--log",
-            "warn",
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(out.status.success(), "demo failed ({}):\n{err}", out.status);
+    let err = demo_stderr(2, &["--realtime", "--log", "warn"]);
     assert!(
         !err.contains("refused a ball observation"),
         "observations refused in a clean realtime run:\n{err}"
