@@ -126,11 +126,23 @@ fn main() -> std::process::ExitCode {
     };
     // Colours only for a person at a terminal (https://no-color.org).
     let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(ansi)
-        .with_writer(|| progress::LogWriter)
-        .init();
+    {
+        use tracing_subscriber::Layer as _;
+        use tracing_subscriber::layer::SubscriberExt as _;
+        use tracing_subscriber::util::SubscriberInitExt as _;
+        let lines = tracing_subscriber::fmt::layer()
+            .with_ansi(ansi)
+            .with_writer(|| progress::LogWriter)
+            .with_filter(filter);
+        // The router reads zenoh's access-control decisions (trace events) to log denials.
+        let denials = matches!(cli.command, Command::Router(_)).then(|| {
+            router::DenialLog.with_filter(
+                tracing_subscriber::filter::Targets::new()
+                    .with_target(router::ACL_TARGET, tracing::Level::TRACE),
+            )
+        });
+        tracing_subscriber::registry().with(lines).with(denials).init();
+    }
     if let Some(e) = bad_filter {
         tracing::warn!("--log {log:?} is not a log filter ({e}); logging at {default_log}");
     }

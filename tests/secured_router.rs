@@ -75,7 +75,7 @@ fn the_secured_router_admits_listed_users_and_keeps_observers_from_driving_the_a
     std::fs::create_dir_all(work.join("deploy/secured")).unwrap();
     std::fs::write(
         work.join("deploy/secured/credentials.txt"),
-        "physics:p-secret\ncontroller:c-secret\nobserver:o-secret\n",
+        "physics:p-secret\ncontroller:c-secret\nrunner:r-secret\nobserver:o-secret\n",
     )
     .unwrap();
     let port = common::free_port();
@@ -106,6 +106,7 @@ fn the_secured_router_admits_listed_users_and_keeps_observers_from_driving_the_a
         let physics =
             physics.unwrap_or_else(|| panic!("no session for a listed user; router log:\n{}", log()));
         let controller = client(port, Some(("controller", "c-secret"))).await.unwrap();
+        let runner = client(port, Some(("runner", "r-secret"))).await.unwrap();
         let observer = client(port, Some(("observer", "o-secret"))).await.unwrap();
 
         assert!(
@@ -158,8 +159,12 @@ fn the_secured_router_admits_listed_users_and_keeps_observers_from_driving_the_a
             }
         };
         assert!(
-            asked(controller.clone()).await,
-            "the controller cannot reset the simulation"
+            asked(runner.clone()).await,
+            "the trial runner cannot reset the simulation"
+        );
+        assert!(
+            !asked(controller.clone()).await,
+            "the controller reset the simulation (only the runner and the gym may)"
         );
         assert!(
             !asked(observer.clone()).await,
