@@ -37,6 +37,8 @@ pub struct ControllerArgs {
     /// balls alone but starts later and catches fewer (controller/CATCHER.md).
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     accept_ticks: usize,
+    #[command(flatten)]
+    uncertified: crate::models::UncertifiedArgs,
 }
 
 /// Runs `catchds controller`.
@@ -45,8 +47,9 @@ pub fn controller(args: ControllerArgs) -> anyhow::Result<()> {
         accept_ticks: args.accept_ticks,
         ..CatcherConfig::default()
     };
-    let models = crate::models::load_or_train(&crate::models::dir(&args.models))?;
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
+    let uncertified = args.uncertified.policy(&robot)?;
+    let models = crate::models::load_or_train(&crate::models::dir(&args.models), uncertified)?;
     let rt = crate::net::runtime()?;
     rt.block_on(async move {
         let session = args.zenoh.open().await?;
@@ -55,6 +58,7 @@ pub fn controller(args: ControllerArgs) -> anyhow::Result<()> {
             robot,
             models,
             catcher,
+            uncertified,
         };
         controller_service::run(&session, cfg, stats.clone(), shutdown_signal()).await?;
         let s = stats.lock().unwrap_or_else(|p| p.into_inner()).clone();

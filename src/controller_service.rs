@@ -52,6 +52,8 @@ pub struct ControllerConfig {
     pub models: CatcherModels,
     /// Catcher settings.
     pub catcher: CatcherConfig,
+    /// Whether a DS without a stability certificate may run (`--allow-uncertified`).
+    pub uncertified: crate::models::Uncertified,
 }
 
 /// Counters and tick timings, shared with whoever started the service.
@@ -154,7 +156,7 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<()> {
     let robot = cfg.robot.clone();
-    let mut catcher = Catcher::new(cfg.models, cfg.catcher)?;
+    let mut catcher = crate::models::catcher(cfg.models, cfg.catcher, cfg.uncertified)?;
     let z = crate::net::zenoh_error::<zenoh::Error>;
     let commands = session
         .declare_publisher(keys::joint_command(&robot))

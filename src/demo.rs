@@ -95,6 +95,8 @@ pub struct DemoArgs {
     /// balls alone but starts later and catches fewer (controller/CATCHER.md).
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     accept_ticks: usize,
+    #[command(flatten)]
+    uncertified: crate::models::UncertifiedArgs,
 }
 
 /// One trial's result.
@@ -714,10 +716,19 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         ..CatcherConfig::default()
     };
     let judge = Judge::new(catcher_cfg.catch)?;
+    let uncertified = args.uncertified.policy(&robot)?;
+    if args.attach && args.uncertified.allow_uncertified {
+        tracing::warn!(
+            "--allow-uncertified applies to the in-process controller; with --attach the attached controller has its own flags"
+        );
+    }
     let models = if args.attach {
         None
     } else {
-        Some(crate::models::load_or_train(&crate::models::dir(&args.models))?)
+        Some(crate::models::load_or_train(
+            &crate::models::dir(&args.models),
+            uncertified,
+        )?)
     };
     let rt = crate::net::runtime()?;
     let stats = Arc::new(Mutex::new(ControllerStats::default()));
@@ -757,6 +768,7 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
                 robot: robot.clone(),
                 models,
                 catcher: catcher_cfg,
+                uncertified,
             };
             let s = session.clone();
             let st = stats.clone();

@@ -8,6 +8,7 @@ use anyhow::{Context as _, bail};
 use catchds_bridge::env::EnvContext;
 use catchds_bridge::keys::{self, KeysConfig};
 use catchds_bridge::server::{self, ServerConfig};
+use catchds_controller::catcher::CatcherConfig;
 use catchds_schemas::keys::RobotName;
 
 use crate::net::ZenohArgs;
@@ -57,6 +58,8 @@ pub struct GymArgs {
     /// Run without the catcher: no `expert` info, no `residual` mode (starts at once).
     #[arg(long)]
     no_expert: bool,
+    #[command(flatten)]
+    uncertified: crate::models::UncertifiedArgs,
 }
 
 /// Runs `catchds gym`.
@@ -68,12 +71,18 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
     catchds_bridge::server::check_envs(args.envs)?;
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
     let scenario = load_scenario(&args.scenario)?;
-    let models = if args.no_expert {
+    let uncertified = args.uncertified.policy(&robot)?;
+    let expert = if args.no_expert {
         None
     } else {
-        Some(crate::models::load_or_train(&crate::models::dir(&args.models))?)
+        let models = crate::models::load_or_train(&crate::models::dir(&args.models), uncertified)?;
+        Some(crate::models::catcher(
+            models,
+            CatcherConfig::default(),
+            uncertified,
+        )?)
     };
-    let ctx = EnvContext::new(scenario, Vec::new(), models, args.seed)
+    let ctx = EnvContext::new(scenario, Vec::new(), expert, args.seed)
         .map_err(anyhow::Error::msg)
         .context("building the envs")?;
     let cfg = ServerConfig {

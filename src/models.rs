@@ -10,11 +10,12 @@ use std::time::Duration;
 
 use anyhow::{Context as _, bail};
 use catchds_controller::ball::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
-use catchds_controller::catcher::CatcherModels;
+use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
 use catchds_controller::data::Demos;
 use catchds_controller::model::{load_ds, save_ds};
 use catchds_controller::seds::{Components, SedsParams, fit};
 use catchds_controller::timing::TimedDs;
+use catchds_schemas::keys::RobotName;
 
 /// Default model directory.
 pub const DEFAULT_DIR: &str = "target/models";
@@ -85,8 +86,9 @@ fn ensure_dir(dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating the model directory {}", dir.display()))
 }
 
-/// Loads the models in `dir`, training and writing any that are missing.
-pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
+/// Loads the models in `dir`, training and writing any that are missing, and refuses a DS
+/// without a stability certificate unless `allow` says otherwise.
+pub fn load_or_train(dir: &Path, allow: Uncertified) -> anyhow::Result<CatcherModels> {
     if dir.exists() && !dir.is_dir() {
         bail!(
             "--models {}: not a directory (give the directory that holds or will hold ds.json, ball.json and surfaces.json)",
@@ -112,6 +114,23 @@ pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
         pb.finish_with_message(format!("trained the catching DS → {}", ds_path.display()));
         ds
     };
+    let ds = TimedDs::new(&ds).with_context(|| {
+        format!(
+            "refusing the DS model {}: the catcher needs the 7-D DS of ξ = [x; o; ρ] (delete it to retrain from {DEMOS})",
+            ds_path.display()
+        )
+    })?;
+    match (ds.certified(), allow) {
+        (Ok(()), _) => {}
+        (Err(why), Uncertified::Refused) => bail!(
+            "refusing the DS model {}: it is not certified stable ({why}), whatever its `method` says; only a certified DS drives the arm (delete it to retrain from {DEMOS}, or pass --allow-uncertified for an experiment in simulation)",
+            ds_path.display()
+        ),
+        (Err(why), Uncertified::Allowed) => tracing::warn!(
+            "running the uncertified DS {} ({why}) because of --allow-uncertified: nothing keeps it from driving the arm away from the catch; for experiments in simulation only",
+            ds_path.display()
+        ),
+    }
     let ball_path = dir.join("ball.json");
     let ball = if ball_path.exists() {
         BallModel::load(&ball_path).with_context(|| {
@@ -151,13 +170,50 @@ pub fn load_or_train(dir: &Path) -> anyhow::Result<CatcherModels> {
         ));
         surfaces
     };
-    let ds = TimedDs::new(&ds).with_context(|| {
-        format!(
-            "refusing the DS model {}: the catcher needs the 7-D DS of ξ = [x; o; ρ] (delete it to retrain from {DEMOS})",
-            ds_path.display()
-        )
-    })?;
     Ok(CatcherModels { ds, ball, surfaces })
+}
+
+/// Whether a DS without a stability certificate may run (`--allow-uncertified`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Uncertified {
+    /// Refused (the default, and always on the real robot).
+    Refused,
+    /// Run, with a warning every run: experiments in simulation.
+    Allowed,
+}
+
+/// `--allow-uncertified`, for the commands that run the catcher on an arm.
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct UncertifiedArgs {
+    /// Run a catching DS that has no stability certificate (an unconstrained
+    /// `train ds --method gmr` model, say), with a warning: for experiments in simulation;
+    /// refused with --robot icub.
+    #[arg(long)]
+    pub allow_uncertified: bool,
+}
+
+impl UncertifiedArgs {
+    /// The policy for `robot`: `--allow-uncertified` is refused on the real robot.
+    pub fn policy(self, robot: &RobotName) -> anyhow::Result<Uncertified> {
+        if !self.allow_uncertified {
+            return Ok(Uncertified::Refused);
+        }
+        if robot.as_str() == RobotName::hardware().as_str() {
+            bail!(
+                "--allow-uncertified is refused with --robot {robot}: the real arm only runs a certified DS"
+            );
+        }
+        Ok(Uncertified::Allowed)
+    }
+}
+
+/// The catcher for `models`: [`Catcher::new`], which refuses an uncertified DS, unless the
+/// user allowed one.
+pub fn catcher(models: CatcherModels, cfg: CatcherConfig, allow: Uncertified) -> anyhow::Result<Catcher> {
+    Ok(match allow {
+        Uncertified::Refused => Catcher::new(models, cfg)?,
+        Uncertified::Allowed => Catcher::new_uncertified(models, cfg)?,
+    })
 }
 
 /// The model directory: the flag, or the default.

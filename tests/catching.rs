@@ -636,3 +636,44 @@ fn a_reset_beside_an_arm_away_from_rest_returns_it_at_the_return_speed_instead_o
     let mut fresh = Catcher::new(models(), CatcherConfig::default()).unwrap();
     check(&mut fresh, "new catcher");
 }
+
+/// Regression: the stability certificate was checked only for files labelled `seds`, so an
+/// unstable DS relabelled `gmr` ran on the arm. Whatever the label, `Catcher::new` refuses
+/// an uncertified DS; `Catcher::new_uncertified` is the explicit way round for experiments.
+#[test]
+fn the_catcher_refuses_an_uncertified_ds_whatever_its_file_says() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let demos = Demos::read_csv(std::path::Path::new(&format!("{root}/data/catch_demos.csv"))).unwrap();
+    let params = SedsParams {
+        components: Components::Fixed(1),
+        seed: 0,
+        ..SedsParams::default()
+    };
+    let (ds, _) = fit(&demos.relative_to_end(), &params).unwrap();
+    let mut file = catchds_controller::model::DsFile::from_ds(&ds, None);
+    let d = file.dim;
+    for m in &mut file.means {
+        for v in &mut m[d..] {
+            *v = -*v;
+        }
+    }
+    for c in &mut file.covariances {
+        for i in 0..2 * d {
+            for j in 0..2 * d {
+                if (i < d) != (j < d) {
+                    c[i][j] = -c[i][j];
+                }
+            }
+        }
+    }
+    file.method = catchds_controller::ds::Method::Gmr;
+    let unstable = file
+        .into_ds("unstable.json")
+        .expect("a gmr file is not judged on load");
+    let mut m = models();
+    m.ds = TimedDs::new(&unstable).unwrap();
+    let err = Catcher::new(m.clone(), CatcherConfig::default()).unwrap_err();
+    assert!(matches!(err, CatcherError::Uncertified(_)), "{err}");
+    assert!(err.to_string().contains("--allow-uncertified"), "{err}");
+    assert!(Catcher::new_uncertified(m, CatcherConfig::default()).is_ok());
+}

@@ -255,3 +255,133 @@ fn zenoh_errors_name_the_flag_and_not_zenoh_source_lines() {
         assert!(!err.contains(".rs:"), "{args:?}: a source location in: {err}");
     }
 }
+
+/// A 7-D SEDS DS written by `catchds train ds` into `dir`, then every Aₖ negated (the
+/// velocity means and the position–velocity covariance blocks change sign, so each
+/// component now expands away from the attractor) and the file relabelled `gmr`: the file
+/// a hostile edit or a careless copy leaves, which loads as a plain GMR.
+fn unstable_ds_relabelled_gmr(dir: &Path) -> PathBuf {
+    let path = dir.join("seds7.json");
+    let out = catchds(&repo())
+        .args([
+            "train",
+            "ds",
+            "--demos",
+            "data/catch_demos.csv",
+            "--method",
+            "seds",
+            "--k",
+            "1",
+            "--out",
+        ])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let d = v["dim"].as_u64().unwrap() as usize;
+    for mean in v["means"].as_array_mut().unwrap() {
+        for j in d..2 * d {
+            mean[j] = (-mean[j].as_f64().unwrap()).into();
+        }
+    }
+    for cov in v["covariances"].as_array_mut().unwrap() {
+        for i in 0..2 * d {
+            for j in 0..2 * d {
+                if (i < d) != (j < d) {
+                    cov[i][j] = (-cov[i][j].as_f64().unwrap()).into();
+                }
+            }
+        }
+    }
+    v["method"] = "gmr".into();
+    let bad = dir.join("unstable-gmr.json");
+    std::fs::write(&bad, serde_json::to_string(&v).unwrap()).unwrap();
+    bad
+}
+
+#[test]
+fn an_unstable_ds_relabelled_gmr_drives_no_arm_unless_allowed_and_never_the_real_one() {
+    let dir = scratch("uncertified");
+    let models = dir.join("models");
+    std::fs::create_dir_all(&models).unwrap();
+    std::fs::copy(unstable_ds_relabelled_gmr(&dir), models.join("ds.json")).unwrap();
+    let run = |args: &[&str]| {
+        catchds(&repo())
+            .args(args)
+            .arg("--models")
+            .arg(&models)
+            .output()
+            .unwrap()
+    };
+    for args in [
+        &["controller", "--log", "error"][..],
+        &["demo", "--trials", "1", "--scenario", "throw"][..],
+        &["gym", "--log", "error"][..],
+    ] {
+        let err = failed_with(&run(args));
+        assert!(err.contains("refusing the DS model"), "{args:?}: {err}");
+        assert!(err.contains("not certified stable"), "{args:?}: {err}");
+        assert!(err.contains("whatever its `method` says"), "{args:?}: {err}");
+        assert!(err.contains("--allow-uncertified"), "{args:?}: {err}");
+    }
+    assert!(
+        !models.join("ball.json").exists(),
+        "the other models were trained before the DS was refused"
+    );
+    for cmd in ["controller", "demo", "gym"] {
+        let err = failed_with(&run(&[cmd, "--robot", "icub", "--allow-uncertified"]));
+        assert!(
+            err.contains("--allow-uncertified is refused with --robot icub"),
+            "{cmd}: {err}"
+        );
+    }
+    // Allowed for an experiment in simulation, with a warning.
+    let out = run(&[
+        "demo",
+        "--trials",
+        "1",
+        "--scenario",
+        "throw",
+        "--allow-uncertified",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("running the uncertified DS"), "no warning: {err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_model_file_that_is_not_a_regular_file_is_refused_without_reading_it() {
+    let dir = scratch("not-a-file");
+    let models = dir.join("models");
+    std::fs::create_dir_all(&models).unwrap();
+    let ds = models.join("ds.json");
+    let run = || {
+        catchds(&repo())
+            .args(["controller", "--log", "error", "--models"])
+            .arg(&models)
+            .output()
+            .unwrap()
+    };
+    // A FIFO would block a reader until something writes to it.
+    let made = Command::new("mkfifo").arg(&ds).status().unwrap();
+    assert!(made.success());
+    let err = failed_with(&run());
+    assert!(err.contains("not a regular file (a FIFO)"), "{err}");
+    std::fs::remove_file(&ds).unwrap();
+    // A device never ends.
+    std::os::unix::fs::symlink("/dev/zero", &ds).unwrap();
+    let err = failed_with(&run());
+    assert!(err.contains("not a regular file (a device)"), "{err}");
+    std::fs::remove_file(&ds).unwrap();
+    // Larger than the cap: refused by its size.
+    let big = std::fs::File::create(&ds).unwrap();
+    big.set_len(65 << 20).unwrap();
+    let err = failed_with(&run());
+    assert!(
+        err.contains("more than the 67108864-byte limit of a model file (64 MiB)"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

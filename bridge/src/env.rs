@@ -22,7 +22,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::time::Instant;
 
-use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
+use catchds_controller::catcher::Catcher;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
 use catchds_physics::world::{CONTROL_DT_S, PhysicsError, panic_message};
@@ -123,12 +123,12 @@ pub struct EnvContext {
 }
 
 impl EnvContext {
-    /// A context for `scenario` (plus the built-ins and `extra`); with `models` the expert
-    /// is available.
+    /// A context for `scenario` (plus the built-ins and `extra`); with an `expert` catcher
+    /// (built by [`Catcher::new`], which refuses an uncertified DS) the expert is available.
     pub fn new(
         scenario: Scenario,
         extra: Vec<Scenario>,
-        models: Option<CatcherModels>,
+        expert: Option<Catcher>,
         base_seed: u64,
     ) -> Result<Self, String> {
         let mut scenarios = BTreeMap::new();
@@ -143,10 +143,6 @@ impl EnvContext {
         scenario.validate().map_err(|e| e.to_string())?;
         let default_scenario = scenario.name.clone();
         scenarios.insert(scenario.name.clone(), scenario);
-        let expert = match models {
-            Some(m) => Some(Catcher::new(m, CatcherConfig::default()).map_err(|e| e.to_string())?),
-            None => None,
-        };
         Ok(Self {
             obs: ObsSpace::new(scenarios.values()),
             scenarios,

@@ -348,6 +348,11 @@ pub enum CatcherError {
     /// A part could not be built.
     #[error("building the catcher: {0}")]
     Build(String),
+    /// The DS has no stability certificate, so it may drive the arm away from any target.
+    #[error(
+        "the catching DS is not certified stable ({0}); only a certified DS drives the arm: learn one with `catchds train ds --method seds` (or, for an experiment in simulation, pass --allow-uncertified)"
+    )]
+    Uncertified(crate::ds::StabilityError),
     /// A ball observation was refused (the plan is not disturbed).
     #[error("ball observation refused: {0}")]
     Observation(#[from] ObservationError),
@@ -613,7 +618,22 @@ fn board_command(q: &JointVector, hand: &[f64; 9]) -> [f64; BOARD_DOF] {
 
 impl Catcher {
     /// Builds a catcher for the iCub v2 right arm (reach model: 200k FK samples, ~65 ms).
+    ///
+    /// Refuses a DS whose stability certificate fails ([`CatcherError::Uncertified`]),
+    /// whatever its file's `method` says: every path that commands an arm builds its catcher
+    /// here. [`Catcher::new_uncertified`] is the way round it, for experiments.
     pub fn new(models: CatcherModels, cfg: CatcherConfig) -> Result<Self, CatcherError> {
+        models
+            .ds
+            .certified()
+            .map_err(|e| CatcherError::Uncertified(e.clone()))?;
+        Self::new_uncertified(models, cfg)
+    }
+
+    /// As [`Catcher::new`], but runs a DS without a stability certificate (an unconstrained
+    /// `gmr` model, say). For experiments in simulation only: such a DS can drive the arm
+    /// anywhere, and never on the real robot.
+    pub fn new_uncertified(models: CatcherModels, cfg: CatcherConfig) -> Result<Self, CatcherError> {
         cfg.validate()?;
         let kin = ArmKinematics::icub(ArmVersion::V2);
         let reach = ReachModel::build(&kin, &ReachConfig::default())

@@ -584,10 +584,7 @@ impl<const D: usize> Dmp<D> {
     /// Reads and checks a model written by [`Dmp::save`].
     pub fn load(path: &Path) -> Result<Self, DmpError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-            path: p.clone(),
-            source,
-        })?;
+        let text = crate::model::read_text(path)?;
         DmpFile::parse(&text, &p)?.into_dmp(&p)
     }
 }

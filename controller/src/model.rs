@@ -8,7 +8,10 @@
 //! `means` and `covariances` are those of the joint mixture over [ξ; ξ̇] (2·dim wide).
 //! Loading checks the version, every shape, finiteness, priors, symmetric positive
 //! definite covariances and, for `method = "seds"`, the stability certificate; a file that
-//! fails any of them is refused with a message that names what is wrong.
+//! fails any of them is refused with a message that names what is wrong. Only regular files
+//! of at most [`MAX_MODEL_BYTES`] are read. A `gmr` file loads without a certificate, but
+//! [`crate::timing::TimedDs`] keeps the certificate's verdict and
+//! [`crate::catcher::Catcher::new`] refuses to run an uncertified DS on an arm.
 
 use std::path::Path;
 
@@ -65,6 +68,23 @@ pub enum ModelError {
         field: String,
         /// What is wrong.
         reason: String,
+    },
+    /// Not a regular file (a directory, a FIFO, a device such as `/dev/zero`): reading it
+    /// could block or never end.
+    #[error("{path}: not a regular file ({what}); give the path of a model file")]
+    NotAFile {
+        /// File.
+        path: String,
+        /// What it is instead.
+        what: &'static str,
+    },
+    /// Larger than any model file catchds writes.
+    #[error("{path}: {size} bytes, more than the {MAX_MODEL_BYTES}-byte limit of a model file (64 MiB)")]
+    TooLarge {
+        /// File.
+        path: String,
+        /// Its size, or how much was read before giving up \[bytes\].
+        size: u64,
     },
     /// The DS in the file is not certified stable.
     #[error("{path}: not a stable DS: {source}; retrain it with `catchds train ds --method seds`")]
@@ -222,12 +242,57 @@ pub(crate) fn check_header(
     Ok(())
 }
 
-/// Reads a model file's text.
+/// The largest model file read: 64 MiB (the shipped models are under 100 kB).
+pub const MAX_MODEL_BYTES: u64 = 64 << 20;
+
+/// What a file that is not a regular file is.
+fn file_type_name(t: std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt as _;
+    if t.is_dir() {
+        "a directory"
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_char_device() || t.is_block_device() {
+        "a device"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "not a regular file"
+    }
+}
+
+/// Reads a model file's text: a regular file (checked before it is opened, so a FIFO
+/// cannot block the reader) of at most [`MAX_MODEL_BYTES`].
 pub(crate) fn read_text(path: &Path) -> Result<String, ModelError> {
-    std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-        path: path.display().to_string(),
-        source,
-    })
+    use std::io::Read as _;
+    let name = || path.display().to_string();
+    let io = |source| ModelError::Io { path: name(), source };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(ModelError::NotAFile {
+            path: name(),
+            what: file_type_name(meta.file_type()),
+        });
+    }
+    if meta.len() > MAX_MODEL_BYTES {
+        return Err(ModelError::TooLarge {
+            path: name(),
+            size: meta.len(),
+        });
+    }
+    let file = std::fs::File::open(path).map_err(io)?;
+    let mut text = String::new();
+    // The size can change between the check and the read: read no more than the limit.
+    file.take(MAX_MODEL_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(io)?;
+    if text.len() as u64 > MAX_MODEL_BYTES {
+        return Err(ModelError::TooLarge {
+            path: name(),
+            size: text.len() as u64,
+        });
+    }
+    Ok(text)
 }
 
 /// A mixture as model files hold it: priors, means, and covariances as nested rows.
@@ -516,5 +581,76 @@ mod tests {
         file.covariances[1][2][3] = f64::NAN;
         let e = file.into_ds("m.json").unwrap_err().to_string();
         assert!(e.contains("field `covariances[1][2][3]`: not finite"), "{e}");
+    }
+
+    /// Every Aₖ of `ds` negated (velocity means and cross-covariances change sign), filed
+    /// as a plain `gmr` model.
+    fn negated_as_gmr(ds: &Ds) -> String {
+        let mut f = DsFile::from_ds(ds, None);
+        let d = f.dim;
+        for m in &mut f.means {
+            for v in &mut m[d..] {
+                *v = -*v;
+            }
+        }
+        for c in &mut f.covariances {
+            for i in 0..2 * d {
+                for j in 0..2 * d {
+                    if (i < d) != (j < d) {
+                        c[i][j] = -c[i][j];
+                    }
+                }
+            }
+        }
+        f.method = Method::Gmr;
+        serde_json::to_string(&f).unwrap()
+    }
+
+    #[test]
+    fn an_unstable_ds_relabelled_gmr_loads_but_carries_no_certificate() {
+        let (ds, _) = trained_text();
+        let text = negated_as_gmr(&ds);
+        let as_seds = text.replace("\"method\":\"gmr\"", "\"method\":\"seds\"");
+        assert!(matches!(
+            parse_ds(&as_seds, "m.json"),
+            Err(ModelError::Unstable { .. })
+        ));
+        let back = parse_ds(&text, "m.json").expect("a gmr file is not judged on load");
+        let timed = crate::timing::TimedDs::<2>::new(&back).unwrap();
+        assert!(
+            matches!(timed.certified(), Err(StabilityError::NotContracting { .. })),
+            "{:?}",
+            timed.certified()
+        );
+        assert!(crate::timing::TimedDs::<2>::new(&ds).unwrap().certified().is_ok());
+    }
+
+    #[test]
+    fn files_that_are_not_regular_or_too_large_are_refused_before_reading() {
+        let dir = std::env::temp_dir().join(format!("catchds-model-kinds-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        assert!(matches!(
+            read_text(&dir),
+            Err(ModelError::NotAFile {
+                what: "a directory",
+                ..
+            })
+        ));
+        assert!(matches!(
+            read_text(Path::new("/dev/zero")),
+            Err(ModelError::NotAFile { what: "a device", .. })
+        ));
+        let big = dir.join("big.json");
+        std::fs::File::create(&big)
+            .unwrap()
+            .set_len(MAX_MODEL_BYTES + 1)
+            .unwrap();
+        let e = read_text(&big).unwrap_err();
+        assert!(
+            matches!(e, ModelError::TooLarge { size, .. } if size == MAX_MODEL_BYTES + 1),
+            "{e}"
+        );
+        assert!(e.to_string().contains("64 MiB"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -312,20 +312,33 @@ impl TimingController {
 /// A learned DS as a timed motion model: ξ̇ = λ f(ξ − ξᵍ + ξ*), i.e. the DS learned with
 /// attractor ξ* translated so that its attractor is the goal ξᵍ (the demonstrations are
 /// expressed relative to their targets, so f is the same for every goal). Explicit Euler.
+///
+/// It keeps the verdict of the DS's stability certificate (whatever the DS's `method`
+/// says), so that whoever runs it on an arm can refuse an uncertified one
+/// ([`crate::catcher::Catcher::new`] does).
 #[derive(Debug, Clone)]
 pub struct TimedDs<const D: usize> {
     gmr: crate::gmr::FixedGmr<D, D>,
     attractor: SVector<f64, D>,
+    certificate: Result<(), crate::ds::StabilityError>,
 }
 
 impl<const D: usize> TimedDs<D> {
-    /// Wraps a learned DS of dimension D.
+    /// Wraps a learned DS of dimension D, judging its stability certificate (at the margin
+    /// model files are loaded with, [`crate::model::LOAD_MARGIN`]).
     pub fn new(ds: &crate::ds::Ds) -> Result<Self, crate::gmr::GmrError> {
         let gmr = crate::gmr::FixedGmr::<D, D>::from_gmr(ds.gmr())?;
         Ok(Self {
             gmr,
             attractor: SVector::from_column_slice(&ds.attractor),
+            certificate: ds.stability_certificate(crate::model::LOAD_MARGIN).map(|_| ()),
         })
+    }
+
+    /// Whether the DS is certified globally asymptotically stable at its attractor, and if
+    /// not, which condition fails.
+    pub fn certified(&self) -> Result<(), &crate::ds::StabilityError> {
+        self.certificate.as_ref().map(|_| ())
     }
 
     /// f at ξ toward `goal` (λ = 1).

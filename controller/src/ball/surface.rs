@@ -712,6 +712,13 @@ impl SurfaceFile {
             reason,
         };
         crate::model::check_header(path, self.format_version, &self.kind, KIND_SURFACES)?;
+        if self.surfaces.is_empty() {
+            // Training never writes one: a scene it found no surface in is an error there.
+            return Err(field(
+                "surfaces".into(),
+                "empty: a surfaces file holds at least one surface (delete the file where the ball only flies)".into(),
+            ));
+        }
         let mut surfaces = Vec::with_capacity(self.surfaces.len());
         for (i, e) in self.surfaces.into_iter().enumerate() {
             let at = |name: &str| format!("surfaces[{i}].{name}");
@@ -771,6 +778,13 @@ impl SurfaceFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_surfaces_file_with_no_surface_is_refused() {
+        let text = format!(r#"{{"format_version": 1, "kind": "{KIND_SURFACES}", "surfaces": []}}"#);
+        let e = Surfaces::parse(&text, "s.json").unwrap_err().to_string();
+        assert!(e.contains("field `surfaces`: empty"), "{e}");
+    }
     use crate::ball::{DragLaw, Throw};
     use crate::rng::Rng;
 
