@@ -30,12 +30,12 @@ use std::time::Instant;
 
 use catchds_controller::ball::PathPoint;
 use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherError, CatcherModels};
+use catchds_robot::BOARD_DOF;
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{
     BallObservation, BallPrediction, JointCommand, JointState, MAX_PREDICTION_POINTS, Phase,
 };
-use catchds_schemas::robot::BOARD_DOF;
 use zenoh::Session;
 
 /// A ball observation stamped more than this after the newest joint state is refused as

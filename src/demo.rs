@@ -35,18 +35,18 @@ use catchds_controller::ball::PathPoint;
 use catchds_controller::catcher::CatcherConfig;
 use catchds_controller::catchpoint::{CatchConfig, CatchPlanner};
 use catchds_controller::ik::{IkConfig, IkSolver};
-use catchds_controller::kinematics::ArmKinematics;
 use catchds_controller::reach::{ReachConfig, ReachModel};
 use catchds_physics::scenario::Scenario;
 use catchds_physics::service::{Clock, ServiceConfig};
 use catchds_physics::sim::Sim;
+use catchds_robot::ArmVersion;
+use catchds_robot::kinematics::ArmKinematics;
 use catchds_schemas::codec::{self, Message};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{
     BallPrediction, CatchPlan, EpisodeEvent, JointCommand, JointState, Outcome, Phase, ResetReply,
     ResetRequest, ServiceError, StepReply, StepRequest,
 };
-use catchds_schemas::robot::ArmVersion;
 use serde::Serialize;
 use zenoh::Session;
 

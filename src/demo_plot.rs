@@ -8,9 +8,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context as _;
-use catchds_controller::kinematics::ArmKinematics;
+use catchds_robot::kinematics::ArmKinematics;
+use catchds_robot::{ARM_DOF, ArmVersion};
 use catchds_schemas::messages::BallPrediction;
-use catchds_schemas::robot::{ARM_DOF, ArmVersion, TORSO_DOF};
 
 use crate::demo::{SceneSummary, Trial, Truth, views};
 use crate::plot::{self, Color, Figure, Legend, Panel, Series};
@@ -69,11 +69,9 @@ pub fn write<'a>(
                 .iter()
                 .filter(|s| s.q.len() >= ARM_DOF)
                 .map(|s| {
-                    let mut q = kin.rest();
-                    for i in 0..ARM_DOF {
-                        q[TORSO_DOF + i] = s.q[i];
-                    }
-                    kin.fk(&q).position_m.into()
+                    kin.fk(&catchds_robot::kinematics::with_arm(&kin.rest(), &s.q))
+                        .position_m
+                        .into()
                 })
                 .collect();
             let ball: Vec<[f64; 3]> = v.truth.iter().map(|p| p.position_m.into()).collect();

@@ -16,10 +16,10 @@ use std::time::Instant;
 
 use anyhow::{Context as _, bail};
 use catchds_controller::ik::{IkConfig, IkError, IkSolver, IkTarget};
-use catchds_controller::kinematics::{ArmKinematics, DOF, JointVector};
 use catchds_controller::reach::{ReachConfig, ReachModel};
-use catchds_controller::rng::Rng;
-use catchds_schemas::robot::{ARM_DOF, ArmDescription, ArmVersion, RobotDescription, TORSO_DOF, TorsoLock};
+use catchds_robot::kinematics::{ArmKinematics, DOF, JointVector};
+use catchds_robot::rng::Rng;
+use catchds_robot::{ARM_DOF, ArmDescription, ArmVersion, RobotDescription, TORSO_DOF, TorsoLock};
 use serde::Serialize;
 
 /// `catchds kin` subcommands.
@@ -37,7 +37,7 @@ pub struct ArmArgs {
     /// iCub arm table: v1, v2 or v3.
     #[arg(long, default_value = "v2", value_parser = parse_version)]
     version: ArmVersion,
-    /// A robot description (JSON, `catchds_schemas::robot::RobotDescription`; missing
+    /// A robot description (JSON, `catchds_robot::RobotDescription`; missing
     /// fields take the iCub v2 defaults). Overrides --version.
     #[arg(long, value_name = "FILE")]
     robot: Option<PathBuf>,
@@ -217,7 +217,7 @@ fn ik(args: IkArgs) -> anyhow::Result<()> {
     };
     let sol = solver.solve(&target, &q0);
     let out = IkOut {
-        q: std::array::from_fn(|i| sol.q[TORSO_DOF + i]),
+        q: catchds_robot::kinematics::arm_joints(&sol.q),
         torso: std::array::from_fn(|i| sol.q[i]),
         position_error_m: sol.position_error_m,
         direction_error_rad: sol.direction_error_rad,

@@ -8,8 +8,8 @@ use anyhow::{Context as _, bail};
 use catchds_physics::scenario::Scenario;
 use catchds_physics::service::{Clock, ServiceConfig};
 use catchds_physics::sim::Sim;
+use catchds_robot::BOARD_DOF;
 use catchds_schemas::keys::RobotName;
-use catchds_schemas::robot::BOARD_DOF;
 
 use crate::net::ZenohArgs;
 

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use catchds_controller::demos;
-use catchds_controller::kinematics::ArmKinematics;
-use catchds_schemas::robot::ArmVersion;
+use catchds_robot::ArmVersion;
+use catchds_robot::kinematics::ArmKinematics;
 
 /// Arguments of `catchds record demos`.
 #[derive(Debug, clap::Args)]

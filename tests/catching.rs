@@ -15,8 +15,8 @@ use catchds_controller::seds::{Components, SedsParams, fit};
 use catchds_controller::timing::TimedDs;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
+use catchds_robot::{ArmVersion, RobotDescription};
 use catchds_schemas::messages::{BallObservation, Outcome, Phase};
-use catchds_schemas::robot::{ArmVersion, RobotDescription};
 
 fn models() -> CatcherModels {
     static MODELS: OnceLock<CatcherModels> = OnceLock::new();

@@ -1,7 +1,7 @@
 //! FK of the palm frame against the official iCub model (issue 4, deliverable 3): composes
 //! `root_link → r_hand_dh_frame` of the icub-models URDF `iCubGazeboV2_5` from its joint
 //! origins (xyz, rpy) and revolute axes, and compares it with
-//! `catchds_controller::kinematics` (iKin v2 table) over 1,000 random in-limit
+//! `catchds_robot::kinematics` (iKin v2 table) over 1,000 random in-limit
 //! configurations of the 10 joints: rotations must agree to 1e-6, positions to 12 mm (the
 //! URDF comes from CAD, iKin's table from measured link lengths; see the kinematics module
 //! doc for the measured gap).
@@ -14,9 +14,9 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use catchds_controller::kinematics::ArmKinematics;
-use catchds_controller::rng::Rng;
-use catchds_schemas::robot::{ArmDescription, CHAIN_JOINT_NAMES, TorsoLock};
+use catchds_robot::kinematics::ArmKinematics;
+use catchds_robot::rng::Rng;
+use catchds_robot::{ArmDescription, CHAIN_JOINT_NAMES, TorsoLock};
 
 type M3 = [[f64; 3]; 3];
 

@@ -173,7 +173,7 @@ fn main() {
                 let pv = rt * w.palm_point_velocity(&under);
                 print!("palm under ball moving ({:+.2},{:+.2},{:+.2}) ", pv.x, pv.y, pv.z);
                 let closure = 1.0
-                    - catchds_controller::hand::Hand::icub(catchds_controller::hand::ClosedPreset::Real)
+                    - catchds_robot::hand::Hand::icub(catchds_robot::hand::ClosedPreset::Real)
                         .grasp_of(w.hand_q())
                         .unwrap_or(1.0);
                 print!("closure {closure:.2} ");

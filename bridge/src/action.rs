@@ -6,10 +6,10 @@
 //! (30 iterations at most): a stream of nearby targets converges over a few steps, and an
 //! unreachable target costs bounded time and gives the closest configuration found.
 
-use catchds_controller::hand::{ClosedPreset, Hand};
 use catchds_controller::ik::{IkConfig, IkSolver, IkTarget};
-use catchds_controller::kinematics::{ArmKinematics, JointVector};
-use catchds_schemas::robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, TORSO_DOF};
+use catchds_robot::hand::{ClosedPreset, Hand};
+use catchds_robot::kinematics::{ArmKinematics, JointVector};
+use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit};
 use nalgebra::Vector3;
 
 use crate::messages::ActionMode;
@@ -89,11 +89,7 @@ impl ActionMapper {
     }
 
     fn board(&self, q: &JointVector, hand: &[f64; 9]) -> [f64; BOARD_DOF] {
-        let mut c = [0.0; BOARD_DOF];
-        for i in 0..ARM_DOF {
-            c[i] = q[TORSO_DOF + i];
-        }
-        c[ARM_DOF..].copy_from_slice(hand);
+        let mut c = catchds_robot::kinematics::board_vector(q, hand);
         for i in 0..BOARD_DOF {
             c[i] = self.limits[i].clamp(c[i]);
         }
@@ -171,10 +167,7 @@ impl ActionMapper {
                 .collect(),
             ActionMode::Residual => vec![0.0; BOARD_DOF],
             ActionMode::Task => {
-                let mut q = self.rest;
-                for i in 0..ARM_DOF {
-                    q[TORSO_DOF + i] = command[i];
-                }
+                let q = catchds_robot::kinematics::with_arm(&self.rest, command);
                 let pose = self.kin.fk(&q);
                 let d = (pose.position_m - self.rest_palm_m) / TASK_OFFSET_M;
                 let o = pose.palm_direction();

@@ -26,9 +26,9 @@ use catchds_controller::catcher::Catcher;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
 use catchds_physics::world::{CONTROL_DT_S, PhysicsError, panic_message};
+use catchds_robot::BOARD_DOF;
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::messages::{BallObservation, ErrorKind, JointState, Outcome};
-use catchds_schemas::robot::BOARD_DOF;
 
 use crate::action::{ActionError, ActionMapper};
 use crate::expert::Expert;
@@ -208,10 +208,7 @@ impl EnvContext {
 
 /// SplitMix64: the seed of env `index` before any seeded reset.
 fn mix(seed: u64, index: u64) -> u64 {
-    let mut z = seed ^ index.wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+    catchds_robot::rng::mix64(seed ^ index.wrapping_mul(catchds_robot::rng::GOLDEN_GAMMA))
 }
 
 struct Episode {

@@ -25,7 +25,8 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use catchds_controller::kinematics::ArmKinematics;
+use catchds_robot::kinematics::ArmKinematics;
+use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, EnvId, RobotName, ServiceName};
@@ -33,7 +34,6 @@ use catchds_schemas::messages::{
     BallObservation, EpisodeEvent, ErrorKind, JointCommand, JointState, Outcome, ResetReply, ResetRequest,
     ServiceError,
 };
-use catchds_schemas::robot::{ARM_DOF, ArmVersion, BOARD_DOF, TORSO_DOF};
 use tokio::time::Instant as TokioInstant;
 use zenoh::Session;
 use zenoh::query::Query;
@@ -140,10 +140,7 @@ fn err(kind: ErrorKind, message: impl Into<String>) -> ServiceError {
 impl KeysEnv {
     fn palm_distance(&self) -> Option<f64> {
         let (s, b) = (self.state.as_ref()?, self.ball.as_ref()?);
-        let mut q = self.kin.rest();
-        for i in 0..ARM_DOF {
-            q[TORSO_DOF + i] = s.q[i];
-        }
+        let q = catchds_robot::kinematics::with_arm(&self.kin.rest(), &s.q);
         let palm = self.kin.fk(&q).position_m;
         Some((palm - nalgebra::Vector3::from(b.position_m)).norm())
     }

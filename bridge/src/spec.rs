@@ -31,7 +31,7 @@
 //! in force \[rad\] (the effort term penalises jerky commands in every action mode).
 
 use catchds_physics::scenario::Scenario;
-use catchds_schemas::robot::{ArmVersion, BOARD_DOF, JointLimit, RIGHT_ARM_BOARD_ORDER, RobotDescription};
+use catchds_robot::{ArmVersion, BOARD_DOF, JointLimit, RIGHT_ARM_BOARD_ORDER, RobotDescription};
 
 use crate::messages::{ActionMode, ActionSpec, BoxSpec, RewardSpec};
 

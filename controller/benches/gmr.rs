@@ -4,7 +4,7 @@
 
 use catchds_controller::gmm::Gmm;
 use catchds_controller::gmr::{FixedGmr, Gmr};
-use catchds_controller::rng::Rng;
+use catchds_robot::rng::Rng;
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector, SVector};
 use std::hint::black_box;

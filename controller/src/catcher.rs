@@ -73,9 +73,9 @@
 //! [`Catcher::tick`] allocates nothing: the path buffer, the planner's scratch and the
 //! filter's window are sized at construction.
 
+use catchds_robot::{ArmVersion, BOARD_DOF, JointLimit, RobotDescription};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::messages::{BallObservation, CatchPlan, JointState, Phase, XI_DIM};
-use catchds_schemas::robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, RobotDescription, TORSO_DOF};
 use nalgebra::{SVector, Vector3};
 
 use crate::ball::{
@@ -83,11 +83,11 @@ use crate::ball::{
     ObservationError, PathPoint, SurfaceBall, Surfaces,
 };
 use crate::catchpoint::{Catch, CatchConfig, CatchPlanner, NotCatchable};
-use crate::hand::{ClosedPreset, Hand};
 use crate::ik::{IkConfig, IkSolver, IkTarget};
-use crate::kinematics::{ArmKinematics, JointVector};
 use crate::reach::{ReachConfig, ReachModel};
 use crate::timing::{TimedDs, TimingController, TimingLaw, TimingParams};
+use catchds_robot::hand::{ClosedPreset, Hand};
+use catchds_robot::kinematics::{ArmKinematics, JointVector};
 
 /// The catching state ξ = [x; o; ρ].
 pub type Xi = SVector<f64, XI_DIM>;
@@ -606,16 +606,6 @@ impl CatcherConfig {
     }
 }
 
-/// The right arm's 16-joint command from a chain configuration and the hand joints.
-fn board_command(q: &JointVector, hand: &[f64; 9]) -> [f64; BOARD_DOF] {
-    let mut c = [0.0; BOARD_DOF];
-    for i in 0..ARM_DOF {
-        c[i] = q[TORSO_DOF + i];
-    }
-    c[ARM_DOF..].copy_from_slice(hand);
-    c
-}
-
 impl Catcher {
     /// Builds a catcher for the iCub v2 right arm (reach model: 200k FK samples, ~65 ms).
     ///
@@ -662,7 +652,7 @@ impl Catcher {
         .map_err(|e| CatcherError::Build(e.to_string()))?;
         let filter = BallFilter::new(cfg.filter).map_err(|e| CatcherError::Build(e.to_string()))?;
         let hand_cmd = *hand.open();
-        let command = board_command(&rest, &hand_cmd);
+        let command = catchds_robot::kinematics::board_vector(&rest, &hand_cmd);
         Ok(Self {
             cfg,
             ds: models.ds,
@@ -751,7 +741,7 @@ impl Catcher {
         self.settle = true;
         self.q_cmd = self.rest;
         self.hand_cmd = *self.hand.open();
-        self.command = board_command(&self.rest, &self.hand_cmd);
+        self.command = catchds_robot::kinematics::board_vector(&self.rest, &self.hand_cmd);
         self.path_len = 0;
         self.planned_catch_s = None;
         self.catchable = false;
@@ -792,11 +782,7 @@ impl Catcher {
                 js.q.iter().all(|v| v.is_finite())
             )));
         }
-        let mut q = self.rest;
-        for i in 0..ARM_DOF {
-            q[TORSO_DOF + i] = js.q[i];
-        }
-        self.measured_q = Some(q);
+        self.measured_q = Some(catchds_robot::kinematics::with_arm(&self.rest, &js.q));
         Ok(())
     }
 
@@ -1277,7 +1263,7 @@ impl Catcher {
     }
 
     fn emit(&mut self) -> TickOutput {
-        let candidate = board_command(&self.q_cmd, &self.hand_cmd);
+        let candidate = catchds_robot::kinematics::board_vector(&self.q_cmd, &self.hand_cmd);
         if candidate.iter().all(|v| v.is_finite()) {
             for i in 0..BOARD_DOF {
                 self.command[i] = self.limits[i].clamp(candidate[i]);

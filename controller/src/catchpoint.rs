@@ -46,9 +46,9 @@
 //! use catchds_controller::ball::PathPoint;
 //! use catchds_controller::catchpoint::{CatchConfig, CatchPlanner};
 //! use catchds_controller::ik::{IkConfig, IkSolver};
-//! use catchds_controller::kinematics::ArmKinematics;
+//! use catchds_robot::kinematics::ArmKinematics;
 //! use catchds_controller::reach::{ReachConfig, ReachModel};
-//! use catchds_schemas::robot::ArmVersion;
+//! use catchds_robot::ArmVersion;
 //! use nalgebra::vector;
 //! let kin = ArmKinematics::icub(ArmVersion::V2);
 //! let reach = ReachModel::build(&kin, &ReachConfig { samples: 20_000, ..Default::default() }).unwrap();
@@ -73,10 +73,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::ball::PathPoint;
 use crate::ik::{IkConfig, IkError, IkSolver, IkTarget};
-use crate::kinematics::ArmKinematics;
-use crate::kinematics::JointVector;
 use crate::reach::ReachModel;
-use catchds_schemas::robot::ArmVersion;
+use catchds_robot::ArmVersion;
+use catchds_robot::kinematics::ArmKinematics;
+use catchds_robot::kinematics::JointVector;
 
 /// Margins above this earn no further bonus in the ranking \[m\].
 const MARGIN_CAP_M: f64 = 0.05;
@@ -611,7 +611,7 @@ mod tests {
     use super::*;
     use crate::ball::{BallDynamics, DragLaw, GRAVITY_M_S2};
     use crate::reach::ReachConfig;
-    use catchds_schemas::robot::ArmVersion;
+    use catchds_robot::ArmVersion;
     use std::sync::OnceLock;
 
     struct Fixture {

@@ -28,8 +28,8 @@ use nalgebra::Vector3;
 
 use crate::data::{Demo, Demos, Table};
 use crate::ik::{IkConfig, IkSolver, IkTarget};
-use crate::kinematics::{ArmKinematics, JointVector};
-use crate::rng::Rng;
+use catchds_robot::kinematics::{ArmKinematics, JointVector};
+use catchds_robot::rng::Rng;
 
 /// Column names of catching demonstrations.
 pub const COLUMNS: [&str; 7] = ["x", "y", "z", "ox", "oy", "oz", "rho"];
@@ -169,7 +169,7 @@ pub fn generate(count: usize, seed: u64, kin: &ArmKinematics) -> Result<Demos, D
 #[cfg(test)]
 mod tests {
     use super::*;
-    use catchds_schemas::robot::ArmVersion;
+    use catchds_robot::ArmVersion;
 
     #[test]
     fn deterministic_for_a_seed_and_different_across_seeds() {

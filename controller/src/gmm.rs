@@ -12,7 +12,7 @@
 //!
 //! ```
 //! use catchds_controller::{data::Table, gmm::GmmParams};
-//! let mut rng = catchds_controller::rng::Rng::new(1);
+//! let mut rng = catchds_robot::rng::Rng::new(1);
 //! let mut t = Table::new(1);
 //! for i in 0..400 {
 //!     let c = if i % 2 == 0 { -5.0 } else { 5.0 };
@@ -27,7 +27,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::data::Table;
-use crate::rng::Rng;
+use catchds_robot::rng::Rng;
 
 /// Rows per accumulation chunk (the unit of work of one thread).
 pub const CHUNK: usize = 512;

@@ -357,7 +357,7 @@ const NEGLIGIBLE_LOG_GATE: f64 = -40.0;
 mod tests {
     use super::*;
     use crate::data::Table;
-    use crate::rng::Rng;
+    use catchds_robot::rng::Rng;
     use nalgebra::{DVector, dmatrix, dvector};
 
     fn random_spd(d: usize, rng: &mut Rng) -> DMatrix<f64> {

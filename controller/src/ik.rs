@@ -77,8 +77,8 @@
 //!
 //! ```
 //! use catchds_controller::ik::{IkConfig, IkSolver, IkTarget};
-//! use catchds_controller::kinematics::ArmKinematics;
-//! use catchds_schemas::robot::ArmVersion;
+//! use catchds_robot::kinematics::ArmKinematics;
+//! use catchds_robot::ArmVersion;
 //! let kin = ArmKinematics::icub(ArmVersion::V2);
 //! let solver = IkSolver::new(kin.clone(), IkConfig::default()).unwrap();
 //! // In front of the chest, the palm facing forward and inward (towards a ball thrown at
@@ -96,8 +96,8 @@
 use nalgebra::{Cholesky, Matrix5, SMatrix, SVector, U5, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::kinematics::{ArmKinematics, DOF, Jacobian, JointVector, KinematicsError, PalmPose};
-use crate::rng::Rng;
+use catchds_robot::kinematics::{ArmKinematics, DOF, Jacobian, JointVector, KinematicsError, PalmPose};
+use catchds_robot::rng::Rng;
 
 /// Task dimension: 3 position + 2 palm direction.
 pub const TASK_DIM: usize = 5;
@@ -798,7 +798,7 @@ fn clamp_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use catchds_schemas::robot::{ArmDescription, ArmVersion, JointLimit, TorsoLock};
+    use catchds_robot::{ArmDescription, ArmVersion, JointLimit, TorsoLock};
 
     fn solver() -> IkSolver {
         IkSolver::new(ArmKinematics::icub(ArmVersion::V2), IkConfig::default()).expect("valid")

@@ -6,7 +6,10 @@
 //! - [`ds`], [`seds`]: a DS ξ̇ = f(ξ) learned from demonstrations, certified globally
 //!   asymptotically stable (SEDS).
 //! - [`model`]: model files.
-//! - [`data`], [`metrics`], [`rng`]: demonstrations, reproduction metrics, seeded randomness.
+//! - [`data`], [`metrics`]: demonstrations and reproduction metrics.
+//!
+//! The robot itself (description, kinematics, the hand of Eq. 11, seeded randomness) is
+//! `catchds-robot`, which this crate and the physics both stand on.
 //!
 //! Everything here is pure: no I/O besides explicit file loading, no clock, no global RNG.
 #![warn(missing_docs)]
@@ -20,12 +23,9 @@ pub mod dmp;
 pub mod ds;
 pub mod gmm;
 pub mod gmr;
-pub mod hand;
 pub mod ik;
-pub mod kinematics;
 pub mod metrics;
 pub mod model;
 pub mod reach;
-pub mod rng;
 pub mod seds;
 pub mod timing;

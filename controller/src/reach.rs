@@ -29,9 +29,9 @@
 //! 99.6% are reachable with their own palm direction.
 //!
 //! ```
-//! use catchds_controller::kinematics::ArmKinematics;
+//! use catchds_robot::kinematics::ArmKinematics;
 //! use catchds_controller::reach::{ReachConfig, ReachModel};
-//! use catchds_schemas::robot::ArmVersion;
+//! use catchds_robot::ArmVersion;
 //! let kin = ArmKinematics::icub(ArmVersion::V2);
 //! let model = ReachModel::build(&kin, &ReachConfig { samples: 20_000, ..Default::default() }).unwrap();
 //! let pose = kin.fk(&kin.rest());
@@ -44,8 +44,8 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::kinematics::{ArmKinematics, DOF, JointVector};
-use crate::rng::Rng;
+use catchds_robot::kinematics::{ArmKinematics, DOF, JointVector};
+use catchds_robot::rng::Rng;
 
 /// How to build a [`ReachModel`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -391,7 +391,7 @@ fn edt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use catchds_schemas::robot::ArmVersion;
+    use catchds_robot::ArmVersion;
 
     fn small(seed: u64) -> ReachModel {
         let kin = ArmKinematics::icub(ArmVersion::V2);

@@ -16,8 +16,8 @@
 
 use std::time::Instant;
 
-use catchds_controller::hand::{ClosedPreset, Hand};
-use catchds_schemas::robot::{ARM_DOF, BOARD_DOF};
+use catchds_robot::hand::{ClosedPreset, Hand};
+use catchds_robot::{ARM_DOF, BOARD_DOF};
 use nalgebra::Vector3;
 
 use crate::WorldConfig;

@@ -3,7 +3,7 @@
 //! written in each field's doc comment; [`WorldConfig::validate`] checks it once before a
 //! [`crate::World`] is built from it.
 
-use catchds_schemas::robot::ARM_DOF;
+use catchds_robot::ARM_DOF;
 use serde::{Deserialize, Serialize};
 
 /// What is wrong with a [`WorldConfig`].

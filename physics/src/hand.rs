@@ -1,6 +1,6 @@
 //! Geometry of the simulated hand: the palm box and ten finger segments whose poses follow
 //! the 9 hand joints of the iCub right_arm board (joints 7–15, see
-//! [`catchds_schemas::robot::HAND_JOINT_NAMES`]).
+//! [`catchds_robot::HAND_JOINT_NAMES`]).
 //!
 //! # Frame
 //! Everything here is in the palm frame (iKin's end-effector frame, the wrist-yaw body of
@@ -50,7 +50,7 @@
 //! The world moves the segments as kinematic bodies (see [`crate::world`]): they push the
 //! ball but feel no force, and never touch the palm, each other or the arm.
 
-use catchds_schemas::robot::HAND_DOF;
+use catchds_robot::HAND_DOF;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 /// Number of finger segments (thumb, index, middle, ring, little; two each).
@@ -178,7 +178,7 @@ pub fn segment_tip(poses: &[Isometry3<f64>; SEGMENTS], k: usize) -> Vector3<f64>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use catchds_schemas::robot::HandDescription;
+    use catchds_robot::HandDescription;
 
     /// Distance from point `c` to segment `k`'s axis, and the unit direction from the axis
     /// to `c`.

@@ -5,7 +5,7 @@
 //! ball bouncing on a wire pulled by a hand (Fig. 6). A [`Scenario`] is one of those scenes
 //! ([`Scene`]) with the world, sensor and episode settings; [`crate::Sim::new`] turns it and
 //! a seed into one episode. The same scenario and seed give the same initial conditions,
-//! bit for bit (the scene draws from [`catchds_controller::rng::Rng`] stream 1 of the seed,
+//! bit for bit (the scene draws from [`catchds_robot::rng::Rng`] stream 1 of the seed,
 //! the sensors from stream 2, so changing the noise never changes the throw).
 //!
 //! # Files
@@ -112,7 +112,7 @@ pub struct ThrowScene {
     pub target_min_m: [f64; 3],
     /// Opposite corner \[m\] (default: `[-0.25, 0.25, 0.28]`). The right arm's workspace is a
     /// shell around the shoulder, not a box; the default box is the part of it in front of
-    /// the chest where [`catchds_controller::reach::ReachModel`] gives every point a positive
+    /// the chest where `catchds_controller::reach::ReachModel` gives every point a positive
     /// margin (checked over 1,000 seeded aims in the tests).
     pub target_max_m: [f64; 3],
     /// Fraction of throws aimed out of reach (default: `0.3`). Those aims keep the x of
@@ -314,7 +314,7 @@ pub struct EpisodeConfig {
     /// How long the grasped ball must stay in the hand, moving with it, to count as caught
     /// \[s\] (default: `0.5`, issue 5).
     pub hold_s: f64,
-    /// Hand closure 1 − ρ (ρ from [`catchds_controller::hand::Hand::grasp_of`], real-robot
+    /// Hand closure 1 − ρ (ρ from [`catchds_robot::hand::Hand::grasp_of`], real-robot
     /// closing preset) needed to grasp (default: `0.5`).
     pub grasp_min_closure: f64,
     /// A grasped ball is let go when the closure falls below this (default: `0.3`).

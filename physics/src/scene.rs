@@ -3,7 +3,7 @@
 //! generator state → same result, bit for bit) and exposed so tests and tools can inspect
 //! an episode's initial conditions without simulating it.
 
-use catchds_controller::rng::Rng;
+use catchds_robot::rng::Rng;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::dynamics::{ImpulseJointHandle, RigidBodyHandle};
 

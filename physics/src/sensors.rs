@@ -15,7 +15,7 @@
 
 use std::collections::VecDeque;
 
-use catchds_controller::rng::Rng;
+use catchds_robot::rng::Rng;
 use catchds_schemas::messages::{BallObservation, JointState};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};

@@ -52,6 +52,7 @@ use std::collections::BTreeMap;
 use std::future::Future;
 use std::time::Duration;
 
+use catchds_robot::BOARD_DOF;
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::codec::{self, ENCODING, Message};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
@@ -59,7 +60,6 @@ use catchds_schemas::messages::{
     BallObservation, EpisodeEvent, ErrorKind, JointCommand, JointState, Outcome, ResetReply, ResetRequest,
     ServiceError, StepReply, StepRequest,
 };
-use catchds_schemas::robot::BOARD_DOF;
 use zenoh::Session;
 use zenoh::query::Query;
 

@@ -45,11 +45,11 @@
 use std::fmt::Write as _;
 use std::sync::LazyLock;
 
-use catchds_controller::hand::{ClosedPreset, Hand};
-use catchds_controller::rng::Rng;
+use catchds_robot::hand::{ClosedPreset, Hand};
+use catchds_robot::rng::Rng;
+use catchds_robot::{BOARD_DOF, RIGHT_ARM_BOARD_ORDER};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::messages::{BallObservation, EpisodeEvent, JointState, Outcome};
-use catchds_schemas::robot::{BOARD_DOF, RIGHT_ARM_BOARD_ORDER};
 use nalgebra::Vector3;
 
 use crate::ball::BallState;

@@ -6,7 +6,7 @@
 //! The world frame is the iCub root frame (origin on the torso-pitch axis, x backward, y to
 //! the robot's right, z up; metres). The ground is the plane z = `ground_z_m` (default
 //! −0.6 m). Each arm joint's body carries the DH frame after its link (the iKin chain of
-//! [`catchds_schemas::robot`], torso links fixed at their blocking values, so the torso is
+//! [`catchds_robot`], torso links fixed at their blocking values, so the torso is
 //! the multibody's fixed root). The wrist-yaw body's frame *is* the palm frame (x along the
 //! fingers, z out of the palm), so [`World::palm_pose`] reads a simulated body, not FK.
 //!
@@ -70,8 +70,8 @@
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-use catchds_controller::kinematics::PalmPose;
-use catchds_schemas::robot::{
+use catchds_robot::kinematics::PalmPose;
+use catchds_robot::{
     ARM_DOF, ArmVersion, BOARD_DOF, HAND_DOF, HandDescription, JointLimit, RIGHT_ARM_BOARD_ORDER,
     RobotDescription, TORSO_DOF,
 };
@@ -334,7 +334,7 @@ impl World {
     pub fn new(config: WorldConfig) -> Result<Self, PhysicsError> {
         config.validate()?;
         let robot = RobotDescription::icub(ArmVersion::V2);
-        let kin = catchds_controller::kinematics::ArmKinematics::icub(ArmVersion::V2);
+        let kin = catchds_robot::kinematics::ArmKinematics::icub(ArmVersion::V2);
         let rest = kin.rest();
         let arm = &robot.arm;
         let limits = robot.board_limits();
@@ -580,13 +580,8 @@ impl World {
             contact_recycling: false,
             ..IntegrationParameters::default()
         };
-        let mut command = [0.0; BOARD_DOF];
-        let mut ramp = [0.0; ARM_DOF];
-        for i in 0..ARM_DOF {
-            command[i] = rest[TORSO_DOF + i];
-            ramp[i] = command[i];
-        }
-        command[ARM_DOF..].copy_from_slice(&hand_q);
+        let command = catchds_robot::kinematics::board_vector(&rest, &hand_q);
+        let ramp = catchds_robot::kinematics::arm_joints(&rest);
         let mut world = Self {
             gravity: Vector::new(0.0, 0.0, -config.gravity_m_s2 as f32),
             drag_k: config.ball.drag_per_mass(),

@@ -2,8 +2,8 @@
 //! Continuous collision detection (issue 5): a ball thrown at 8 m/s never tunnels through
 //! the palm, over 1,000 seeded throws aimed at it.
 
-use catchds_controller::rng::Rng;
 use catchds_physics::{World, WorldConfig, hand};
+use catchds_robot::rng::Rng;
 use nalgebra::{Vector3, vector};
 
 #[test]

@@ -3,16 +3,16 @@
 //! determinism, refused commands, long randomised runs, palm pose against FK, the palm's
 //! material. (CCD over 1,000 throws: `ccd.rs`; fingers: `hand.rs`.)
 
-use catchds_controller::kinematics::{ArmKinematics, JointVector};
-use catchds_controller::rng::Rng;
 use catchds_physics::ball::{BallState, rk4_flight};
 use catchds_physics::{PhysicsError, World, WorldConfig};
-use catchds_schemas::robot::{ARM_DOF, ArmVersion, BOARD_DOF, RobotDescription, TORSO_DOF};
+use catchds_robot::kinematics::{ArmKinematics, JointVector};
+use catchds_robot::rng::Rng;
+use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, RobotDescription, TORSO_DOF};
 use nalgebra::{Vector3, vector};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
-fn limits() -> [catchds_schemas::robot::JointLimit; BOARD_DOF] {
+fn limits() -> [catchds_robot::JointLimit; BOARD_DOF] {
     RobotDescription::icub(ArmVersion::V2).board_limits()
 }
 
@@ -392,14 +392,14 @@ fn the_hand_joints_move_towards_their_command_at_the_preset_speed() {
     let mut w = World::new(WorldConfig::default()).unwrap();
     let start = w.joint_state().q_rad;
     let mut cmd = start;
-    let hand = catchds_schemas::robot::HandDescription::icub();
+    let hand = catchds_robot::HandDescription::icub();
     cmd[ARM_DOF..].copy_from_slice(&hand.close_sim_rad);
     for _ in 0..10 {
         w.step_control(&cmd).unwrap();
     }
     let js = w.joint_state();
     let lim = limits();
-    for j in 0..catchds_schemas::robot::HAND_DOF {
+    for j in 0..catchds_robot::HAND_DOF {
         let i = ARM_DOF + j;
         let goal = lim[i].clamp(cmd[i]);
         let reach = hand.speed_rad_s[j] * 0.2;

@@ -22,4 +22,3 @@ pub mod messages;
 
 pub use codec::{CodecError, PROTOCOL_VERSION};
 pub use messages::*;
-pub mod robot;

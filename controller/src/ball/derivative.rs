@@ -199,7 +199,7 @@ fn fit(t: &[f64], p: &[Vector3<f64>], t0: f64, h: f64) -> Option<(Vector3<f64>, 
 mod tests {
     use super::*;
     use crate::ball::synthetic::{SyntheticConfig, throw_pair};
-    use crate::rng::Rng;
+    use catchds_robot::rng::Rng;
 
     #[test]
     fn exact_on_quadratics_with_irregular_times_and_gaps() {

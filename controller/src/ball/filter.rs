@@ -468,7 +468,7 @@ mod tests {
     use super::*;
     use crate::ball::synthetic::{SyntheticConfig, throw_pair};
     use crate::ball::{DragLaw, Parabola};
-    use crate::rng::Rng;
+    use catchds_robot::rng::Rng;
 
     fn feed(f: &mut BallFilter, th: &crate::ball::Throw, until_s: f64) {
         for o in th.observations().take_while(|o| o.t_s <= until_s) {

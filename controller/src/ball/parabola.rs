@@ -117,7 +117,7 @@ impl BallDynamics for Parabola {
 mod tests {
     use super::*;
     use crate::ball::DragLaw;
-    use crate::rng::Rng;
+    use catchds_robot::rng::Rng;
 
     fn observe(
         p0: Vector3<f64>,

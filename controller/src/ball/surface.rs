@@ -786,7 +786,7 @@ mod tests {
         assert!(e.contains("field `surfaces`: empty"), "{e}");
     }
     use crate::ball::{DragLaw, Throw};
-    use crate::rng::Rng;
+    use catchds_robot::rng::Rng;
 
     /// A ball rolling down a 20° plane (5/7 g sin θ, no noise in the law) from (−1.6, y, ·)
     /// and flying off its edge at downhill coordinate `EDGE` under drag, observed at 100 Hz

@@ -7,7 +7,7 @@
 use nalgebra::Vector3;
 
 use super::{BallDynamics, DragLaw, GRAVITY_M_S2, PathPoint, Throw, Throws};
-use crate::rng::Rng;
+use catchds_robot::rng::Rng;
 
 /// How synthetic throws are drawn. Positions in the root frame (x backward, y right, z up).
 #[derive(Debug, Clone, Copy, PartialEq)]

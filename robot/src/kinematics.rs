@@ -1,7 +1,7 @@
 //! Forward kinematics and the geometric Jacobian of the iCub right-arm palm frame (issue 4,
 //! deliverable 2): the iKin `iCubArm` chain `H0 · H_0 ⋯ H_9` of standard DH links
 //! `H_i = Rz(q_i + offset_i) · Tz(d_i) · Tx(a_i) · Rx(α_i)` (robotology/icub-main
-//! `iKinFwd.cpp`; tables in [`catchds_schemas::robot`] and `shared/ICUB.md`), 3 torso + 7 arm
+//! `iKinFwd.cpp`; tables in [`catchds_robot`] and `shared/ICUB.md`), 3 torso + 7 arm
 //! joints, in the iCub root frame (origin on the torso-pitch axis, x backward, y to the
 //! robot's right, z up; metres, radians).
 //!
@@ -38,8 +38,8 @@
 //! types on the stack and allocate nothing.
 //!
 //! ```
-//! use catchds_controller::kinematics::{ArmKinematics, JointVector};
-//! use catchds_schemas::robot::ArmVersion;
+//! use catchds_robot::kinematics::{ArmKinematics, JointVector};
+//! use catchds_robot::ArmVersion;
 //! let kin = ArmKinematics::icub(ArmVersion::V2);
 //! let pose = kin.fk(&JointVector::zeros());
 //! assert!((pose.position_m - nalgebra::vector![-0.010817, 0.084136, -0.180780]).norm() < 1e-6);
@@ -47,7 +47,9 @@
 //! assert!((pose.palm_direction() - nalgebra::vector![0.0, -1.0, 0.0]).norm() < 1e-9);
 //! ```
 
-use catchds_schemas::robot::{ARM_DOF, ArmDescription, ArmVersion, CHAIN_DOF, RobotError, TORSO_DOF};
+use crate::description::{
+    ARM_DOF, ArmDescription, ArmVersion, BOARD_DOF, CHAIN_DOF, HAND_DOF, RobotError, TORSO_DOF,
+};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use crate::rng::Rng;
@@ -58,6 +60,33 @@ pub const DOF: usize = CHAIN_DOF;
 /// A configuration of the 10 chain joints \[rad\]: torso (pitch, roll, yaw for v1/v2), then
 /// the 7 arm joints in board order.
 pub type JointVector = SVector<f64, DOF>;
+
+// The right_arm control board against the chain: board joints 0–6 are chain links 3–9
+// (the torso, links 0–2, is a board of its own), board joints 7–15 are the hand. These three
+// functions are the one place that mapping is written.
+
+/// `base` (usually the rest posture, which holds the torso) with its 7 arm joints set from
+/// `arm`, board joints 0–6 (a longer slice, such as a whole board, gives its first 7).
+pub fn with_arm(base: &JointVector, arm: &[f64]) -> JointVector {
+    let mut q = *base;
+    for (i, v) in arm.iter().take(ARM_DOF).enumerate() {
+        q[TORSO_DOF + i] = *v;
+    }
+    q
+}
+
+/// The 7 arm joints of a chain configuration, in board order (board joints 0–6).
+pub fn arm_joints(q: &JointVector) -> [f64; ARM_DOF] {
+    std::array::from_fn(|i| q[TORSO_DOF + i])
+}
+
+/// The 16-joint `right_arm` board vector: the arm joints of `q`, then the 9 hand joints.
+pub fn board_vector(q: &JointVector, hand: &[f64; HAND_DOF]) -> [f64; BOARD_DOF] {
+    let mut c = [0.0; BOARD_DOF];
+    c[..ARM_DOF].copy_from_slice(&arm_joints(q));
+    c[ARM_DOF..].copy_from_slice(hand);
+    c
+}
 
 /// Geometric Jacobian of the palm frame: rows 0–2 map q̇ to the palm origin's linear
 /// velocity [m/s], rows 3–5 to the palm frame's angular velocity [rad/s], both in the root
@@ -332,7 +361,7 @@ fn link_rotation(link: &Link, ct: f64, st: f64) -> Matrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use catchds_schemas::robot::TorsoLock;
+    use crate::description::TorsoLock;
     use nalgebra::{matrix, vector};
 
     fn deg_arm(arm_deg: [f64; 7]) -> JointVector {

@@ -2,11 +2,12 @@
 //! Catch detection from contacts (issue 5, deliverable 3): a ball dropped into a palm-up
 //! hand that closes is caught; dropped beside it, or left in an open hand, it is not.
 
+#[path = "physics_support/mod.rs"]
 mod common;
 
 use catchds_physics::Sim;
+use catchds_robot::{ARM_DOF, HandDescription};
 use catchds_schemas::messages::Outcome;
-use catchds_schemas::robot::{ARM_DOF, HandDescription};
 use common::palm_up_sim;
 use nalgebra::Vector3;
 

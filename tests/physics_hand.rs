@@ -3,11 +3,12 @@
 //! and the 9 hand joints, touch only the ball, sleep while it is away, and survive long
 //! randomised runs with balls thrown into the moving hand.
 
+#[path = "physics_support/mod.rs"]
 mod common;
 
-use catchds_controller::rng::Rng;
 use catchds_physics::{Scenario, Sim, World, WorldConfig, hand};
-use catchds_schemas::robot::{ARM_DOF, BOARD_DOF, HandDescription};
+use catchds_robot::rng::Rng;
+use catchds_robot::{ARM_DOF, BOARD_DOF, HandDescription};
 use common::{DEG, limit_excess, limits};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3, vector};
 

@@ -1,11 +1,12 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-//! Helpers shared by the physics integration tests.
+//! Helpers shared by the physics integration tests that pose the arm by IK (they need the
+//! controller as well as the physics, so they live here and not in physics/tests).
 #![allow(dead_code)]
 
 use catchds_controller::ik::{IkConfig, IkSolver, IkTarget};
-use catchds_controller::kinematics::ArmKinematics;
 use catchds_physics::{Scenario, Sim};
-use catchds_schemas::robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, RobotDescription, TORSO_DOF};
+use catchds_robot::kinematics::ArmKinematics;
+use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, RobotDescription};
 use nalgebra::Vector3;
 
 pub const DEG: f64 = std::f64::consts::PI / 180.0;
@@ -30,7 +31,7 @@ pub fn palm_up_arm() -> [f64; ARM_DOF] {
     let target = IkTarget::new([-0.35, 0.10, 0.10], [0.0, 0.0, 1.0]).expect("unit direction");
     let sol = ik.solve(&target, &kin.rest());
     assert!(sol.reachable, "palm-up target unreachable: {sol:?}");
-    std::array::from_fn(|i| sol.q[TORSO_DOF + i])
+    catchds_robot::kinematics::arm_joints(&sol.q)
 }
 
 /// A ball parked in the air far from the robot (re-placed every period it hardly falls).

@@ -2,7 +2,7 @@
 //! q_finger = ρ q₁ + (1 − ρ) q₀ for the 9 hand joints of the iCub right_arm board (joints
 //! 7–15), with ρ the grasp variable of the DS state ξ = [x; o; ρ] (1 = open, 0 = closed),
 //! q₁ the fully open hand and q₀ the closed hand. Presets and limits come from
-//! [`catchds_schemas::robot::HandDescription`] (icub-main `hand_sequences.ini`,
+//! [`catchds_robot::HandDescription`] (icub-main `hand_sequences.ini`,
 //! robots-configuration hand `*-mec.xml`; see ICUB.md).
 //!
 //! Clamping: ρ is clamped into [0, 1] (a DS may overshoot slightly), the presets are clamped
@@ -11,7 +11,7 @@
 //! result is clamped into the limits again. NaN/∞ ρ is a typed error.
 //!
 //! ```
-//! use catchds_controller::hand::{ClosedPreset, Hand};
+//! use catchds_robot::hand::{ClosedPreset, Hand};
 //! let hand = Hand::icub(ClosedPreset::Real);
 //! let open = hand.joints(1.0).unwrap();
 //! assert!((open[0] - 20f64.to_radians()).abs() < 1e-12);
@@ -20,7 +20,7 @@
 //! assert!((closed[0] - 10f64.to_radians()).abs() < 1e-12);  // clamped from 0° to the limit
 //! ```
 
-use catchds_schemas::robot::{HAND_DOF, HandDescription, RobotError};
+use crate::description::{HAND_DOF, HandDescription, RobotError};
 
 /// Which closing preset is q₀.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -122,7 +122,7 @@ impl Hand {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use catchds_schemas::robot::JointLimit;
+    use crate::description::JointLimit;
 
     fn deg(v: f64) -> f64 {
         v.to_radians()

@@ -9,12 +9,19 @@ pub struct Rng {
     s: [u64; 4],
 }
 
-fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    let mut z = *state;
+/// SplitMix64's increment (2⁶⁴/φ).
+pub const GOLDEN_GAMMA: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// SplitMix64's output function: a bijective mix of 64 bits (Steele, Lea & Flood 2014).
+pub fn mix64(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
+}
+
+fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(GOLDEN_GAMMA);
+    mix64(*state)
 }
 
 impl Rng {
@@ -78,9 +85,43 @@ impl Rng {
     }
 }
 
+/// The rand 0.8 ecosystem's view of the same stream: `next_u64` is [`Rng::next_u64`],
+/// `next_u32` its high half, and bytes are drawn eight at a time, little-endian.
+impl rand_core::RngCore for Rng {
+    fn next_u32(&mut self) -> u32 {
+        (Rng::next_u64(self) >> 32) as u32
+    }
+    fn next_u64(&mut self) -> u64 {
+        Rng::next_u64(self)
+    }
+    fn fill_bytes(&mut self, dest: &mut [u8]) {
+        for chunk in dest.chunks_mut(8) {
+            let bytes = Rng::next_u64(self).to_le_bytes();
+            chunk.copy_from_slice(&bytes[..chunk.len()]);
+        }
+    }
+    fn try_fill_bytes(&mut self, dest: &mut [u8]) -> Result<(), rand_core::Error> {
+        self.fill_bytes(dest);
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_rand_core_view_draws_the_same_stream() {
+        use rand_core::RngCore as _;
+        let mut a = Rng::new(42);
+        let mut b = Rng::new(42);
+        let words: Vec<u64> = (0..3).map(|_| a.next_u64()).collect();
+        assert_eq!(rand_core::RngCore::next_u64(&mut b), words[0]);
+        assert_eq!(rand_core::RngCore::next_u32(&mut b), (words[1] >> 32) as u32);
+        let mut bytes = [0u8; 5];
+        b.fill_bytes(&mut bytes);
+        assert_eq!(bytes, words[2].to_le_bytes()[..5]);
+    }
 
     #[test]
     fn same_seed_same_stream_other_seed_other_stream() {

@@ -20,7 +20,7 @@
 //! e.g. another robot's limits):
 //!
 //! ```
-//! use catchds_schemas::robot::{ArmVersion, RobotDescription};
+//! use catchds_robot::{ArmVersion, RobotDescription};
 //! let json = r#"{"arm": {"limits": [
 //!     {"min_rad": -0.35, "max_rad": 1.22}, {"min_rad": -0.52, "max_rad": 0.52},
 //!     {"min_rad": -0.87, "max_rad": 0.87}, {"min_rad": -1.66, "max_rad": 0.14},
@@ -42,7 +42,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::messages::RIGHT_ARM_JOINTS;
+use catchds_schemas::messages::RIGHT_ARM_JOINTS;
 
 /// Torso links at the start of the chain (pitch, roll, yaw for v1/v2).
 pub const TORSO_DOF: usize = 3;
@@ -478,7 +478,7 @@ fn deg9(v: [f64; HAND_DOF]) -> [f64; HAND_DOF] {
 impl HandDescription {
     /// The iCub hand (ICUB.md, "Hand"). Note that the closing presets give the abduction
     /// joint `r_hand_finger` 0°, below its 10° board minimum: the firmware clamps it, and so
-    /// does `catchds_controller::hand`.
+    /// does [`crate::hand`].
     pub fn icub() -> Self {
         let mins = [10.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         let maxs = [60.0, 90.0, 90.0, 180.0, 90.0, 180.0, 90.0, 180.0, 270.0];

@@ -4,16 +4,16 @@
 //! do (throws partly out of reach, a ball rolling off a slope through the workspace, a
 //! ball bouncing on a wire that never reaches the ground).
 
-use catchds_controller::kinematics::ArmKinematics;
 use catchds_controller::reach::{ReachConfig, ReachModel};
-use catchds_controller::rng::Rng;
 use catchds_physics::ball::{BallState, rk4_flight};
 use catchds_physics::{
     EpisodeConfig, SCENE_STREAM, Scenario, ScenarioError, Scene, SceneInit, Sim, SlopeScene, ThrowScene,
     WireScene, WorldConfig,
 };
+use catchds_robot::ArmVersion;
+use catchds_robot::kinematics::ArmKinematics;
+use catchds_robot::rng::Rng;
 use catchds_schemas::messages::Outcome;
-use catchds_schemas::robot::ArmVersion;
 use nalgebra::Vector3;
 
 #[test]
