@@ -1,4 +1,4 @@
-"""Throughput of the gym bridge from a separate Python process (issue 7, deliverable 5).
+"""Throughput of the gym bridge from a separate Python process.
 
 Starts `catchds gym` (release binary preferred; or use --connect to measure a running
 server), then measures, on the same server in the same run:

@@ -14,7 +14,7 @@
 # router and find each other by scouting across the bridge), the demo deploy/client.json5.
 # The in-process demo runs the same seeds first (it also trains the models if they are
 # missing); both caught rates and success rates are printed, and the script fails if they
-# differ by more than 5 points (issue 6's figure).
+# differ by more than 5 points (the tolerance the netns run is held to).
 #
 # Usage: deploy/netns_demo.sh [--bin PATH] [--trials N] [--seed S] [--scenario NAME]
 #                             [--models DIR] [--logs DIR]

@@ -2,7 +2,7 @@
 
 `cargo test` builds the debug profile, but `cargo run --release -- demo` is the main job, and
 the release profile has once been miscompiled where the debug one was right (the ball
-smoother's covariance symmetrisation; see controller/src/ball/smoother.rs). So this trains
+smoother's covariance symmetrisation; see controller/src/object/smoother.rs). So this trains
 every model afresh with the release binary and checks it against floors: the issue's
 figures where the catcher meets them, and far below them (a third, a half) where it does
 not yet, low enough for seed noise but not for a broken build:

@@ -1,7 +1,7 @@
-//! `catchds bench lasa` and `catchds bench gmm`: the figures of issue 2.
+//! `catchds bench lasa` and `catchds bench gmm`: the DS learner's accuracy and speed figures.
 //!
 //! `bench lasa` trains on all 7 demonstrations of each shape, all 1000 samples each (no
-//! subsampling), and reports the metrics of `catchds_controller::metrics::lasa_scores`
+//! subsampling), and reports the metrics of `catchds_controller::learning::lasa_scores`
 //! (vrmse, demo_converged, grid_converged, dtwd, sea) and `fit_s`, the wall time of
 //! learning.
 
@@ -9,11 +9,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context as _, bail};
-use catchds_controller::data::{Demos, Table};
-use catchds_controller::ds::Method;
-use catchds_controller::gmm::GmmParams;
-use catchds_controller::metrics::lasa_scores;
-use catchds_controller::seds::{Components, SedsParams, fit};
+use catchds_controller::learning::GmmParams;
+use catchds_controller::learning::Method;
+use catchds_controller::learning::lasa_scores;
+use catchds_controller::learning::{Components, SedsParams, fit};
+use catchds_controller::learning::{Demos, Table};
 use serde::Serialize;
 
 /// Arguments of `catchds bench lasa`.

@@ -1,5 +1,5 @@
 //! `catchds bench dmp`: the speed of one DMP integration step (Eq. 7–9, the full
-//! D-dimensional transformation system with its forcing term), for issue 3's figure
+//! D-dimensional transformation system with its forcing term), for the DMP's speed figure
 //! "DMP step (7 dims, 30 basis functions) ≤ 1 µs" and the movement-primitives peer
 //! (`bench/peers/dmp_movement_primitives.py`).
 //!
@@ -12,8 +12,8 @@
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use catchds_controller::data::Demos;
-use catchds_controller::dmp::{Dmp, DmpParams, minimum_jerk_demo};
+use catchds_controller::learning::Demos;
+use catchds_controller::timing::{Dmp, DmpParams, minimum_jerk_demo};
 use serde::Serialize;
 
 /// State dimensions compiled in (D is a const generic).

@@ -5,10 +5,10 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use anyhow::{Context as _, bail};
-use catchds_controller::ball::{
+use catchds_controller::catching::CatcherConfig;
+use catchds_controller::object::{
     BallEvalConfig, BallModel, BallModelConfig, PathPoint, SurfaceConfig, Surfaces, Throw, Throws, evaluate,
 };
-use catchds_controller::catcher::CatcherConfig;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
 use catchds_schemas::keys::RobotName;
@@ -447,7 +447,7 @@ pub fn bench_ball(args: BenchBallArgs) -> anyhow::Result<()> {
     };
     let eval = evaluate(&train, &test, Some(&truth), &eval_cfg)?;
     let b = scenario.world.ball;
-    let errs = |p: &catchds_controller::ball::PredictorEval| {
+    let errs = |p: &catchds_controller::object::PredictorEval| {
         let mut m = serde_json::Map::new();
         for h in &p.horizons {
             m.insert(format!("err_m_{}", h.horizon_s), serde_json::json!(h.mean_m));

@@ -1,4 +1,4 @@
-//! The controller service (issue 6, deliverable 5): the [`Catcher`] behind the robot's keys.
+//! The controller service: the [`Catcher`] behind the robot's keys.
 //!
 //! Subscribes `catchds/{robot}/ball/observation` and `catchds/{robot}/right_arm/state`,
 //! publishes `catchds/{robot}/right_arm/command` (50 Hz), `catchds/{robot}/catch/plan` and,
@@ -28,8 +28,8 @@ use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use catchds_controller::ball::PathPoint;
-use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherError, CatcherModels};
+use catchds_controller::catching::{Catcher, CatcherConfig, CatcherError, CatcherModels};
+use catchds_controller::object::PathPoint;
 use catchds_robot::BOARD_DOF;
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};

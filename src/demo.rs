@@ -1,4 +1,4 @@
-//! `catchds demo`, the main job (issue 6, deliverable 6): the iCub catching balls in the
+//! `catchds demo`, the main job: the iCub catching balls in the
 //! paper's three scenes, over real Zenoh pub/sub.
 //!
 //! Without `--attach` the physics service (lockstep clock) and the controller service run
@@ -31,11 +31,11 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{Context as _, bail};
-use catchds_controller::ball::PathPoint;
-use catchds_controller::catcher::CatcherConfig;
-use catchds_controller::catchpoint::{CatchConfig, CatchPlanner};
-use catchds_controller::ik::{IkConfig, IkSolver};
-use catchds_controller::reach::{ReachConfig, ReachModel};
+use catchds_controller::arm::{IkConfig, IkSolver};
+use catchds_controller::arm::{ReachConfig, ReachModel};
+use catchds_controller::catching::CatcherConfig;
+use catchds_controller::catching::{CatchConfig, CatchPlanner};
+use catchds_controller::object::PathPoint;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::service::{Clock, ServiceConfig};
 use catchds_physics::sim::Sim;

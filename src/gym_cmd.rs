@@ -1,4 +1,4 @@
-//! `catchds gym`: the gymnasium env server (issue 7). See `catchds_bridge::server` for the
+//! `catchds gym`: the gymnasium env server. See `catchds_bridge::server` for the
 //! keys, the claims and the idle reclaim, `catchds_bridge::spec` for the spaces and the
 //! reward, and `bridge/python` for the Python client (`import catchds`).
 
@@ -8,7 +8,7 @@ use anyhow::{Context as _, bail};
 use catchds_bridge::env::EnvContext;
 use catchds_bridge::keys::{self, KeysConfig};
 use catchds_bridge::server::{self, ServerConfig};
-use catchds_controller::catcher::CatcherConfig;
+use catchds_controller::catching::CatcherConfig;
 use catchds_schemas::keys::RobotName;
 
 use crate::net::ZenohArgs;

@@ -1,4 +1,4 @@
-//! `catchds kin fk`, `catchds kin ik` and `catchds bench ik` (issue 4): the iCub right-arm
+//! `catchds kin fk`, `catchds kin ik` and `catchds bench ik`: the iCub right-arm
 //! palm kinematics and the damped-least-squares IK of `catchds_controller::{kinematics, ik}`
 //! from the command line. Joint values in radians, positions in metres, iCub root frame.
 //!
@@ -15,8 +15,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context as _, bail};
-use catchds_controller::ik::{IkConfig, IkError, IkSolver, IkTarget};
-use catchds_controller::reach::{ReachConfig, ReachModel};
+use catchds_controller::arm::{IkConfig, IkError, IkSolver, IkTarget};
+use catchds_controller::arm::{ReachConfig, ReachModel};
 use catchds_robot::kinematics::{ArmKinematics, DOF, JointVector};
 use catchds_robot::rng::Rng;
 use catchds_robot::{ARM_DOF, ArmDescription, ArmVersion, RobotDescription, TORSO_DOF, TorsoLock};

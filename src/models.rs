@@ -9,11 +9,11 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context as _, bail};
-use catchds_controller::ball::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
-use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherModels};
-use catchds_controller::data::Demos;
+use catchds_controller::catching::{Catcher, CatcherConfig, CatcherModels};
+use catchds_controller::learning::Demos;
+use catchds_controller::learning::{Components, SedsParams, fit};
 use catchds_controller::model::{load_ds, save_ds};
-use catchds_controller::seds::{Components, SedsParams, fit};
+use catchds_controller::object::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
 use catchds_controller::timing::TimedDs;
 use catchds_schemas::keys::RobotName;
 
@@ -37,7 +37,7 @@ fn spinner(msg: &str) -> indicatif::ProgressBar {
 
 /// Trains the catching DS from `demos` (relative to each demonstration's end, SEDS, K = 6,
 /// contraction rate ≤ 20 /s as in `catchds repro`).
-pub fn train_ds(demos: &Path) -> anyhow::Result<catchds_controller::ds::Ds> {
+pub fn train_ds(demos: &Path) -> anyhow::Result<catchds_controller::learning::Ds> {
     let d = Demos::read_csv(demos).with_context(|| format!("reading {}", demos.display()))?;
     if d.dim() != 7 {
         bail!(

@@ -1,10 +1,10 @@
 //! `catchds record demos`: the synthetic human-like catching demonstrations
-//! (`catchds_controller::demos`).
+//! (`catchds_controller::learning`).
 
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use catchds_controller::demos;
+use catchds_controller::learning;
 use catchds_robot::ArmVersion;
 use catchds_robot::kinematics::ArmKinematics;
 
@@ -28,7 +28,7 @@ pub struct RecordDemosArgs {
 /// Runs `catchds record demos`.
 pub fn record_demos(args: RecordDemosArgs) -> anyhow::Result<()> {
     let kin = ArmKinematics::icub(args.version);
-    let d = demos::generate(args.count, args.seed, &kin)?;
+    let d = learning::generate(args.count, args.seed, &kin)?;
     if let Some(dir) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

@@ -7,10 +7,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, bail};
-use catchds_controller::data::{Demos, Table};
-use catchds_controller::dmp::{Dmp, DmpParams};
-use catchds_controller::metrics::hausdorff;
-use catchds_controller::seds::{Components, SedsParams, fit};
+use catchds_controller::learning::hausdorff;
+use catchds_controller::learning::{Components, SedsParams, fit};
+use catchds_controller::learning::{Demos, Table};
+use catchds_controller::timing::{Dmp, DmpParams};
 use catchds_controller::timing::{TimedDs, TimedModel, TimingController, TimingLaw, TimingParams};
 use catchds_robot::rng::Rng;
 use nalgebra::SVector;

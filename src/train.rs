@@ -3,10 +3,10 @@
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use catchds_controller::data::Demos;
-use catchds_controller::ds::Method;
+use catchds_controller::learning::Demos;
+use catchds_controller::learning::Method;
+use catchds_controller::learning::{Components, SedsParams, fit};
 use catchds_controller::model::save_ds;
-use catchds_controller::seds::{Components, SedsParams, fit};
 
 /// Arguments of `catchds train ds`.
 #[derive(Debug, clap::Args)]

@@ -8,10 +8,10 @@
 
 use std::sync::OnceLock;
 
-use catchds_controller::ball::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
-use catchds_controller::catcher::{Catcher, CatcherConfig, CatcherError, CatcherModels, TickOutput};
-use catchds_controller::data::Demos;
-use catchds_controller::seds::{Components, SedsParams, fit};
+use catchds_controller::catching::{Catcher, CatcherConfig, CatcherError, CatcherModels, TickOutput};
+use catchds_controller::learning::Demos;
+use catchds_controller::learning::{Components, SedsParams, fit};
+use catchds_controller::object::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
 use catchds_controller::timing::TimedDs;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
@@ -666,7 +666,7 @@ fn the_catcher_refuses_an_uncertified_ds_whatever_its_file_says() {
             }
         }
     }
-    file.method = catchds_controller::ds::Method::Gmr;
+    file.method = catchds_controller::learning::Method::Gmr;
     let unstable = file
         .into_ds("unstable.json")
         .expect("a gmr file is not judged on load");

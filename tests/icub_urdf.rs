@@ -1,4 +1,4 @@
-//! FK of the palm frame against the official iCub model (issue 4, deliverable 3): composes
+//! FK of the palm frame against the official iCub model: composes
 //! `root_link → r_hand_dh_frame` of the icub-models URDF `iCubGazeboV2_5` from its joint
 //! origins (xyz, rpy) and revolute axes, and compares it with
 //! `catchds_robot::kinematics` (iKin v2 table) over 1,000 random in-limit

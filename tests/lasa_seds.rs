@@ -5,11 +5,11 @@
 
 use std::path::PathBuf;
 
-use catchds_controller::data::Demos;
-use catchds_controller::ds::Method;
-use catchds_controller::metrics::lasa_scores;
+use catchds_controller::learning::Demos;
+use catchds_controller::learning::Method;
+use catchds_controller::learning::lasa_scores;
+use catchds_controller::learning::{SedsParams, fit};
 use catchds_controller::model::{load_ds, save_ds};
-use catchds_controller::seds::{SedsParams, fit};
 
 fn shape(name: &str) -> Demos {
     let dir = std::env::var_os("CATCHDS_LASA_DIR")

@@ -1,5 +1,5 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-//! catchds across processes (issue 6, deliverable 7): a `catchds router`, the physics
+//! catchds across processes: a `catchds router`, the physics
 //! service (`--clock lockstep`) and the controller service as separate processes on
 //! loopback, driven by `catchds demo --attach`, catch as often as the in-process run of the
 //! same seeds; the controller service outlives a crash and restart of the physics service;

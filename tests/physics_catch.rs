@@ -1,5 +1,5 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-//! Catch detection from contacts (issue 5, deliverable 3): a ball dropped into a palm-up
+//! Catch detection from contacts: a ball dropped into a palm-up
 //! hand that closes is caught; dropped beside it, or left in an open hand, it is not.
 
 #[path = "physics_support/mod.rs"]

@@ -1,5 +1,5 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-//! The finger segments (issue 5, deliverable 1): kinematic capsules that follow the palm
+//! The finger segments: kinematic capsules that follow the palm
 //! and the 9 hand joints, touch only the ball, sleep while it is away, and survive long
 //! randomised runs with balls thrown into the moving hand.
 

@@ -1,10 +1,10 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-//! Scenarios (issue 5, deliverable 2): the built-ins parse and validate, bad files get
+//! Scenarios: the built-ins parse and validate, bad files get
 //! typed errors naming what is wrong, and the three scenes do what the paper's experiments
 //! do (throws partly out of reach, a ball rolling off a slope through the workspace, a
 //! ball bouncing on a wire that never reaches the ground).
 
-use catchds_controller::reach::{ReachConfig, ReachModel};
+use catchds_controller::arm::{ReachConfig, ReachModel};
 use catchds_physics::ball::{BallState, rk4_flight};
 use catchds_physics::{
     EpisodeConfig, SCENE_STREAM, Scenario, ScenarioError, Scene, SceneInit, Sim, SlopeScene, ThrowScene,

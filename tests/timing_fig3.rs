@@ -1,4 +1,4 @@
-//! Issue 3 end to end through the `catchds` binary: the shipped demonstrations are exactly
+//! Fig. 3's timing end to end through the `catchds` binary: the shipped demonstrations are exactly
 //! what their seed generates, and `repro fig3` times the DS and the DMP to a target that
 //! jumps twice (arrival within one control step, 5 mm), while the same models without timing
 //! miss the wanted time by more than 0.1 s and the path does not change with λ.

@@ -14,7 +14,7 @@
 use std::collections::BTreeMap;
 
 use catchds_bridge::expert::Expert;
-use catchds_controller::catcher::{Catcher, CatcherConfig};
+use catchds_controller::catching::{Catcher, CatcherConfig};
 use catchds_physics::{Scenario, Sim};
 use catchds_schemas::messages::Outcome;
 use nalgebra::Vector3;

@@ -11,7 +11,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
 use catchds_bridge::expert::Expert;
-use catchds_controller::catcher::{Catcher, CatcherConfig};
+use catchds_controller::catching::{Catcher, CatcherConfig};
 use catchds_physics::{HandPart, Scenario, Sim};
 
 fn main() {

@@ -6,7 +6,7 @@
 //! (30 iterations at most): a stream of nearby targets converges over a few steps, and an
 //! unreachable target costs bounded time and gives the closest configuration found.
 
-use catchds_controller::ik::{IkConfig, IkSolver, IkTarget};
+use catchds_controller::arm::{IkConfig, IkSolver, IkTarget};
 use catchds_robot::hand::{ClosedPreset, Hand};
 use catchds_robot::kinematics::{ArmKinematics, JointVector};
 use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit};

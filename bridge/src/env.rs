@@ -22,7 +22,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::time::Instant;
 
-use catchds_controller::catcher::Catcher;
+use catchds_controller::catching::Catcher;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
 use catchds_physics::world::{CONTROL_DT_S, PhysicsError, panic_message};

@@ -6,7 +6,7 @@
 //! next step, as the controller's command stamped at a state is what the lockstep physics
 //! applies in the following period.
 
-use catchds_controller::catcher::{Catcher, TickOutput};
+use catchds_controller::catching::{Catcher, TickOutput};
 use catchds_schemas::messages::{BallObservation, JointState};
 
 /// One env's catcher and its feed state.

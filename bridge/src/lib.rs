@@ -1,4 +1,4 @@
-//! catchds-bridge: the gymnasium-style env server over Zenoh (issue 7).
+//! catchds-bridge: the gymnasium-style env server over Zenoh.
 //!
 //! - [`mod@env`]: one env on the `embedded` backend (an in-process physics world stepped in
 //!   lockstep, one step = one 20 ms control period), with its observation, action modes,

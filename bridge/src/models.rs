@@ -6,9 +6,9 @@
 
 use std::path::{Path, PathBuf};
 
-use catchds_controller::ball::{BallModel, Surfaces};
-use catchds_controller::catcher::CatcherModels;
+use catchds_controller::catching::CatcherModels;
 use catchds_controller::model::load_ds;
+use catchds_controller::object::{BallModel, Surfaces};
 use catchds_controller::timing::TimedDs;
 
 /// Why the models could not be loaded.

@@ -1,9 +1,9 @@
 //! GMR evaluation speed: 7-D input → 7-D output, K = 6 (the catching DS of Eq. 1), on the
 //! fixed-size path used by the control loop and on the run-time-dimension path.
-//! Target (issue 2): ≤ 0.5 µs per evaluation on one core, no allocation.
+//! Target: ≤ 0.5 µs per evaluation on one core, no allocation.
 
-use catchds_controller::gmm::Gmm;
-use catchds_controller::gmr::{FixedGmr, Gmr};
+use catchds_controller::learning::Gmm;
+use catchds_controller::learning::{FixedGmr, Gmr};
 use catchds_robot::rng::Rng;
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector, SVector};

@@ -11,16 +11,16 @@
 //! fails any of them is refused with a message that names what is wrong. Only regular files
 //! of at most [`MAX_MODEL_BYTES`] are read. A `gmr` file loads without a certificate, but
 //! [`crate::timing::TimedDs`] keeps the certificate's verdict and
-//! [`crate::catcher::Catcher::new`] refuses to run an uncertified DS on an arm.
+//! [`crate::catching::Catcher::new`] refuses to run an uncertified DS on an arm.
 
 use std::path::Path;
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use crate::ds::{Ds, Method, StabilityError};
-use crate::gmm::Gmm;
-use crate::seds::TrainReport;
+use crate::learning::Gmm;
+use crate::learning::TrainReport;
+use crate::learning::{Ds, Method, StabilityError};
 
 /// Version of the model file layout.
 pub const FORMAT_VERSION: u32 = 1;
@@ -451,8 +451,8 @@ struct Header {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::{Demo, Demos, Table};
-    use crate::seds::{SedsParams, fit};
+    use crate::learning::{Demo, Demos, Table};
+    use crate::learning::{SedsParams, fit};
 
     fn demos() -> Demos {
         let mut ds = Vec::new();

@@ -1,4 +1,4 @@
-//! catchds-physics: the Rapier world the catcher is tested in (issue 5): the iCub right arm
+//! catchds-physics: the Rapier world the catcher is tested in: the iCub right arm
 //! as a 7-joint multibody with position motors, the palm and ten finger segments driven by
 //! the 9 hand joints, static torso, the ground and a ball with quadratic air drag, stepped
 //! at 1 kHz and commanded at 50 Hz; the paper's three scenes, sensors and a catch detector

@@ -1,4 +1,4 @@
-//! Scenarios (issue 5, deliverable 2): the paper's three scenes as TOML files, seeded.
+//! Scenarios: the paper's three scenes as TOML files, seeded.
 //!
 //! Kim, Gribovskaya & Billard (Humanoids 2010) test the catcher on a ball thrown at the
 //! robot, a ball rolling down a slope with obstacles and falling off its edge (Fig. 5), and a
@@ -112,7 +112,7 @@ pub struct ThrowScene {
     pub target_min_m: [f64; 3],
     /// Opposite corner \[m\] (default: `[-0.25, 0.25, 0.28]`). The right arm's workspace is a
     /// shell around the shoulder, not a box; the default box is the part of it in front of
-    /// the chest where `catchds_controller::reach::ReachModel` gives every point a positive
+    /// the chest where `catchds_controller::arm::ReachModel` gives every point a positive
     /// margin (checked over 1,000 seeded aims in the tests).
     pub target_max_m: [f64; 3],
     /// Fraction of throws aimed out of reach (default: `0.3`). Those aims keep the x of
@@ -312,7 +312,7 @@ pub struct EpisodeConfig {
     /// ([`Scene::default_max_duration_s`]: throw 3, slope 6, wire 8) (default: `None`).
     pub max_duration_s: Option<f64>,
     /// How long the grasped ball must stay in the hand, moving with it, to count as caught
-    /// \[s\] (default: `0.5`, issue 5).
+    /// \[s\] (default: `0.5`).
     pub hold_s: f64,
     /// Hand closure 1 − ρ (ρ from [`catchds_robot::hand::Hand::grasp_of`], real-robot
     /// closing preset) needed to grasp (default: `0.5`).

@@ -1,4 +1,4 @@
-//! Simulated sensors (issue 5, deliverable 4): the ball tracker and the joint encoders.
+//! Simulated sensors: the ball tracker and the joint encoders.
 //!
 //! - Ball: sampled every `1000 / rate_hz` physics steps (100 Hz by default) from the true
 //!   ball centre, only while it is inside the measuring region (the paper tracks the ball

@@ -1,4 +1,4 @@
-//! The physics service (issue 5, deliverable 5): a [`Sim`] behind DESIGN.md's keys.
+//! The physics service: a [`Sim`] behind DESIGN.md's keys.
 //!
 //! | key | role |
 //! |---|---|

@@ -1,4 +1,4 @@
-//! One simulated episode (issue 5, deliverables 3, 4 and 6): a fresh [`World`], the
+//! One simulated episode: a fresh [`World`], the
 //! scenario's scene, the sensors and the catch detector, advanced one 20 ms control period
 //! at a time.
 //!

@@ -1,4 +1,4 @@
-//! The Rapier world (issue 5, deliverable 1): the iCub right arm as a 7-joint multibody with
+//! The Rapier world: the iCub right arm as a 7-joint multibody with
 //! position motors, the palm and ten finger segments driven by the 9 hand joints, static
 //! torso colliders, the ground and the ball, stepped at 1 kHz.
 //!
@@ -17,7 +17,7 @@
 //! joints need many iterations. Each link gets explicit mass and inertia (colliders have
 //! density 0), never tiny values: zero-length DH links (shoulder pitch/roll, wrist pitch)
 //! weigh 0.1–0.3 kg with ≥ 1e-4 kg·m² inertia, which keeps the joint-space mass matrix well
-//! conditioned (issue 5 saw NaN/panics from tiny links).
+//! conditioned (tiny links gave NaN and panics when this world was first built).
 //!
 //! # Motors
 //! See [`crate::MotorConfig`]: implicit PD on each joint's angle (acceleration form,
@@ -45,7 +45,7 @@
 //! palm body's pose and the hand angles, and set with `set_next_kinematic_position`, so
 //! Rapier moves them during the step with the matching velocity and they push the ball, but
 //! nothing pushes them (a squeezed ball yields, the fingers do not). They are not multibody
-//! links on purpose: issue 5 saw Rapier's multibody motor constraint produce NaN or panic
+//! links on purpose: building this world showed Rapier's multibody motor constraint produce NaN or panic
 //! with tiny, light finger links, and kinematic segments cannot. The palm pose used is the
 //! one at the start of the step extrapolated by the palm body's velocity over the step
 //! (x + v·dt, exp(ω·dt)·R), so the fingers follow the palm to O(a·dt²) (measured ≤ 0.3 mm

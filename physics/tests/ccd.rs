@@ -1,5 +1,5 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-//! Continuous collision detection (issue 5): a ball thrown at 8 m/s never tunnels through
+//! Continuous collision detection: a ball thrown at 8 m/s never tunnels through
 //! the palm, over 1,000 seeded throws aimed at it.
 
 use catchds_physics::{World, WorldConfig, hand};

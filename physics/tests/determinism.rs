@@ -1,5 +1,5 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-//! Determinism (issue 5, deliverable 6): the same scenario, seed and commands give
+//! Determinism: the same scenario, seed and commands give
 //! byte-identical traces, over 10 seeds of every built-in scene.
 
 use catchds_physics::{Scenario, Sim};

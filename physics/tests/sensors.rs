@@ -1,5 +1,5 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-//! The sensors (issue 5, deliverable 4): 100 Hz ball observations with Gaussian noise, a
+//! The sensors: 100 Hz ball observations with Gaussian noise, a
 //! latency, a measuring region and drop-outs; joint states at 100 Hz.
 
 use std::collections::BTreeMap;

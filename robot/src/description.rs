@@ -1,4 +1,4 @@
-//! The iCub right arm as data (issue 4): the iKin `iCubArm` chain (standard DH tables for
+//! The iCub right arm as data: the iKin `iCubArm` chain (standard DH tables for
 //! hardware v1, v2 and v3, the base transform H0, torso links 0–2 blocked at 0 by default),
 //! joint limits, joint names, the 16-joint `right_arm` control-board order (7 arm + 9 hand),
 //! the hand limits and the hand presets used by Eq. 11 of Kim, Gribovskaya & Billard (2010).

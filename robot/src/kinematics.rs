@@ -1,5 +1,4 @@
-//! Forward kinematics and the geometric Jacobian of the iCub right-arm palm frame (issue 4,
-//! deliverable 2): the iKin `iCubArm` chain `H0 · H_0 ⋯ H_9` of standard DH links
+//! Forward kinematics and the geometric Jacobian of the iCub right-arm palm frame: the iKin `iCubArm` chain `H0 · H_0 ⋯ H_9` of standard DH links
 //! `H_i = Rz(q_i + offset_i) · Tz(d_i) · Tx(a_i) · Rx(α_i)` (robotology/icub-main
 //! `iKinFwd.cpp`; tables in [`catchds_robot`] and `shared/ICUB.md`), 3 torso + 7 arm
 //! joints, in the iCub root frame (origin on the torso-pitch axis, x backward, y to the

@@ -3,7 +3,7 @@
 //! controller as well as the physics, so they live here and not in physics/tests).
 #![allow(dead_code)]
 
-use catchds_controller::ik::{IkConfig, IkSolver, IkTarget};
+use catchds_controller::arm::{IkConfig, IkSolver, IkTarget};
 use catchds_physics::{Scenario, Sim};
 use catchds_robot::kinematics::ArmKinematics;
 use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, RobotDescription};

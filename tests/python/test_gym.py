@@ -1,4 +1,4 @@
-"""The gym bridge from Python against a real `catchds gym` process (issue 7): gymnasium's
+"""The gym bridge from Python against a real `catchds gym` process: gymnasium's
 env checker, seeded determinism, typed errors for bad input while the server keeps
 serving, the spec's bounds over 10,000 random steps, two clients at once, the idle reclaim
 of a vanished client's env, and the expert's catch rate against `catchds demo`.

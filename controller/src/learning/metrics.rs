@@ -2,9 +2,9 @@
 //! set, e.g. Khansari-Zadeh & Billard 2011; Figueroa & Billard 2018):
 //! velocity RMSE, swept error area (SEA) and dynamic-time-warping distance (DTWD).
 
-use crate::data::{Demos, Table};
-use crate::ds::{Ds, rollout};
-use crate::seds::velocity_rmse;
+use crate::learning::velocity_rmse;
+use crate::learning::{Demos, Table};
+use crate::learning::{Ds, rollout};
 
 /// Within this distance of the target a rollout counts as converged (data units; mm on
 /// LASA).

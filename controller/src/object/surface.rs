@@ -60,7 +60,7 @@ use super::{
     BallDynamics, BallError, BallEstimate, BallFilter, BallModel, BallModelConfig, GRAVITY_M_S2, Observation,
     PathPoint, Throws,
 };
-use crate::data::Table;
+use crate::learning::Table;
 use crate::model::{FORMAT_VERSION, ModelError};
 
 /// Value of the `kind` field of surface files.
@@ -785,7 +785,7 @@ mod tests {
         let e = Surfaces::parse(&text, "s.json").unwrap_err().to_string();
         assert!(e.contains("field `surfaces`: empty"), "{e}");
     }
-    use crate::ball::{DragLaw, Throw};
+    use crate::object::{DragLaw, Throw};
     use catchds_robot::rng::Rng;
 
     /// A ball rolling down a 20° plane (5/7 g sin θ, no noise in the law) from (−1.6, y, ·)
@@ -854,7 +854,7 @@ mod tests {
 
     fn flight() -> BallModel {
         let (train, _) =
-            crate::ball::synthetic::throws(&crate::ball::synthetic::SyntheticConfig::tennis(), 6, 3);
+            crate::object::synthetic::throws(&crate::object::synthetic::SyntheticConfig::tennis(), 6, 3);
         BallModel::fit(&train, &BallModelConfig::default()).unwrap()
     }
 
@@ -934,7 +934,7 @@ mod tests {
     #[test]
     fn free_flight_recordings_have_no_surface_and_say_so() {
         let (throws, _) =
-            crate::ball::synthetic::throws(&crate::ball::synthetic::SyntheticConfig::tennis(), 6, 9);
+            crate::object::synthetic::throws(&crate::object::synthetic::SyntheticConfig::tennis(), 6, 9);
         let err = Surfaces::fit(&throws, &flight(), &SurfaceConfig::default()).unwrap_err();
         assert!(
             err.to_string().contains("record a scene where the ball rolls"),

@@ -1,5 +1,5 @@
 //! Damped-least-squares inverse kinematics of the iCub palm for a position and a palm
-//! direction (issue 4, deliverable 4; the IK step of Kim, Gribovskaya & Billard 2010, which
+//! direction (the IK step of Kim, Gribovskaya & Billard 2010, which
 //! turns the DS output [x; o] into joint angles).
 //!
 //! # Task
@@ -76,7 +76,7 @@
 //! 3.31 µs with an eigen decomposition for every step, in the same run.
 //!
 //! ```
-//! use catchds_controller::ik::{IkConfig, IkSolver, IkTarget};
+//! use catchds_controller::arm::{IkConfig, IkSolver, IkTarget};
 //! use catchds_robot::kinematics::ArmKinematics;
 //! use catchds_robot::ArmVersion;
 //! let kin = ArmKinematics::icub(ArmVersion::V2);

@@ -1,5 +1,5 @@
 //! The catcher: Algorithm 1 of Kim, Gribovskaya & Billard (2010) as a pure state machine
-//! ticked at 50 Hz (issue 6, deliverable 4).
+//! ticked at 50 Hz.
 //!
 //! Every tick, from the ball observations and joint states it has been given:
 //! 1. **predict**: the [`BallFilter`] estimate (latency-compensated, extrapolated to now)
@@ -78,13 +78,13 @@ use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::messages::{BallObservation, CatchPlan, JointState, Phase, XI_DIM};
 use nalgebra::{SVector, Vector3};
 
-use crate::ball::{
+use crate::arm::{IkConfig, IkSolver, IkTarget};
+use crate::arm::{ReachConfig, ReachModel};
+use crate::catching::{Catch, CatchConfig, CatchPlanner, NotCatchable};
+use crate::object::{
     BallDynamics, BallEstimate, BallFilter, BallModel, FilterConfig, GRAVITY_M_S2, Observation,
     ObservationError, PathPoint, SurfaceBall, Surfaces,
 };
-use crate::catchpoint::{Catch, CatchConfig, CatchPlanner, NotCatchable};
-use crate::ik::{IkConfig, IkSolver, IkTarget};
-use crate::reach::{ReachConfig, ReachModel};
 use crate::timing::{TimedDs, TimingController, TimingLaw, TimingParams};
 use catchds_robot::hand::{ClosedPreset, Hand};
 use catchds_robot::kinematics::{ArmKinematics, JointVector};
@@ -352,7 +352,7 @@ pub enum CatcherError {
     #[error(
         "the catching DS is not certified stable ({0}); only a certified DS drives the arm: learn one with `catchds train ds --method seds` (or, for an experiment in simulation, pass --allow-uncertified)"
     )]
-    Uncertified(crate::ds::StabilityError),
+    Uncertified(crate::learning::StabilityError),
     /// A ball observation was refused (the plan is not disturbed).
     #[error("ball observation refused: {0}")]
     Observation(#[from] ObservationError),

@@ -1,6 +1,6 @@
 //! The thrown object: its learned dynamics ẍ = f_b(ẋ) (Eq. 10 of Kim, Gribovskaya & Billard
 //! 2010), the state estimate it is integrated from, and the ballistic baseline it is
-//! compared with (issue 6, deliverable 1).
+//! compared with.
 //!
 //! # Pipeline
 //! 1. [`Throws`]: recorded throws, CSV `throw,t,x,y,z` (positions as observed: noisy, with
@@ -29,7 +29,7 @@
 //! functions, no global RNG.
 //!
 //! ```
-//! use catchds_controller::ball::{BallDynamics, BallFilter, FilterConfig, Observation, Parabola};
+//! use catchds_controller::object::{BallDynamics, BallFilter, FilterConfig, Observation, Parabola};
 //! use nalgebra::vector;
 //! // A drag-free ball observed for 0.1 s without noise: the gravity-fixed fit is exact.
 //! let (p0, v0, g) = (vector![-2.0, 0.2, 0.3], vector![5.0, 0.0, 2.0], vector![0.0, 0.0, -9.81]);
@@ -191,10 +191,10 @@ pub enum BallError {
     },
     /// The mixture could not be fitted.
     #[error("fitting the ball model: {0}")]
-    Gmm(#[from] crate::gmm::GmmError),
+    Gmm(#[from] crate::learning::GmmError),
     /// The regression could not be built.
     #[error("building the ball regression: {0}")]
-    Gmr(#[from] crate::gmr::GmrError),
+    Gmr(#[from] crate::learning::GmrError),
 }
 
 /// Object dynamics ẍ = f(ẋ), autonomous in the velocity (Eq. 10), and their integration.

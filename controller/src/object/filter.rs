@@ -466,11 +466,11 @@ fn jacobian<D: BallDynamics + ?Sized>(d: &D, x: &Vector3<f64>, v: &Vector3<f64>)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ball::synthetic::{SyntheticConfig, throw_pair};
-    use crate::ball::{DragLaw, Parabola};
+    use crate::object::synthetic::{SyntheticConfig, throw_pair};
+    use crate::object::{DragLaw, Parabola};
     use catchds_robot::rng::Rng;
 
-    fn feed(f: &mut BallFilter, th: &crate::ball::Throw, until_s: f64) {
+    fn feed(f: &mut BallFilter, th: &crate::object::Throw, until_s: f64) {
         for o in th.observations().take_while(|o| o.t_s <= until_s) {
             f.push(o, o.t_s).unwrap();
         }

@@ -41,8 +41,8 @@
 //! nothing: the state is `Copy` and the model's basis is read in place.
 //!
 //! ```
-//! use catchds_controller::dmp::{DmpParams, minimum_jerk_demo};
-//! use catchds_controller::data::Demos;
+//! use catchds_controller::timing::{DmpParams, minimum_jerk_demo};
+//! use catchds_controller::learning::Demos;
 //! use catchds_controller::timing::TimedModel;
 //! let demos = Demos { columns: vec!["x".into()],
 //!                     demos: vec![minimum_jerk_demo(&[0.0], &[0.3], 0.8, 200)] };
@@ -61,7 +61,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::model::ModelError;
 
-use crate::data::{Demo, Demos, Table};
+use crate::learning::{Demo, Demos, Table};
 use crate::timing::TimedModel;
 
 /// Version of the DMP file layout.

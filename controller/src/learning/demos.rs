@@ -26,8 +26,8 @@
 
 use nalgebra::Vector3;
 
-use crate::data::{Demo, Demos, Table};
-use crate::ik::{IkConfig, IkSolver, IkTarget};
+use crate::arm::{IkConfig, IkSolver, IkTarget};
+use crate::learning::{Demo, Demos, Table};
 use catchds_robot::kinematics::{ArmKinematics, JointVector};
 use catchds_robot::rng::Rng;
 
@@ -42,7 +42,7 @@ pub const DT_S: f64 = 0.01;
 pub enum DemoError {
     /// The IK could not be built.
     #[error(transparent)]
-    Ik(#[from] crate::ik::IkError),
+    Ik(#[from] crate::arm::IkError),
     /// No reachable catch point was found.
     #[error("no reachable catch point found after {0} tries; check the arm description")]
     NoCatchPoint(usize),

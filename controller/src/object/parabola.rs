@@ -116,7 +116,7 @@ impl BallDynamics for Parabola {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ball::DragLaw;
+    use crate::object::DragLaw;
     use catchds_robot::rng::Rng;
 
     fn observe(

@@ -9,7 +9,7 @@
 //! regression with compile-time dimensions for the 50 Hz loop and the timing controller.
 //!
 //! ```
-//! use catchds_controller::{gmm::Gmm, gmr::Gmr};
+//! use catchds_controller::learning::{Gmm, Gmr};
 //! use nalgebra::{dmatrix, dvector};
 //! // One Gaussian: GMR is the linear regression y = 1 + 0.5 (x − 2).
 //! let g = Gmm { weights: vec![1.0], means: vec![dvector![2.0, 1.0]],
@@ -20,7 +20,7 @@
 
 use nalgebra::{DMatrix, SMatrix, SVector};
 
-use crate::gmm::{Gmm, Precomputed, log_sum_exp};
+use crate::learning::{Gmm, Precomputed, log_sum_exp};
 
 /// Largest number of components the fixed-size path supports.
 pub const MAX_COMPONENTS: usize = 64;
@@ -220,10 +220,10 @@ impl Gmr {
     }
 
     /// E[y | x] for every row of `xs` (each `input_dim` wide).
-    pub fn predict_batch(&self, xs: &crate::data::Table) -> crate::data::Table {
+    pub fn predict_batch(&self, xs: &crate::learning::Table) -> crate::learning::Table {
         let dout = self.output_dim();
         let mut ws = self.workspace();
-        let mut out = crate::data::Table {
+        let mut out = crate::learning::Table {
             d: dout,
             values: vec![0.0; xs.n() * dout],
         };
@@ -269,7 +269,7 @@ impl<const I: usize, const O: usize> FixedGmr<I, O> {
         if g.k() > MAX_COMPONENTS {
             return Err(GmrError::TooManyComponents(g.k()));
         }
-        let tl = crate::gmm::tri_len(I);
+        let tl = crate::learning::tri_len(I);
         let comps = (0..g.k())
             .map(|c| {
                 let mut prec = SMatrix::<f64, I, I>::zeros();
@@ -356,7 +356,7 @@ const NEGLIGIBLE_LOG_GATE: f64 = -40.0;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::Table;
+    use crate::learning::Table;
     use catchds_robot::rng::Rng;
     use nalgebra::{DVector, dmatrix, dvector};
 

@@ -33,9 +33,9 @@ use serde::{Deserialize, Serialize};
 
 use super::smoother::{self, SmootherConfig};
 use super::{BallDynamics, BallError, Throws};
-use crate::data::Table;
-use crate::gmm::{Gmm, GmmParams};
-use crate::gmr::{FixedGmr, Gmr};
+use crate::learning::Table;
+use crate::learning::{FixedGmr, Gmr};
+use crate::learning::{Gmm, GmmParams};
 use crate::model::{FORMAT_VERSION, MixtureFields, ModelError};
 
 /// Value of the `kind` field of ball model files.
@@ -333,10 +333,10 @@ impl BallFile {
         if k == 0 {
             return Err(field("k".into(), "must be at least 1".into()));
         }
-        if k > crate::gmr::MAX_COMPONENTS {
+        if k > crate::learning::MAX_COMPONENTS {
             return Err(field(
                 "k".into(),
-                format!("{k}, at most {} are supported", crate::gmr::MAX_COMPONENTS),
+                format!("{k}, at most {} are supported", crate::learning::MAX_COMPONENTS),
             ));
         }
         let gmm = MixtureFields {
@@ -354,7 +354,7 @@ impl BallFile {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ball::synthetic::{SyntheticConfig, throws};
+    use crate::object::synthetic::{SyntheticConfig, throws};
 
     fn trained() -> BallModel {
         let (_, obs) = throws(&SyntheticConfig::tennis(), 6, 1);
@@ -373,11 +373,12 @@ mod tests {
         let (truth, _) = throws(&cfg, 3, 77);
         let (mut e_model, mut e_gravity, mut n) = (0.0, 0.0, 0);
         for th in &truth.throws {
-            let d = crate::ball::derivative::estimate(&th.t_s, &th.position_m, &Default::default()).unwrap();
+            let d =
+                crate::object::derivative::estimate(&th.t_s, &th.position_m, &Default::default()).unwrap();
             for di in d.into_iter().flatten().filter(|d| d.centred) {
                 let a = law.acceleration(&di.velocity_m_s);
                 e_model += (m.acceleration(&di.velocity_m_s) - a).norm_squared();
-                e_gravity += (crate::ball::GRAVITY_M_S2 - a).norm_squared();
+                e_gravity += (crate::object::GRAVITY_M_S2 - a).norm_squared();
                 n += 1;
             }
         }

@@ -420,8 +420,8 @@ fn backward(f: &Forward) -> Vec<(Matrix3<f64>, Matrix3<f64>)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ball::synthetic::{SyntheticConfig, throws};
-    use crate::ball::{BallDynamics, Throw};
+    use crate::object::synthetic::{SyntheticConfig, throws};
+    use crate::object::{BallDynamics, Throw};
 
     #[test]
     fn exact_on_a_noise_free_quadratic_with_gaps() {

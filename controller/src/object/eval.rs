@@ -263,7 +263,7 @@ fn check(cfg: &BallEvalConfig) -> Result<(), BallError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ball::synthetic::{SyntheticConfig, throws};
+    use crate::object::synthetic::{SyntheticConfig, throws};
 
     fn run(cfg: &SyntheticConfig, seed: u64) -> BallEval {
         let (_, train) = throws(cfg, 6, seed);

@@ -11,7 +11,7 @@
 //! - Model order: [`select_k_bic`] picks K by the Bayesian information criterion.
 //!
 //! ```
-//! use catchds_controller::{data::Table, gmm::GmmParams};
+//! use catchds_controller::learning::{GmmParams, Table};
 //! let mut rng = catchds_robot::rng::Rng::new(1);
 //! let mut t = Table::new(1);
 //! for i in 0..400 {
@@ -26,7 +26,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::data::Table;
+use crate::learning::Table;
 use catchds_robot::rng::Rng;
 
 /// Rows per accumulation chunk (the unit of work of one thread).

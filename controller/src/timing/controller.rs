@@ -3,7 +3,7 @@
 //! between any two control steps.
 //!
 //! The motion is scaled by a velocity multiplier λ: ξ̇ = λ f(ξ) for a learned DS (Eq. 2–4;
-//! [`TimedDs`]), τ̃ = λ τ for a DMP (Eq. 9; `crate::dmp`). Every control step Δt:
+//! [`TimedDs`]), τ̃ = λ τ for a DMP (Eq. 9; `crate::timing`). Every control step Δt:
 //!
 //! 1. **Predict** (Eq. 6): from the current state, integrate the model forward at the current
 //!    λ with Δt' = Δt / L until ‖ξ − ξᵍ‖ < ε; the predicted total duration from onset is
@@ -315,19 +315,19 @@ impl TimingController {
 ///
 /// It keeps the verdict of the DS's stability certificate (whatever the DS's `method`
 /// says), so that whoever runs it on an arm can refuse an uncertified one
-/// ([`crate::catcher::Catcher::new`] does).
+/// ([`crate::catching::Catcher::new`] does).
 #[derive(Debug, Clone)]
 pub struct TimedDs<const D: usize> {
-    gmr: crate::gmr::FixedGmr<D, D>,
+    gmr: crate::learning::FixedGmr<D, D>,
     attractor: SVector<f64, D>,
-    certificate: Result<(), crate::ds::StabilityError>,
+    certificate: Result<(), crate::learning::StabilityError>,
 }
 
 impl<const D: usize> TimedDs<D> {
     /// Wraps a learned DS of dimension D, judging its stability certificate (at the margin
     /// model files are loaded with, [`crate::model::LOAD_MARGIN`]).
-    pub fn new(ds: &crate::ds::Ds) -> Result<Self, crate::gmr::GmrError> {
-        let gmr = crate::gmr::FixedGmr::<D, D>::from_gmr(ds.gmr())?;
+    pub fn new(ds: &crate::learning::Ds) -> Result<Self, crate::learning::GmrError> {
+        let gmr = crate::learning::FixedGmr::<D, D>::from_gmr(ds.gmr())?;
         Ok(Self {
             gmr,
             attractor: SVector::from_column_slice(&ds.attractor),
@@ -337,7 +337,7 @@ impl<const D: usize> TimedDs<D> {
 
     /// Whether the DS is certified globally asymptotically stable at its attractor, and if
     /// not, which condition fails.
-    pub fn certified(&self) -> Result<(), &crate::ds::StabilityError> {
+    pub fn certified(&self) -> Result<(), &crate::learning::StabilityError> {
         self.certificate.as_ref().map(|_| ())
     }
 

@@ -198,7 +198,7 @@ fn fit(t: &[f64], p: &[Vector3<f64>], t0: f64, h: f64) -> Option<(Vector3<f64>, 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ball::synthetic::{SyntheticConfig, throw_pair};
+    use crate::object::synthetic::{SyntheticConfig, throw_pair};
     use catchds_robot::rng::Rng;
 
     #[test]

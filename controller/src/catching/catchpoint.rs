@@ -1,4 +1,4 @@
-//! The catch point (Sec. III-B of Kim, Gribovskaya & Billard 2010; issue 6, deliverable 3):
+//! The catch point (Sec. III-B of Kim, Gribovskaya & Billard 2010):
 //! where and when the predicted ball path meets the arm's workspace at a time the arm can
 //! make, chosen to minimise hand motion, with the palm facing the incoming ball. Its time
 //! to go is the wanted duration T of the timing controller; the catcher sets ρ = 0 (closed)
@@ -43,11 +43,11 @@
 //! allocation, unless a path longer than every earlier one arrives.
 //!
 //! ```
-//! use catchds_controller::ball::PathPoint;
-//! use catchds_controller::catchpoint::{CatchConfig, CatchPlanner};
-//! use catchds_controller::ik::{IkConfig, IkSolver};
+//! use catchds_controller::object::PathPoint;
+//! use catchds_controller::catching::{CatchConfig, CatchPlanner};
+//! use catchds_controller::arm::{IkConfig, IkSolver};
 //! use catchds_robot::kinematics::ArmKinematics;
-//! use catchds_controller::reach::{ReachConfig, ReachModel};
+//! use catchds_controller::arm::{ReachConfig, ReachModel};
 //! use catchds_robot::ArmVersion;
 //! use nalgebra::vector;
 //! let kin = ArmKinematics::icub(ArmVersion::V2);
@@ -71,9 +71,9 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::ball::PathPoint;
-use crate::ik::{IkConfig, IkError, IkSolver, IkTarget};
-use crate::reach::ReachModel;
+use crate::arm::ReachModel;
+use crate::arm::{IkConfig, IkError, IkSolver, IkTarget};
+use crate::object::PathPoint;
 use catchds_robot::ArmVersion;
 use catchds_robot::kinematics::ArmKinematics;
 use catchds_robot::kinematics::JointVector;
@@ -609,8 +609,8 @@ fn tilt_toward(from: &Vector3<f64>, to: &Vector3<f64>, max_rad: f64) -> Vector3<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ball::{BallDynamics, DragLaw, GRAVITY_M_S2};
-    use crate::reach::ReachConfig;
+    use crate::arm::ReachConfig;
+    use crate::object::{BallDynamics, DragLaw, GRAVITY_M_S2};
     use catchds_robot::ArmVersion;
     use std::sync::OnceLock;
 

@@ -1,4 +1,4 @@
-//! The reachable workspace of the palm (issue 4, deliverable 5): where the catch point may
+//! The reachable workspace of the palm: where the catch point may
 //! be. Kim, Gribovskaya & Billard (2010) choose the catch point where the predicted ball
 //! path meets the arm's workspace, with the palm facing the ball; [`ReachModel::query`]
 //! answers "can the palm be at p (facing o)?" with a signed margin, fast enough to test every
@@ -20,7 +20,7 @@
 //! Accuracy is that of the grid and the sampling: the boundary is known to about half a
 //! voxel (1 cm), and the direction gap overestimates the true one by the sampling density
 //! (hence [`ReachConfig::direction_tolerance_rad`]). The model is a fast filter: confirm the
-//! chosen catch point with [`crate::ik`].
+//! chosen catch point with [`crate::arm`].
 //!
 //! With the default 200,000 samples the build takes 60–110 ms in release (well within the 1 s
 //! start-up budget; `catchds bench ik` reports it), so nothing is cached; a query takes
@@ -30,7 +30,7 @@
 //!
 //! ```
 //! use catchds_robot::kinematics::ArmKinematics;
-//! use catchds_controller::reach::{ReachConfig, ReachModel};
+//! use catchds_controller::arm::{ReachConfig, ReachModel};
 //! use catchds_robot::ArmVersion;
 //! let kin = ArmKinematics::icub(ArmVersion::V2);
 //! let model = ReachModel::build(&kin, &ReachConfig { samples: 20_000, ..Default::default() }).unwrap();

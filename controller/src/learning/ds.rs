@@ -12,8 +12,8 @@
 use nalgebra::{DMatrix, SymmetricEigen};
 use serde::{Deserialize, Serialize};
 
-use crate::gmm::Gmm;
-use crate::gmr::{Gmr, GmrError, GmrWorkspace};
+use crate::learning::Gmm;
+use crate::learning::{Gmr, GmrError, GmrWorkspace};
 
 /// How a DS was learned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -207,9 +207,9 @@ impl Ds {
 }
 
 /// Explicit-Euler rollout of ξ̇ = f(ξ) from `x0`: `steps + 1` states, `dt` apart.
-pub fn rollout(ds: &Ds, x0: &[f64], dt: f64, steps: usize) -> crate::data::Table {
+pub fn rollout(ds: &Ds, x0: &[f64], dt: f64, steps: usize) -> crate::learning::Table {
     let d = ds.dim();
-    let mut out = crate::data::Table {
+    let mut out = crate::learning::Table {
         d,
         values: Vec::with_capacity((steps + 1) * d),
     };

@@ -1,7 +1,7 @@
 //! Learning a globally asymptotically stable DS from demonstrations, in the spirit of SEDS
 //! (Khansari-Zadeh & Billard, "Learning Stable Nonlinear Dynamical Systems With Gaussian
 //! Mixture Models", IEEE T-RO 2011): f(ξ) = Σₖ hₖ(ξ) Aₖ (ξ − ξ*) with every Aₖ + Aₖᵀ ≺ 0
-//! and bₖ = −Aₖ ξ* (the conditions of [`crate::ds`]).
+//! and bₖ = −Aₖ ξ* (the conditions of [`crate::learning`]).
 //!
 //! How it is fitted (and how that differs from the original SEDS):
 //! 1. EM fits a K-component mixture to the joint samples [ξ; ξ̇], exactly as SEDS
@@ -36,10 +36,10 @@ use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 
-use crate::data::{Demos, Table};
-use crate::ds::{Ds, Method, StabilityError};
-use crate::gmm::{GmmError, GmmParams, select_k_bic};
-use crate::gmr::GmrError;
+use crate::learning::GmrError;
+use crate::learning::{Demos, Table};
+use crate::learning::{Ds, Method, StabilityError};
+use crate::learning::{GmmError, GmmParams, select_k_bic};
 
 /// Why learning failed.
 #[derive(Debug, thiserror::Error)]
@@ -462,7 +462,12 @@ struct Gating {
 }
 
 impl Gating {
-    fn from_gmm(gmm: &crate::gmm::Gmm, attractor: &[f64], e: &[f64], n: usize) -> Result<Self, SedsError> {
+    fn from_gmm(
+        gmm: &crate::learning::Gmm,
+        attractor: &[f64],
+        e: &[f64],
+        n: usize,
+    ) -> Result<Self, SedsError> {
         let d = attractor.len();
         let k = gmm.k();
         let tl = d * (d + 1) / 2;
@@ -545,7 +550,7 @@ impl Gating {
         for i in 0..self.n {
             let row = &mut h[i * k..(i + 1) * k];
             self.scores(i, row, &mut z, &mut q);
-            let lse = crate::gmm::log_sum_exp(row);
+            let lse = crate::learning::log_sum_exp(row);
             for v in row.iter_mut() {
                 *v = (*v - lse).exp();
             }
@@ -578,7 +583,7 @@ impl Gating {
         let mut total = 0.0;
         for i in 0..n {
             self.scores(i, &mut s, &mut z, &mut q);
-            let lse = crate::gmm::log_sum_exp(&s);
+            let lse = crate::learning::log_sum_exp(&s);
             for v in s.iter_mut() {
                 *v = (*v - lse).exp();
             }
@@ -695,7 +700,7 @@ impl Gating {
     fn to_mixture(&self, attractor: &[f64]) -> (Vec<f64>, Vec<DVector<f64>>, Vec<DMatrix<f64>>) {
         let (d, k) = (self.d, self.k);
         let tl = d * (d + 1) / 2;
-        let lse = crate::gmm::log_sum_exp(&self.w);
+        let lse = crate::learning::log_sum_exp(&self.w);
         let priors: Vec<f64> = self.w.iter().map(|w| (w - lse).exp()).collect();
         let mut means = Vec::with_capacity(k);
         let mut covs = Vec::with_capacity(k);
@@ -760,8 +765,8 @@ pub fn velocity_rmse(ds: &Ds, joint: &Table) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::Demo;
-    use crate::ds::rollout;
+    use crate::learning::Demo;
+    use crate::learning::rollout;
 
     /// Demos of a curved 2-D motion into the origin: x(t) = R(ωt) x0 e^(−t).
     fn spiral_demos() -> Demos {
