@@ -63,7 +63,7 @@ pub struct DemoArgs {
     #[arg(long, default_value = "all")]
     scenario: String,
     /// Seeded trials per scene.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, allow_negative_numbers = true)]
     trials: usize,
     /// Seed of the first trial (trial i uses seed + i).
     #[arg(long, default_value_t = 1)]
@@ -699,6 +699,14 @@ async fn run_trial(
 pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
     if args.trials == 0 || args.trials > 100_000 {
         bail!("--trials {}: give 1..=100000", args.trials);
+    }
+    if args.seed.checked_add(args.trials as u64 - 1).is_none() {
+        bail!(
+            "--seed {} --trials {}: trial i uses seed + i, and the last seed would pass 2^64 - 1; give a seed of at most {}",
+            args.seed,
+            args.trials,
+            u64::MAX - (args.trials as u64 - 1)
+        );
     }
     let scenes = scenes(&args.scenario)?;
     if let Some(dir) = &args.out {

@@ -46,7 +46,12 @@ pub struct GymArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Release an env whose client sent nothing for this many seconds.
-    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
+    #[arg(
+        long,
+        default_value_t = 60.0,
+        value_name = "SECONDS",
+        allow_negative_numbers = true
+    )]
     idle_timeout: f64,
     /// OS threads a batch step is spread over.
     #[arg(long, default_value_t = 2)]

@@ -27,7 +27,9 @@ use serde::Serialize;
 pub enum KinCommand {
     /// Forward kinematics of the palm frame: position, rotation, palm direction.
     Fk(FkArgs),
-    /// Damped-least-squares IK for a palm position and palm direction.
+    /// Damped-least-squares IK for a palm position and palm direction. Prints the solution;
+    /// on an unreachable target it prints the closest pose found (JSON: "reachable": false)
+    /// and exits with status 1.
     Ik(IkArgs),
 }
 
@@ -245,6 +247,14 @@ fn ik(args: IkArgs) -> anyhow::Result<()> {
             } else {
                 "UNREACHABLE: closest pose found"
             }
+        );
+    }
+    if !out.reachable {
+        // The closest pose is printed above (or in the JSON, with "reachable": false).
+        bail!(
+            "the target is unreachable: the closest pose misses it by {:.1} mm and {:.1}°",
+            out.position_error_m * 1e3,
+            out.direction_error_rad.to_degrees()
         );
     }
     Ok(())

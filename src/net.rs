@@ -152,7 +152,12 @@ pub struct StatusArgs {
     #[command(flatten)]
     zenoh: ZenohArgs,
     /// How long to wait for answers, in seconds.
-    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_name = "SECONDS",
+        allow_negative_numbers = true
+    )]
     timeout: f64,
     /// Print JSON.
     #[arg(long)]

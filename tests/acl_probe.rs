@@ -662,14 +662,13 @@ fn every_role_gets_exactly_its_keys_whatever_the_wildcards() {
                 let exprs = exprs2.clone();
                 async move {
                     // Replies go to a callback: a channel left full while more queries are
-                    // sent would stall the session.
-                    let mut flags = Vec::new();
-                    for (i, k) in exprs.iter().enumerate() {
-                        let flag = Arc::new(AtomicBool::new(false));
+                    // sent would stall the session. Under this load a reply is now and then
+                    // lost, so an unanswered query is asked once more, alone: a denied one is
+                    // never answered, however often it is asked.
+                    let ask = |i: usize, k: &OwnedKeyExpr, flag: &Arc<AtomicBool>| {
                         let f = flag.clone();
                         let own = concrete(k.as_str(), i);
-                        let sent = s
-                            .liveliness()
+                        s.liveliness()
                             .get(k.clone())
                             .callback(move |r| {
                                 if r.result().is_ok_and(|s| s.key_expr().as_str() == own) {
@@ -677,10 +676,22 @@ fn every_role_gets_exactly_its_keys_whatever_the_wildcards() {
                                 }
                             })
                             .timeout(3 * SETTLE)
-                            .await;
+                    };
+                    let mut flags = Vec::new();
+                    for (i, k) in exprs.iter().enumerate() {
+                        let flag = Arc::new(AtomicBool::new(false));
+                        let sent = ask(i, k, &flag).await;
                         flags.push((flag, sent.is_ok()));
                     }
                     // Thousands of queries at once, many answered with hundreds of tokens.
+                    tokio::time::sleep(3 * SETTLE + SETTLE / 2).await;
+                    for (i, k) in exprs.iter().enumerate() {
+                        let (flag, sent) = &flags[i];
+                        if *sent && !flag.load(Ordering::Relaxed) {
+                            let _ = ask(i, k, flag).await;
+                            tokio::time::sleep(Duration::from_millis(20)).await;
+                        }
+                    }
                     tokio::time::sleep(3 * SETTLE + SETTLE / 2).await;
                     flags
                         .iter()

@@ -385,3 +385,66 @@ fn a_model_file_that_is_not_a_regular_file_is_refused_without_reading_it() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn negative_numbers_reach_the_flag_s_own_check_and_the_flag_is_named() {
+    let cases: [(&[&str], &str); 3] = [
+        (&["demo", "--trials", "-1"], "'--trials <TRIALS>'"),
+        (
+            &["gym", "--idle-timeout", "-1"],
+            "--idle-timeout -1: give a positive number of seconds",
+        ),
+        (
+            &["status", "--timeout", "-1"],
+            "--timeout -1: give a number of seconds above 0",
+        ),
+    ];
+    for (args, named) in cases {
+        let out = catchds(&repo()).args(args).output().unwrap();
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(named), "{args:?}: {err}");
+        assert!(!err.contains("unexpected argument"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn a_seed_range_past_2_64_is_refused_before_any_trial() {
+    let out = catchds(&repo())
+        .args([
+            "demo",
+            "--seed",
+            "18446744073709551615",
+            "--trials",
+            "3",
+            "--models",
+            "README.md",
+        ])
+        .output()
+        .unwrap();
+    let err = failed_with(&out);
+    assert!(err.contains("the last seed would pass 2^64 - 1"), "{err}");
+    assert!(err.contains("at most 18446744073709551613"), "{err}");
+}
+
+#[test]
+fn ik_on_an_unreachable_target_prints_the_closest_pose_and_fails() {
+    let run = |position: &str, json: bool| {
+        let mut c = catchds(&repo());
+        c.args(["kin", "ik", "--position", position, "--palm", "0,0,1"]);
+        if json {
+            c.arg("--json");
+        }
+        c.output().unwrap()
+    };
+    let far = run("-2,0,0", false);
+    let err = failed_with(&far);
+    assert!(err.contains("the target is unreachable"), "{err}");
+    assert!(String::from_utf8_lossy(&far.stdout).contains("UNREACHABLE: closest pose found"));
+    let far_json = run("-2,0,0", true);
+    assert!(!far_json.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&far_json.stdout).unwrap();
+    assert_eq!(v["reachable"], false);
+    let near = run("-0.35,0.10,0.10", true);
+    assert!(near.status.success(), "{}", String::from_utf8_lossy(&near.stderr));
+}

@@ -117,6 +117,20 @@ pub fn encode_into<M: Message>(message: &M, out: &mut Vec<u8>) {
 
 /// Decodes and checks a message. See the module docs for what is refused.
 pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, CodecError> {
+    // rmp-serde also reads a struct from an array of its fields in order; the wire has named
+    // fields only, so anything but a map is refused before it is read.
+    if !matches!(bytes.first(), Some(0x80..=0x8f | 0xde | 0xdf)) {
+        return Err(CodecError::Malformed {
+            message: M::NAME,
+            field: ".".into(),
+            reason: match bytes.first() {
+                None => "empty payload; a message is a MessagePack map of named fields".into(),
+                Some(b) => format!(
+                    "not a MessagePack map of named fields (first byte {b:#04x}); array-form or bare values are refused"
+                ),
+            },
+        });
+    }
     let mut rest = bytes;
     let mut de = rmp_serde::Deserializer::new(&mut rest);
     let message: M = match serde_path_to_error::deserialize(&mut de) {

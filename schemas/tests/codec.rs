@@ -483,3 +483,31 @@ proptest! {
         let _ = codec::decode::<BallPrediction>(&bytes);
     }
 }
+
+/// Regression: rmp-serde reads a struct from an array of its fields in order, so
+/// `[1, 0.0, 1, [0.0; 16]]` decoded as a `JointCommand` although the wire has named fields
+/// only. Every message refuses anything but a map, whatever its contents.
+#[test]
+fn array_form_and_bare_values_are_refused_for_every_message() {
+    let mut buf = Vec::new();
+    let array = rmpv::Value::Array(vec![
+        1.into(),
+        0.0.into(),
+        1.into(),
+        rmpv::Value::Array(vec![0.0.into(); 16]),
+    ]);
+    rmpv::encode::write_value(&mut buf, &array).unwrap();
+    let err = codec::decode::<JointCommand>(&buf).unwrap_err().to_string();
+    assert!(
+        err.contains("not a MessagePack map of named fields (first byte 0x94)"),
+        "{err}"
+    );
+    // The same command as a map decodes, so the refusal is about the form alone.
+    assert!(codec::decode::<JointCommand>(&codec::encode(&joint_command())).is_ok());
+    for bytes in [&buf[..], &[0xc0][..], &[][..], &[0x01][..]] {
+        assert!(codec::decode::<JointState>(bytes).is_err());
+        assert!(codec::decode::<BallObservation>(bytes).is_err());
+        assert!(codec::decode::<ResetRequest>(bytes).is_err());
+        assert!(codec::decode::<StepRequest>(bytes).is_err());
+    }
+}
