@@ -285,6 +285,19 @@ enum Seen {
 
 type Results = BTreeMap<(String, Verb, usize), Seen>;
 
+/// Each probe's verdict from whether its declaration or query was accepted by the session
+/// (`.1`) and whether what it was waiting for arrived (`.0`).
+fn judged(flags: &[(Arc<AtomicBool>, bool)]) -> Vec<Seen> {
+    flags
+        .iter()
+        .map(|(f, ok)| match (ok, f.load(Ordering::Relaxed)) {
+            (false, _) => Seen::Refused,
+            (true, true) => Seen::Through,
+            (true, false) => Seen::Stopped,
+        })
+        .collect()
+}
+
 fn tag(role: &str, i: usize) -> String {
     format!("{role}|{i}")
 }
@@ -547,14 +560,7 @@ fn every_role_gets_exactly_its_keys_whatever_the_wildcards() {
                     }
                     tokio::time::sleep(Duration::from_millis(800) + SETTLE + Duration::from_millis(800))
                         .await;
-                    flags
-                        .iter()
-                        .map(|(f, ok)| match (ok, f.load(Ordering::Relaxed)) {
-                            (false, _) => Seen::Refused,
-                            (true, true) => Seen::Through,
-                            (true, false) => Seen::Stopped,
-                        })
-                        .collect()
+                    judged(&flags)
                 }
             });
             let (_, ()) = tokio::join!(probe, act);
@@ -645,14 +651,7 @@ fn every_role_gets_exactly_its_keys_whatever_the_wildcards() {
                     tokio::time::sleep(Duration::from_millis(800) + SETTLE + Duration::from_millis(800))
                         .await;
                     drop(subs);
-                    flags
-                        .iter()
-                        .map(|(f, ok)| match (ok, f.load(Ordering::Relaxed)) {
-                            (false, _) => Seen::Refused,
-                            (true, true) => Seen::Through,
-                            (true, false) => Seen::Stopped,
-                        })
-                        .collect()
+                    judged(&flags)
                 }
             });
             let (_, held) = tokio::join!(probe, declare);
@@ -693,14 +692,7 @@ fn every_role_gets_exactly_its_keys_whatever_the_wildcards() {
                         }
                     }
                     tokio::time::sleep(3 * SETTLE + SETTLE / 2).await;
-                    flags
-                        .iter()
-                        .map(|(f, ok)| match (ok, f.load(Ordering::Relaxed)) {
-                            (false, _) => Seen::Refused,
-                            (true, true) => Seen::Through,
-                            (true, false) => Seen::Stopped,
-                        })
-                        .collect()
+                    judged(&flags)
                 }
             })
             .await;

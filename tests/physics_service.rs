@@ -195,6 +195,20 @@ fn bad_requests_get_typed_errors_and_the_service_keeps_stepping() {
         );
         let bad_name = ask::<ResetReply>(&h.client, &reset_key, b"\x93\x01\x02\x03".to_vec()).await;
         assert_eq!(bad_name.unwrap_err().kind, ErrorKind::BadRequest);
+        // Waiting for a command stamped after the world's clock: no command can ever answer
+        // it, so it is refused at once instead of holding the next steps for the command wait.
+        for _ in 0..10 {
+            let ahead = h
+                .step(StepRequest::new(1).after_command(1e300))
+                .await
+                .unwrap_err();
+            assert_eq!(ahead.kind, ErrorKind::BadRequest);
+            assert!(
+                ahead.message.contains("ahead of the world's clock"),
+                "{}",
+                ahead.message
+            );
+        }
 
         // Still serving: steps advance time by 20 ms per period.
         let r = h.step(StepRequest::new(5)).await.unwrap();
@@ -204,7 +218,7 @@ fn bad_requests_get_typed_errors_and_the_service_keeps_stepping() {
         let r = h.step(StepRequest::new(1)).await.unwrap();
         assert!((r.stamp_s - 0.02).abs() < 1e-9);
         let stats = h.stop().await;
-        assert_eq!(stats.requests_refused, 4);
+        assert_eq!(stats.requests_refused, 14);
         assert_eq!(stats.periods, 6);
     });
 }

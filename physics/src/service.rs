@@ -532,6 +532,22 @@ async fn do_step(node: &mut Node, io: &Io, pending: PendingStep, late: bool) {
     }
 }
 
+/// A step that waits for a command stamped after the world's clock can never be answered
+/// by its command (a command is stamped with a state the physics published, never later):
+/// it is refused at once instead of holding every other step for `command_wait_s`.
+fn future_stamp(node: &Node, request: &StepRequest) -> Option<ServiceError> {
+    let t = request.after_command_stamp_s?;
+    let now = node.sim.time_s();
+    (t > now + 1e-6).then(|| {
+        ServiceError::new(
+            ErrorKind::BadRequest,
+            format!(
+                "after_command_stamp_s {t} s is ahead of the world's clock ({now} s): no command can answer it; give the stamp of the last joint state"
+            ),
+        )
+    })
+}
+
 fn command_arrived(node: &Node, request: &StepRequest) -> bool {
     match request.after_command_stamp_s {
         None => true,
@@ -642,10 +658,13 @@ pub async fn run(
                         reply_error(&q, &mut node.stats, e).await;
                     } else {
                         match codec::decode::<StepRequest>(&payload(&q)) {
-                            Ok(request) => {
-                                let wait = Duration::from_secs_f64(node.cfg.command_wait_s.max(0.0));
-                                pending = Some(PendingStep { query: q, request, deadline: tokio::time::Instant::now() + wait });
-                            }
+                            Ok(request) => match future_stamp(&node, &request) {
+                                Some(e) => reply_error(&q, &mut node.stats, e).await,
+                                None => {
+                                    let wait = Duration::from_secs_f64(node.cfg.command_wait_s.max(0.0));
+                                    pending = Some(PendingStep { query: q, request, deadline: tokio::time::Instant::now() + wait });
+                                }
+                            },
                             Err(e) => reply_error(&q, &mut node.stats, ServiceError::new(ErrorKind::BadRequest, e.to_string())).await,
                         }
                     }
