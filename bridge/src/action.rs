@@ -12,8 +12,8 @@ use catchds_robot::kinematics::{ArmKinematics, JointVector};
 use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit};
 use nalgebra::Vector3;
 
-use crate::messages::ActionMode;
 use crate::spec::{RESIDUAL_FRACTION, TASK_OFFSET_M, board_limits};
+use catchds_schemas::gym::ActionMode;
 
 /// Why an action was refused.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]

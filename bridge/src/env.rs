@@ -4,7 +4,7 @@
 //!
 //! ```
 //! use catchds_bridge::env::{CatchEnv, EnvContext};
-//! use catchds_bridge::messages::{ActionMode, ResetParams};
+//! use catchds_schemas::gym::{ActionMode, ResetParams};
 //! use catchds_physics::scenario::Scenario;
 //! use std::sync::Arc;
 //!
@@ -32,8 +32,8 @@ use catchds_schemas::messages::{BallObservation, ErrorKind, JointState, Outcome}
 
 use crate::action::{ActionError, ActionMapper};
 use crate::expert::Expert;
-use crate::messages::{ActionMode, GymInfo, ResetParams, Timing, Transition};
 use crate::spec::{OBS_AGE, OBS_BALL, OBS_DETECTED, OBS_DIM, OBS_QD, OBS_TIME, ObsSpace, RewardConfig};
+use catchds_schemas::gym::{ActionMode, GymInfo, ResetParams, Timing, Transition};
 
 /// How the `ended` text (and a faulted item's `info.reason`) of an episode that a physics
 /// fault stopped begins.

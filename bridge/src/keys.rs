@@ -41,10 +41,10 @@ use zenoh::query::Query;
 use crate::action::ActionMapper;
 use crate::env::{EnvContext, EnvError};
 use crate::expert::Expert;
-use crate::messages::{
+use crate::server::{ServerStats, SpecParts, StartError, build_spec, payload};
+use catchds_schemas::gym::{
     ActionMode, EnvStatus, GymInfo, GymReset, GymStep, Released, ResetParams, Timing, Transition,
 };
-use crate::server::{ServerStats, SpecParts, StartError, build_spec, payload};
 
 /// Settings of the keys backend.
 #[derive(Debug, Clone)]

@@ -6,8 +6,8 @@
 //! - [`spec`]: the observation layout and bounds, the action spaces, the reward.
 //! - [`action`]: the `joint`, `task` and `residual` action modes.
 //! - [`expert`]: the catcher (Algorithm 1) fed an env's sensor messages.
-//! - [`messages`]: the requests and replies of `catchds/gym/{env}/{reset,step,spec}` and
-//!   `catchds/gym/batch/step`.
+//! - The requests and replies of `catchds/gym/{env}/{reset,step,spec}` and
+//!   `catchds/gym/batch/step` are [`catchds_schemas::gym`], beside the other wire messages.
 //! - [`server`]: the queryables, liveliness tokens, claims, idle reclaim and the batch
 //!   step spread over worker threads.
 //! - [`keys`]: the `keys` backend: one env driving a robot's keys in real time (the physics
@@ -21,7 +21,6 @@ pub mod action;
 pub mod env;
 pub mod expert;
 pub mod keys;
-pub mod messages;
 pub mod models;
 pub mod server;
 pub mod spec;

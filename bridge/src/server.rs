@@ -54,10 +54,10 @@ use zenoh::Session;
 use zenoh::query::Query;
 
 use crate::env::{CatchEnv, EnvContext, EnvError};
-use crate::messages::{
+use crate::spec::action_spec;
+use catchds_schemas::gym::{
     ActionMode, BatchReply, BatchStep, EnvStatus, GymReset, GymSpec, GymStep, Released, Transition,
 };
-use crate::spec::action_spec;
 
 /// What the server runs.
 #[derive(Debug, Clone)]
@@ -828,8 +828,8 @@ pub async fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::messages::{BatchItem, GymStep, ResetParams};
     use catchds_physics::scenario::Scenario;
+    use catchds_schemas::gym::{BatchItem, GymStep, ResetParams};
 
     fn shared(envs: usize) -> Shared {
         shared_idle(envs, ServerConfig::default().idle_timeout_s)

@@ -33,7 +33,7 @@
 use catchds_physics::scenario::Scenario;
 use catchds_robot::{ArmVersion, BOARD_DOF, JointLimit, RIGHT_ARM_BOARD_ORDER, RobotDescription};
 
-use crate::messages::{ActionMode, ActionSpec, BoxSpec, RewardSpec};
+use catchds_schemas::gym::{ActionMode, ActionSpec, BoxSpec, RewardSpec};
 
 /// Entries of the observation.
 pub const OBS_DIM: usize = 2 * BOARD_DOF + 6;

@@ -10,11 +10,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use catchds_bridge::env::{CatchEnv, EnvContext};
-use catchds_bridge::messages::*;
 use catchds_bridge::server::{self, ServerConfig};
 use catchds_physics::scenario::Scenario;
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::codec::{self, Message};
+use catchds_schemas::gym::*;
 use catchds_schemas::keys::{self, EnvId, RobotName, ServiceName};
 use catchds_schemas::messages::{ErrorKind, ServiceError};
 use zenoh::Session;

@@ -6,6 +6,8 @@
 //! - [`codec`]: the only way to turn them into bytes and back (MessagePack with named
 //!   fields, strict typed decoding, [`PROTOCOL_VERSION`]).
 //! - [`keys`]: every Zenoh key expression, built from a validated [`keys::RobotName`].
+//! - [`gym`]: the gym bridge's requests and replies (`catchds/gym/...`), under the same
+//!   codec and golden vectors.
 //!
 //! ```
 //! use catchds_schemas::{codec, BallObservation};
@@ -17,6 +19,7 @@
 #![warn(missing_docs)]
 
 pub mod codec;
+pub mod gym;
 pub mod keys;
 pub mod messages;
 

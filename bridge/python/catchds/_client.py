@@ -63,6 +63,28 @@ def key_alive(env: str) -> str:
 KEY_ALIVE_ALL = "catchds/@alive/*/gym-$*"
 
 
+def reset_params(seed: int | None, scenario: str | None, action_mode: str, expert: bool) -> dict[str, Any]:
+    """A ``ResetParams``, fields in the Rust struct's order (so the bytes match its golden
+    vectors, ``schemas/golden/*.hex``)."""
+    return {"seed": seed, "scenario": scenario, "action_mode": action_mode, "expert": bool(expert)}
+
+
+def reset_message(client: int, params: dict[str, Any], release: bool = False) -> dict[str, Any]:
+    """A ``GymReset`` request (``catchds/gym/{env}/reset``)."""
+    return {"version": PROTOCOL_VERSION, "client": int(client), "params": params, "release": bool(release)}
+
+
+def step_message(client: int, action: Sequence[float]) -> dict[str, Any]:
+    """A ``GymStep`` request (``catchds/gym/{env}/step``)."""
+    return {"version": PROTOCOL_VERSION, "client": int(client), "action": [float(a) for a in action]}
+
+
+def batch_message(client: int, items: list[dict[str, Any]]) -> dict[str, Any]:
+    """A ``BatchStep`` request (``catchds/gym/batch/step``); each item is
+    ``{"env", "action", "reset"}``."""
+    return {"version": PROTOCOL_VERSION, "client": int(client), "items": items}
+
+
 def pack(obj: Any) -> bytes:
     """MessagePack with named fields (what the Rust codec expects)."""
     return msgpack.packb(obj, use_bin_type=True)
@@ -182,12 +204,7 @@ class Client:
     def release(self, env: str, client_id: int, timeout: float) -> None:
         """Gives env ``env`` back to the server (a ``GymReset`` with ``release``). Errors are
         swallowed: the server may be gone, and its idle timeout frees the env anyway."""
-        msg = {
-            "version": PROTOCOL_VERSION,
-            "client": client_id,
-            "params": {"seed": None, "scenario": None, "action_mode": "joint", "expert": False},
-            "release": True,
-        }
+        msg = reset_message(client_id, reset_params(None, None, "joint", False), release=True)
         try:
             self.query(key_reset(env), pack(msg), timeout)
         except Exception:  # noqa: BLE001 - see the docstring

@@ -147,12 +147,7 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         expert = bool(opts.pop("expert", self.expert))
         if opts:
             raise ValueError(f"unknown reset options {sorted(opts)}: use `scenario`, `expert`")
-        return {
-            "seed": seed,
-            "scenario": scenario,
-            "action_mode": self.action_mode,
-            "expert": expert,
-        }
+        return _client.reset_params(seed, scenario, self.action_mode, expert)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -163,12 +158,7 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         check_seed(seed)
         super().reset(seed=seed)
         server_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63))
-        msg = {
-            "version": _client.PROTOCOL_VERSION,
-            "client": self.client_id,
-            "params": self._params(server_seed, options),
-            "release": False,
-        }
+        msg = _client.reset_message(self.client_id, self._params(server_seed, options))
         t = self._client.query(self._k_reset, _client.pack(msg), self.timeout)
         obs = np.asarray(t["obs"], dtype=np.float32)
         info = info_of(t["info"])
@@ -179,7 +169,7 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """One 20 ms control period with ``action`` (entries outside [-1, 1] are clipped)."""
         a = check_action(action, self.action_space.shape, self.action_mode)
-        msg = {"version": _client.PROTOCOL_VERSION, "client": self.client_id, "action": a.tolist()}
+        msg = _client.step_message(self.client_id, a.tolist())
         t = self._client.query(self._k_step, _client.pack(msg), self.timeout)
         obs = np.asarray(t["obs"], dtype=np.float32)
         info = info_of(t["info"])

@@ -131,19 +131,16 @@ class CatchVectorEnv(VectorEnv):
         self.closed = False
 
     def _params(self, seed: int, options: dict[str, Any]) -> dict[str, Any]:
-        return {
-            "seed": seed,
-            "scenario": options.get("scenario", self.scenario),
-            "action_mode": self.action_mode,
-            "expert": bool(options.get("expert", self.expert)),
-        }
+        return _client.reset_params(
+            seed, options.get("scenario", self.scenario), self.action_mode, bool(options.get("expert", self.expert))
+        )
 
     def _draw_seed(self) -> int:
         return int(self.np_random.integers(0, 2**63))
 
     def _batch(self, items: list[dict[str, Any]]) -> tuple[dict[str, Any], np.ndarray]:
         """One batch query: the reply's columns and its observations (``len(items) × dim``)."""
-        msg = {"version": _client.PROTOCOL_VERSION, "client": self.client_id, "items": items}
+        msg = _client.batch_message(self.client_id, items)
         reply = self._client.query(_client.KEY_BATCH, _client.pack(msg), self.timeout)
         n, dim = len(reply["env"]), int(reply["obs_dim"])
         obs = np.frombuffer(reply["obs"], dtype="<f4").reshape(n, dim)

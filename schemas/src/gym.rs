@@ -1,6 +1,6 @@
 //! The gym bridge's wire messages (`catchds/gym/{env}/{reset,step,spec}` and
 //! `catchds/gym/batch/step`): MessagePack with named fields through
-//! [`catchds_schemas::codec`], versioned with [`PROTOCOL_VERSION`], checked on decoding
+//! [`crate::codec`], versioned with [`PROTOCOL_VERSION`], checked on decoding
 //! (lengths, finiteness, names) so that a bad request is a typed error, never a panic.
 //!
 //! | key | request | reply |
@@ -10,12 +10,12 @@
 //! | `catchds/gym/{env}/spec` | empty payload | [`GymSpec`] |
 //! | `catchds/gym/batch/step` | [`BatchStep`] | [`BatchReply`] |
 //!
-//! Errors are Zenoh `reply_err`s carrying a [`catchds_schemas::ServiceError`].
+//! Errors are Zenoh `reply_err`s carrying a [`crate::ServiceError`].
 
-use catchds_schemas::PROTOCOL_VERSION;
-use catchds_schemas::codec::{CodecError, Message};
-use catchds_schemas::keys::EnvId;
-use catchds_schemas::messages::{Outcome, Phase};
+use crate::PROTOCOL_VERSION;
+use crate::codec::{CodecError, Message};
+use crate::keys::EnvId;
+use crate::messages::{Outcome, Phase};
 use serde::{Deserialize, Serialize};
 
 /// Most entries of any action vector (the `joint` and `residual` modes: 16).
@@ -23,9 +23,9 @@ pub const MAX_ACTION_DIM: usize = 16;
 /// Most items in one [`BatchStep`].
 pub const MAX_BATCH: usize = 1024;
 /// Longest scenario name accepted in a reset.
-pub const MAX_SCENARIO_NAME: usize = catchds_schemas::messages::MAX_SCENARIO_NAME;
+pub const MAX_SCENARIO_NAME: usize = crate::messages::MAX_SCENARIO_NAME;
 
-/// How an action vector is turned into the 16 joint targets (see [`crate::action`]).
+/// How an action vector is turned into the 16 joint targets (the bridge's `action` module).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ActionMode {
@@ -725,7 +725,7 @@ pub struct ActionSpec {
     pub space: BoxSpec,
 }
 
-/// The reward's weights (see [`crate::spec`]).
+/// The reward's weights (the bridge's `spec` module).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RewardSpec {
@@ -811,7 +811,7 @@ impl Message for GymSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use catchds_schemas::codec;
+    use crate::codec;
 
     #[test]
     fn requests_round_trip() {
