@@ -74,7 +74,7 @@ pub fn bench_dmp(args: BenchDmpArgs) -> anyhow::Result<()> {
         dims: args.dims,
         basis: args.basis,
         steps: args.steps,
-        step_us: sorted[sorted.len() / 2],
+        step_us: catchds_robot::stats::median(&sorted),
         step_us_min: sorted[0],
         repetitions: sorted.len(),
         dt_s: DT_S,

@@ -25,6 +25,7 @@
 //! ball path crosses the reachable workspace at a time the arm can make from rest (the same
 //! test the catcher applies to its prediction, [`CatchPlanner`], on the true path).
 
+use catchds_robot::stats::{quantile_of, wilson_95};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -194,38 +195,9 @@ impl Misses {
     }
 }
 
-/// The 95 % Wilson score interval \[lo, hi\] of a proportion, `k` successes in `n` trials
-/// (Wilson 1927; unlike p ± 1.96 √(p(1 − p)/n) it stays inside \[0, 1\] and keeps its
-/// coverage near 0 and 1 and for small n, Brown, Cai & DasGupta, Statistical Science
-/// 16(2), 2001). NaNs when `n` is 0.
-pub fn wilson_95(k: usize, n: usize) -> [f64; 2] {
-    if n == 0 {
-        return [f64::NAN; 2];
-    }
-    // The 97.5th percentile of the standard normal.
-    const Z: f64 = 1.959_963_984_540_054;
-    let n = n as f64;
-    let p = (k as f64 / n).min(1.0);
-    let z2 = Z * Z;
-    let denominator = 1.0 + z2 / n;
-    let centre = (p + z2 / (2.0 * n)) / denominator;
-    let half = Z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denominator;
-    [(centre - half).max(0.0), (centre + half).min(1.0)]
-}
-
 /// (p50, p99) of `v` (NaN when empty).
 pub fn percentiles(v: &[f64]) -> (f64, f64) {
-    (quantile(v, 0.5), quantile(v, 0.99))
-}
-
-fn quantile(v: &[f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let idx = ((s.len() - 1) as f64 * q).round() as usize;
-    s[idx.min(s.len() - 1)]
+    (quantile_of(v, 0.5), quantile_of(v, 0.99))
 }
 
 /// Ground truth of one trial: the true ball path with the arm at rest, and whether it is
@@ -544,9 +516,9 @@ fn summarise(trials: &[Trial], tick_us: &[f64]) -> SceneSummary {
             f64::NAN
         },
         rejection_ci95: wilson_95(rejected, uncatchable),
-        timing_error_ms_p50: quantile(&timing, 0.5),
-        timing_error_ms_p95: quantile(&timing, 0.95),
-        position_error_mm_p50: quantile(&pos, 0.5),
+        timing_error_ms_p50: quantile_of(&timing, 0.5),
+        timing_error_ms_p95: quantile_of(&timing, 0.95),
+        position_error_mm_p50: quantile_of(&pos, 0.5),
         tick_us_p50: t50,
         tick_us_p99: t99,
         missed: Misses::of(trials),
@@ -1082,28 +1054,6 @@ mod tests {
             m.not_attempted + m.never_touched + m.dropped,
             s.catchable - caught
         );
-    }
-
-    #[test]
-    fn wilson_intervals_match_published_values_and_stay_in_range() {
-        // Brown, Cai & DasGupta (2001) and Newcombe (1998, Stat. Med. 17, Table I: 81 of
-        // 263 → 0.2553–0.3662; 15 of 148 → 0.0624–0.1605; 0 of 20 → 0–0.1611).
-        let close = |got: [f64; 2], want: [f64; 2]| {
-            assert!(
-                (got[0] - want[0]).abs() < 5e-5 && (got[1] - want[1]).abs() < 5e-5,
-                "{got:?} vs {want:?}"
-            );
-        };
-        close(wilson_95(81, 263), [0.2553, 0.3662]);
-        close(wilson_95(15, 148), [0.0624, 0.1605]);
-        close(wilson_95(0, 20), [0.0, 0.1611]);
-        close(wilson_95(20, 20), [0.8389, 1.0]);
-        // Symmetric about 1/2 and nested: more trials at the same rate, a narrower interval.
-        let [lo, hi] = wilson_95(50, 100);
-        assert!((lo + hi - 1.0).abs() < 1e-12, "{lo} {hi}");
-        let [lo4, hi4] = wilson_95(200, 400);
-        assert!(lo < lo4 && hi4 < hi, "{lo} {hi} {lo4} {hi4}");
-        assert!(wilson_95(0, 0).iter().all(|v| v.is_nan()));
     }
 
     #[test]

@@ -298,9 +298,8 @@ struct BenchOut {
 
 const WARM_DISTANCE_RAD: f64 = 0.3;
 
-fn percentile<T: Copy + PartialOrd>(sorted: &[T], p: f64) -> T {
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
+fn percentile<T: Copy>(sorted: &[T], p: f64) -> T {
+    sorted[catchds_robot::stats::nearest_rank(sorted.len(), p)]
 }
 
 fn run_mode(

@@ -4,6 +4,7 @@
 //! twice, in space and in wanted arrival time — and the timing accuracy over a grid of wanted
 //! durations with random target jumps.
 
+use catchds_robot::stats::quantile;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, bail};
@@ -482,13 +483,6 @@ pub struct Distribution {
     p95_s: f64,
     max_s: f64,
     per_wanted: Vec<serde_json::Value>,
-}
-
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
 fn distribution(errors: &[(f64, f64)]) -> Distribution {

@@ -78,7 +78,7 @@ fn time_periods(
 }
 
 fn report(per_step_us: &[f64], busy_s: f64, bodies: usize, contacts_max: usize) -> BenchReport {
-    let pick = |q: f64| per_step_us[((per_step_us.len() - 1) as f64 * q).round() as usize];
+    let pick = |q: f64| catchds_robot::stats::quantile(per_step_us, q);
     BenchReport {
         periods: per_step_us.len(),
         step_us_median: pick(0.5),

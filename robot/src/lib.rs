@@ -9,6 +9,7 @@
 //! - [`hand`]: the fingers as a function of the grasp variable ρ, Eq. 11 of Kim,
 //!   Gribovskaya & Billard (2010), and its inverse.
 //! - [`rng`]: the seeded random streams every simulation and learning run draws from.
+//! - [`stats`]: quantiles (one stated convention), median, MAD and the Wilson interval.
 //!
 //! Everything here is pure: no I/O, no clock, no global RNG.
 #![warn(missing_docs)]
@@ -17,5 +18,6 @@ pub mod description;
 pub mod hand;
 pub mod kinematics;
 pub mod rng;
+pub mod stats;
 
 pub use description::*;

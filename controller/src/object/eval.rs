@@ -209,13 +209,7 @@ fn dist(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 fn stats(e: &mut [f64], horizon_s: f64) -> HorizonErrors {
     e.sort_by(f64::total_cmp);
     let n = e.len();
-    let pick = |q: f64| {
-        if n == 0 {
-            f64::NAN
-        } else {
-            e[((n - 1) as f64 * q).round() as usize]
-        }
-    };
+    let pick = |q: f64| catchds_robot::stats::quantile(e, q);
     HorizonErrors {
         horizon_s,
         count: n,

@@ -49,6 +49,7 @@
 //! bounds, positive tolerances and every rolling model as a ball model file, and names the
 //! field that fails.
 
+use catchds_robot::stats::mad;
 use std::path::Path;
 
 use nalgebra::{Matrix3, Vector3};
@@ -470,20 +471,9 @@ fn median_acceleration(samples: &[&Smoothed]) -> Vector3<f64> {
     for c in 0..3 {
         let mut x: Vec<f64> = samples.iter().map(|s| s.acceleration_m_s2[c]).collect();
         x.sort_by(f64::total_cmp);
-        m[c] = x[x.len() / 2];
+        m[c] = catchds_robot::stats::median(&x);
     }
     m
-}
-
-/// Median absolute deviation of the sorted `x` (0 for fewer than 2).
-fn mad(x: &[f64]) -> f64 {
-    if x.len() < 2 {
-        return 0.0;
-    }
-    let m = x[x.len() / 2];
-    let mut d: Vec<f64> = x.iter().map(|v| (v - m).abs()).collect();
-    d.sort_by(f64::total_cmp);
-    d[d.len() / 2]
 }
 
 /// The downhill coordinate where recording `th` left the plane, if it did: the flight model
