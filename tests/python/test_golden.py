@@ -39,3 +39,38 @@ def test_replies_decode_from_the_golden_bytes() -> None:
     assert _client.unpack(golden("released")) == {"version": _client.PROTOCOL_VERSION, "env": "0", "episodes": 4}
     # What the client sends decodes back to what it built.
     assert _client.unpack(golden("gym_step"))["action"] == [0.5, -0.25, 0.0, 1.0, -1.0, 0.125, 0.75]
+
+
+def test_a_reply_that_is_no_transition_is_a_protocol_error() -> None:
+    import numpy as np
+    import pytest
+    from gymnasium import spaces
+
+    from catchds import CatchEnv, ProtocolError
+
+    env = CatchEnv.__new__(CatchEnv)  # no server: only the reply's parsing is tried
+    env.env_id = "1"
+    env.observation_space = spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float32)
+    good = _client.unpack(golden("transition"))
+    obs, reward, terminated, truncated, info = env._transition(good)
+    assert obs.dtype == np.float32 and reward == -0.5 and truncated and not terminated
+    assert info["steps"] == 12
+    for forged in ({"version": 1}, {**good, "obs": "x"}, {**good, "obs": [0.0] * 3}, [1, 2], None):
+        with pytest.raises(ProtocolError):
+            env._transition(forged)
+
+
+def test_bad_client_side_arguments_raise_the_package_s_exceptions() -> None:
+    import pytest
+
+    from catchds import InvalidArgumentError
+    from catchds.env import check_seed
+
+    for bad in ("*", "**", "a/b", "", "x" * 65, "é"):
+        with pytest.raises(InvalidArgumentError):
+            _client.check_env_id(bad)
+    assert _client.check_env_id(3) == "3"
+    assert issubclass(InvalidArgumentError, ValueError)
+    import numpy as np
+
+    check_seed(np.uint64(2**64 - 1))  # a numpy seed is a seed

@@ -23,6 +23,7 @@ import msgpack
 import zenoh
 
 from .errors import (
+    InvalidArgumentError,
     ProtocolError,
     QueryTimeoutError,
     ServerNotFoundError,
@@ -35,6 +36,18 @@ PROTOCOL_VERSION = 1
 
 #: The client id of this process: an env serves one client id at a time.
 PROCESS_CLIENT_ID = secrets.randbits(63)
+
+
+def check_env_id(env: Any) -> str:
+    """``env`` as an env id, or :class:`InvalidArgumentError`: the server's ids are key
+    segments of 1 to 64 ASCII letters, digits, ``_`` and ``-`` (as ``catchds_schemas::keys``
+    checks them), so a wildcard such as ``*`` can never name one."""
+    s = str(env)
+    if not (1 <= len(s) <= 64 and all(c.isascii() and (c.isalnum() or c in "_-") for c in s)):
+        raise InvalidArgumentError(
+            f"env id {s!r}: give 1 to 64 ASCII letters, digits, '_' or '-' (the server's ids are 0, 1, ...)"
+        )
+    return s
 
 
 def key_reset(env: str) -> str:

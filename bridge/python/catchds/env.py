@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import _client
-from .errors import BadSeedError, InvalidActionError
+from .errors import BadSeedError, InvalidActionError, InvalidArgumentError, ProtocolError
 
 #: The action modes (see ``bridge/src/spec.rs``).
 ACTION_MODES = ("joint", "task", "residual")
@@ -118,7 +118,7 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"action_mode {action_mode!r}: use one of {', '.join(ACTION_MODES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r}: use None or 'ansi'")
-        self.env_id = str(env_id)
+        self.env_id = _client.check_env_id(env_id)
         self.action_mode = action_mode
         self.render_mode = render_mode
         self.scenario = scenario
@@ -146,7 +146,7 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         scenario = opts.pop("scenario", self.scenario)
         expert = bool(opts.pop("expert", self.expert))
         if opts:
-            raise ValueError(f"unknown reset options {sorted(opts)}: use `scenario`, `expert`")
+            raise InvalidArgumentError(f"unknown reset options {sorted(opts)}: use `scenario`, `expert`")
         return _client.reset_params(seed, scenario, self.action_mode, expert)
 
     def reset(
@@ -156,14 +156,13 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         same episode as ``catchds demo --seed s``); without a seed the server seed is drawn
         from ``self.np_random``. Options: ``scenario``, ``expert``."""
         check_seed(seed)
+        # gymnasium's seeding takes Python ints only (a numpy integer is a valid seed here).
+        seed = None if seed is None else int(seed)
         super().reset(seed=seed)
         server_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63))
         msg = _client.reset_message(self.client_id, self._params(server_seed, options))
         t = self._client.query(self._k_reset, _client.pack(msg), self.timeout)
-        obs = np.asarray(t["obs"], dtype=np.float32)
-        info = info_of(t["info"])
-        self.last_timing = t["timing"]
-        self._last = (obs.copy(), dict(info))
+        obs, _, _, _, info = self._transition(t)
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -171,11 +170,23 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         a = check_action(action, self.action_space.shape, self.action_mode)
         msg = _client.step_message(self.client_id, a.tolist())
         t = self._client.query(self._k_step, _client.pack(msg), self.timeout)
-        obs = np.asarray(t["obs"], dtype=np.float32)
-        info = info_of(t["info"])
-        self.last_timing = t["timing"]
+        return self._transition(t)
+
+    def _transition(self, t: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """A ``Transition`` reply as gymnasium's tuple, or :class:`ProtocolError` for a reply
+        that is not one (forged, or from another server)."""
+        try:
+            obs = np.asarray(t["obs"], dtype=np.float32)
+            if obs.shape != self.observation_space.shape:
+                raise ValueError(f"obs of shape {obs.shape}, expected {self.observation_space.shape}")
+            info = info_of(t["info"])
+            out = (obs, float(t["reward"]), bool(t["terminated"]), bool(t["truncated"]), info)
+            timing = dict(t["timing"])
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise ProtocolError(f"env {self.env_id}: not a Transition reply ({type(e).__name__}: {e})") from e
+        self.last_timing = timing
         self._last = (obs.copy(), dict(info))
-        return obs, float(t["reward"]), bool(t["terminated"]), bool(t["truncated"]), info
+        return out
 
     def render(self) -> str | None:
         """``ansi``: a one-line status (time, ball, distance, outcome)."""

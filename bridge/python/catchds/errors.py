@@ -21,6 +21,11 @@ class UnknownEnvError(CatchdsError, LookupError):
     """A gym server is reachable, but it has no env with that id."""
 
 
+class InvalidArgumentError(CatchdsError, ValueError):
+    """A bad argument caught before anything is sent: an env id that is not a key segment
+    (1 to 64 of ``A-Z a-z 0-9 _ -``, so never ``*``), an unknown reset option."""
+
+
 class ProtocolError(CatchdsError):
     """A reply could not be decoded (another protocol version, or not a catchds server)."""
 

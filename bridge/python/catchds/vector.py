@@ -14,7 +14,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import _client
 from .env import ACTION_MODES, action_box, box, check_action, check_seed
-from .errors import InvalidActionError
+from .errors import InvalidActionError, InvalidArgumentError, ProtocolError
 
 
 #: ``info`` columns that every item has, with their numpy dtypes (``scenario`` is a string).
@@ -104,7 +104,7 @@ class CatchVectorEnv(VectorEnv):
             raise ValueError(f"action_mode {action_mode!r}: use one of {', '.join(ACTION_MODES)}")
         if render_mode is not None:
             raise ValueError("CatchVectorEnv renders nothing: use render_mode=None")
-        ids = [str(e) for e in env_ids] if env_ids is not None else [str(i) for i in range(num_envs)]
+        ids = [_client.check_env_id(e) for e in env_ids] if env_ids is not None else [str(i) for i in range(num_envs)]
         if not ids or len(set(ids)) != len(ids):
             raise ValueError(f"env_ids {ids}: give at least one, each once")
         self.env_ids = ids
@@ -142,14 +142,18 @@ class CatchVectorEnv(VectorEnv):
         """One batch query: the reply's columns and its observations (``len(items) × dim``)."""
         msg = _client.batch_message(self.client_id, items)
         reply = self._client.query(_client.KEY_BATCH, _client.pack(msg), self.timeout)
-        n, dim = len(reply["env"]), int(reply["obs_dim"])
-        obs = np.frombuffer(reply["obs"], dtype="<f4").reshape(n, dim)
-        self.last_timing = {
-            "server_us": float(reply["server_us"]),
-            "threads": int(reply["threads"]),
-            "physics_us": float(sum(reply["physics_us"])),
-            "env_us": float(sum(reply["env_us"])),
-        }
+        try:
+            n, dim = len(reply["env"]), int(reply["obs_dim"])
+            obs = np.frombuffer(reply["obs"], dtype="<f4").reshape(n, dim)
+            timing = {
+                "server_us": float(reply["server_us"]),
+                "threads": int(reply["threads"]),
+                "physics_us": float(sum(reply["physics_us"])),
+                "env_us": float(sum(reply["env_us"])),
+            }
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise ProtocolError(f"batch step: not a BatchReply ({type(e).__name__}: {e})") from e
+        self.last_timing = timing
         return reply, obs
 
     def reset(
@@ -161,9 +165,9 @@ class CatchVectorEnv(VectorEnv):
         mask = np.asarray(opts.pop("reset_mask", np.ones(self.num_envs, dtype=np.bool_)), dtype=np.bool_)
         unknown = set(opts) - {"scenario", "expert"}
         if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}: use scenario, expert, reset_mask")
+            raise InvalidArgumentError(f"unknown reset options {sorted(unknown)}: use scenario, expert, reset_mask")
         if mask.shape != (self.num_envs,):
-            raise ValueError(f"reset_mask of shape {mask.shape}; expected ({self.num_envs},)")
+            raise InvalidArgumentError(f"reset_mask of shape {mask.shape}; expected ({self.num_envs},)")
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
