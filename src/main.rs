@@ -18,6 +18,7 @@ mod record;
 mod repro;
 mod router;
 mod train;
+mod yarp_cmd;
 
 use std::io::IsTerminal as _;
 
@@ -67,6 +68,8 @@ enum Command {
     Status(net::StatusArgs),
     /// The gymnasium env server: reset/step/spec queryables per env over Zenoh.
     Gym(gym_cmd::GymArgs),
+    /// The real iCub: its YARP control board and ball tracker behind the robot's Zenoh keys.
+    Yarp(yarp_cmd::YarpArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -169,6 +172,7 @@ fn main() -> std::process::ExitCode {
         Command::Router(a) => router::router(a),
         Command::Status(a) => net::status(a),
         Command::Gym(a) => gym_cmd::gym(a),
+        Command::Yarp(a) => yarp_cmd::yarp(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

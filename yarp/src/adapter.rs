@@ -1,0 +1,908 @@
+//! The adapter: the robot's YARP network behind the `catchds/{robot}/…` Zenoh keys, so
+//! that `catchds controller --robot icub` drives a real iCub (or its YARP simulators)
+//! without knowing YARP exists.
+//!
+//! - **State.** The right arm's `{prefix}/right_arm/state:o` (encoders, degrees, 16 joints,
+//!   stamped by its envelope) is read on `/catchds/yarp/right_arm/state:i` and published
+//!   as `right_arm/state` (radians). The stamp is the envelope's time; a board that leaves
+//!   it at 0 (`fakeMotionControl` does) is stamped on arrival with this host's clock.
+//!   Velocities are differences of consecutive encoder readings over their stamps (the
+//!   adapter reads `state:o`, not `stateExt:o`, whose velocity field `fakeMotionControl`
+//!   does not fill): on the real iCub the boards estimate velocity too, but a difference
+//!   over 10 ms is what the controller needs and is the same on every board. Only fresh
+//!   readings are published: a message stamped at or before the last one is dropped, and
+//!   nothing is published while the board is away.
+//! - **Commands.** `right_arm/command` (radians) is checked and then sent two ways, as the
+//!   real hand is driven: the 7 arm joints in position-direct mode, streamed as `[dpog]` on
+//!   `command:i` (the path `remote_controlboard::setPositions` takes; the board's set point
+//!   is the reference itself, so the arm follows the 50 Hz stream), and the 9 hand joints
+//!   in position mode, as a `[set] [posg]` move on `rpc:i` whenever their targets change
+//!   (the hand's trajectory generator takes the fingers there). The control modes are set
+//!   over `rpc:i` when the board is reached and restored when the adapter stops.
+//! - **Ball.** A port carrying the ball's position (e.g. a stereo tracker's `data:o`) is
+//!   read on `/catchds/yarp/ball:i` and published as `ball/observation`, stamped by its
+//!   envelope (or on arrival): see [`BallFormat`].
+//! - **Safety**, whatever the controller sends: a non-finite or wrong-sized command is
+//!   refused (the last good one stays in force); each target is clamped to the board's own
+//!   limits (`[get] [llim] j`) where the board reports them, and always to the iCub's limits
+//!   of `catchds_robot`; each arm joint moves at most `max_speed` per second from the last
+//!   reference; and when no command has come for the watchdog period (100 ms) the arm is
+//!   held where its encoders are, logged once per hold.
+//! - **Reconnection.** Every [`SUPERVISE_PERIOD`] the adapter registers its ports again if
+//!   the name server lost them, asks `state:o` and the ball port to connect again if they
+//!   are not connected, and reaches the board again (and sets its modes again) after it
+//!   went away.
+//! - **Liveliness.** The token `catchds/@alive/{robot}/yarp` (listed by `catchds status`).
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use catchds_robot::{ARM_DOF, BOARD_DOF, JointLimit, RobotDescription, TORSO_DOF};
+use catchds_schemas::codec::{self, ENCODING};
+use catchds_schemas::keys::{self, RobotName, ServiceName};
+use catchds_schemas::messages::{BallObservation, JointCommand, JointState};
+use zenoh::Wait as _;
+
+use crate::board::{self, Board, BoardError};
+use crate::bottle::{self, Value};
+use crate::name::NameServer;
+use crate::port::{InputPort, Message, PortError};
+
+/// How often the adapter checks its connections.
+pub const SUPERVISE_PERIOD: Duration = Duration::from_millis(250);
+/// A hand target that moves less than this is not sent again \[deg\].
+pub const HAND_DEADBAND_DEG: f64 = 0.5;
+/// The adapter's own ports start with this.
+pub const LOCAL_PREFIX: &str = "/catchds/yarp";
+
+/// Which numbers of the ball port's Bottle are the ball's position.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BallFormat {
+    /// Indices of x, y, z in the Bottle (default: `[0, 1, 2]`, as pf3dTracker's `data:o`).
+    pub fields: [usize; 3],
+    /// Factor from the port's unit to metres (default: `1.0`; `0.001` for millimetres).
+    pub scale_to_m: f64,
+    /// Index of a field that is 0 when the tracker does not see the ball, if the port has
+    /// one (default: none); such readings are skipped.
+    pub visible_field: Option<usize>,
+}
+
+impl Default for BallFormat {
+    fn default() -> Self {
+        Self {
+            fields: [0, 1, 2],
+            scale_to_m: 1.0,
+            visible_field: None,
+        }
+    }
+}
+
+impl BallFormat {
+    /// The ball's position in metres from a Bottle, `None` if the tracker reports it
+    /// unseen, an error if the Bottle does not have the fields.
+    pub fn position(&self, items: &[Value]) -> Result<Option<[f64; 3]>, String> {
+        let num = |i: usize| {
+            items
+                .get(i)
+                .and_then(Value::as_f64)
+                .ok_or_else(|| format!("field {i} of `{}` is not a number", bottle::Text(items)))
+        };
+        if let Some(v) = self.visible_field
+            && num(v)? == 0.0
+        {
+            return Ok(None);
+        }
+        let p =
+            [num(self.fields[0])?, num(self.fields[1])?, num(self.fields[2])?].map(|x| x * self.scale_to_m);
+        if p.iter().all(|x| x.is_finite()) {
+            Ok(Some(p))
+        } else {
+            Err(format!("a non-finite position {p:?}"))
+        }
+    }
+}
+
+/// What the adapter runs.
+#[derive(Debug, Clone)]
+pub struct AdapterConfig {
+    /// The `{robot}` key segment (default `icub`).
+    pub robot: RobotName,
+    /// The robot's YARP prefix (default `/icub`).
+    pub prefix: String,
+    /// The ball port, if any (e.g. `/pf3dTracker/data:o`).
+    pub ball_port: Option<String>,
+    /// Its format.
+    pub ball_format: BallFormat,
+    /// Fastest an arm joint's reference may move \[deg/s\] (default 150).
+    pub max_speed_deg_s: f64,
+    /// The watchdog period (default 100 ms).
+    pub watchdog: Duration,
+    /// Whether to read the torso board and warn when it leaves the posture the kinematics
+    /// assume (default true).
+    pub torso: bool,
+}
+
+impl AdapterConfig {
+    /// The defaults for the real iCub.
+    pub fn icub() -> Self {
+        Self {
+            robot: RobotName::hardware(),
+            prefix: "/icub".into(),
+            ball_port: None,
+            ball_format: BallFormat::default(),
+            max_speed_deg_s: 150.0,
+            watchdog: Duration::from_millis(100),
+            torso: true,
+        }
+    }
+}
+
+/// What can stop the adapter from starting.
+#[derive(Debug, thiserror::Error)]
+pub enum AdapterError {
+    /// A YARP port.
+    #[error(transparent)]
+    Port(#[from] PortError),
+    /// Zenoh.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// A setting out of range.
+    #[error("{0}")]
+    Config(String),
+}
+
+/// Counters, shared with whoever started the adapter.
+#[derive(Debug, Default)]
+pub struct AdapterStats {
+    /// Joint states published.
+    pub states: AtomicU64,
+    /// Board messages dropped (malformed, wrong size, stale).
+    pub states_dropped: AtomicU64,
+    /// Ball observations published.
+    pub balls: AtomicU64,
+    /// Ball messages dropped (malformed, unseen).
+    pub balls_dropped: AtomicU64,
+    /// Commands sent to the board.
+    pub commands: AtomicU64,
+    /// Commands refused (malformed, non-finite, no board).
+    pub commands_refused: AtomicU64,
+    /// Commands with a target clamped to a limit.
+    pub commands_clamped: AtomicU64,
+    /// Commands with a step cut to the speed limit.
+    pub commands_slowed: AtomicU64,
+    /// Watchdog holds.
+    pub holds: AtomicU64,
+    /// Times the board was reached (1 plus reconnections).
+    pub board_connects: AtomicU64,
+}
+
+impl AdapterStats {
+    /// A one-line summary.
+    pub fn summary(&self) -> String {
+        let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        format!(
+            "{} states ({} dropped), {} ball observations ({} dropped), {} commands ({} refused, {} clamped, {} slowed), {} watchdog holds, {} board connections",
+            g(&self.states),
+            g(&self.states_dropped),
+            g(&self.balls),
+            g(&self.balls_dropped),
+            g(&self.commands),
+            g(&self.commands_refused),
+            g(&self.commands_clamped),
+            g(&self.commands_slowed),
+            g(&self.holds),
+            g(&self.board_connects)
+        )
+    }
+}
+
+/// The newest encoder reading.
+#[derive(Debug, Clone, Copy)]
+struct Reading {
+    q_deg: [f64; BOARD_DOF],
+    at: Instant,
+}
+
+#[derive(Default)]
+struct Shared {
+    reading: Mutex<Option<Reading>>,
+    command: Mutex<Option<(JointCommand, Instant)>>,
+    wake: Condvar,
+    stop: AtomicBool,
+}
+
+/// This host's clock as Unix time \[s\] (what YARP's `Time::now()` is without a network clock).
+pub fn unix_now_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// A log line for the first ten events of a kind, then every hundredth.
+fn throttled(count: u64) -> bool {
+    count < 10 || count.is_multiple_of(100)
+}
+
+/// Runs the adapter until `shutdown` completes.
+pub fn run(
+    session: &zenoh::Session,
+    ns: &NameServer,
+    cfg: &AdapterConfig,
+    stats: Arc<AdapterStats>,
+    shutdown: impl FnOnce(),
+) -> Result<(), AdapterError> {
+    if !(cfg.max_speed_deg_s.is_finite() && cfg.max_speed_deg_s > 0.0) {
+        return Err(AdapterError::Config(format!(
+            "a maximum speed of {} deg/s",
+            cfg.max_speed_deg_s
+        )));
+    }
+    if !cfg.prefix.starts_with('/') || cfg.prefix.len() < 2 {
+        return Err(AdapterError::Config(format!(
+            "the YARP prefix {:?} must start with '/'",
+            cfg.prefix
+        )));
+    }
+    let z = |e: zenoh::Error| AdapterError::Zenoh(e.to_string());
+    let robot = &cfg.robot;
+    let states_pub = session
+        .declare_publisher(keys::joint_state(robot))
+        .encoding(ENCODING)
+        .wait()
+        .map_err(z)?;
+    let balls_pub = session
+        .declare_publisher(keys::ball_observation(robot))
+        .encoding(ENCODING)
+        .wait()
+        .map_err(z)?;
+    let shared = Arc::new(Shared::default());
+    let arm = format!("{}/right_arm", cfg.prefix);
+
+    // State: board encoders to right_arm/state.
+    let state_port = {
+        let (shared, stats) = (shared.clone(), stats.clone());
+        // The previous reading (positions, stamp) and the encode buffer.
+        let prev = Mutex::new((None::<([f64; BOARD_DOF], f64)>, Vec::<u8>::with_capacity(512)));
+        InputPort::open(
+            ns,
+            &format!("{LOCAL_PREFIX}/right_arm/state:i"),
+            move |m: Message| {
+                let mut guard = prev.lock().unwrap_or_else(|e| e.into_inner());
+                let (prev, buf) = &mut *guard;
+                match reading(&m) {
+                    Ok((stamp_s, q_deg)) if prev.is_none_or(|(_, t)| stamp_s > t) => {
+                        let dt = prev.map_or(0.0, |(_, t)| stamp_s - t);
+                        let qdot: [f64; BOARD_DOF] = std::array::from_fn(|i| match prev {
+                            Some((q0, _)) if dt > 0.0 && dt < 0.1 => (q_deg[i] - q0[i]).to_radians() / dt,
+                            _ => 0.0,
+                        });
+                        *prev = Some((q_deg, stamp_s));
+                        *shared.reading.lock().unwrap_or_else(|e| e.into_inner()) = Some(Reading {
+                            q_deg,
+                            at: Instant::now(),
+                        });
+                        let q = q_deg.map(f64::to_radians);
+                        codec::encode_into(&JointState::new(stamp_s, q, qdot), buf);
+                        if let Err(e) = states_pub.put(buf.as_slice()).wait() {
+                            tracing::warn!("publishing a joint state: {e}");
+                        }
+                        stats.states.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Ok(_) => {
+                        stats.states_dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Err(e) => {
+                        let n = stats.states_dropped.fetch_add(1, Ordering::Relaxed);
+                        if throttled(n) {
+                            tracing::warn!(from = m.from.as_str(), "a board message refused: {e}");
+                        }
+                    }
+                }
+            },
+        )?
+    };
+
+    // Ball: the tracker's port to ball/observation.
+    let ball_port = match &cfg.ball_port {
+        None => None,
+        Some(_) => {
+            let (fmt, stats) = (cfg.ball_format.clone(), stats.clone());
+            let buf = Mutex::new(Vec::<u8>::with_capacity(128));
+            Some(InputPort::open(
+                ns,
+                &format!("{LOCAL_PREFIX}/ball:i"),
+                move |m: Message| {
+                    let stamp_s = stamp_of(&m);
+                    match bottle::decode(&m.payload)
+                        .map_err(|e| e.to_string())
+                        .and_then(|items| fmt.position(&items))
+                    {
+                        Ok(Some(p)) => {
+                            let mut buf = buf.lock().unwrap_or_else(|e| e.into_inner());
+                            codec::encode_into(&BallObservation::new(stamp_s, p), &mut buf);
+                            if let Err(e) = balls_pub.put(buf.as_slice()).wait() {
+                                tracing::warn!("publishing a ball observation: {e}");
+                            }
+                            stats.balls.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Ok(None) => {
+                            stats.balls_dropped.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err(e) => {
+                            let n = stats.balls_dropped.fetch_add(1, Ordering::Relaxed);
+                            if throttled(n) {
+                                tracing::warn!(from = m.from.as_str(), "a ball message refused: {e}");
+                            }
+                        }
+                    }
+                },
+            )?)
+        }
+    };
+
+    // Torso: only watched.
+    let torso_port = if cfg.torso {
+        let warned = AtomicBool::new(false);
+        let lock = catchds_robot::TorsoLock::default();
+        Some(InputPort::open(
+            ns,
+            &format!("{LOCAL_PREFIX}/torso/state:i"),
+            move |m: Message| {
+                let Ok(q) = board::decode_vector(&m.payload) else {
+                    return;
+                };
+                // The torso board is in yaw, roll, pitch order; the chain in pitch, roll, yaw.
+                if q.len() != TORSO_DOF {
+                    return;
+                }
+                let chain = [q[2], q[1], q[0]];
+                let off = (0..TORSO_DOF)
+                    .filter(|&i| lock.blocked[i])
+                    .map(|i| (chain[i] - lock.blocked_at_rad[i].to_degrees()).abs())
+                    .fold(0.0, f64::max);
+                let was = warned.load(Ordering::Relaxed);
+                if off > 2.0 && !was {
+                    tracing::warn!(
+                        "the torso is {off:.1}° from the posture the kinematics assume ({:?} rad, pitch-roll-yaw); catch points will be off",
+                        lock.blocked_at_rad
+                    );
+                    warned.store(true, Ordering::Relaxed);
+                } else if off < 1.0 && was {
+                    warned.store(false, Ordering::Relaxed);
+                }
+            },
+        )?)
+    } else {
+        None
+    };
+
+    // Commands: right_arm/command to the board.
+    let subscriber = {
+        let (shared, stats) = (shared.clone(), stats.clone());
+        session
+            .declare_subscriber(keys::joint_command(robot))
+            .callback(
+                move |sample| match codec::decode::<JointCommand>(&sample.payload().to_bytes()) {
+                    Ok(c) => {
+                        *shared.command.lock().unwrap_or_else(|e| e.into_inner()) = Some((c, Instant::now()));
+                        shared.wake.notify_one();
+                    }
+                    Err(e) => {
+                        let n = stats.commands_refused.fetch_add(1, Ordering::Relaxed);
+                        if throttled(n) {
+                            tracing::warn!("a command refused: {e}");
+                        }
+                    }
+                },
+            )
+            .wait()
+            .map_err(z)?
+    };
+    let token = session
+        .liveliness()
+        .declare_token(keys::alive(
+            robot,
+            &ServiceName::new("yarp").map_err(|e| AdapterError::Config(e.to_string()))?,
+        ))
+        .wait()
+        .map_err(z)?;
+
+    let worker = {
+        let (shared, stats, ns, cfg) = (shared.clone(), stats.clone(), ns.clone(), cfg.clone());
+        let ports = Ports {
+            state: state_port,
+            ball: ball_port,
+            torso: torso_port,
+        };
+        std::thread::Builder::new()
+            .name("yarp board".into())
+            .spawn(move || Driver::new(&cfg, ns, shared, stats, ports).run())
+            .map_err(|e| AdapterError::Config(format!("starting a thread: {e}")))?
+    };
+    tracing::info!(robot = robot.as_str(), board = arm.as_str(), "yarp adapter up");
+    shutdown();
+    shared.stop.store(true, Ordering::Relaxed);
+    shared.wake.notify_all();
+    if worker.join().is_err() {
+        tracing::error!("the board thread panicked");
+    }
+    drop(subscriber);
+    drop(token);
+    Ok(())
+}
+
+fn stamp_of(m: &Message) -> f64 {
+    match m.envelope {
+        Some(e) if e.time_s > 0.0 => e.time_s,
+        _ => unix_now_s(),
+    }
+}
+
+fn reading(m: &Message) -> Result<(f64, [f64; BOARD_DOF]), String> {
+    let v = board::decode_vector(&m.payload).map_err(|e| e.to_string())?;
+    let q: [f64; BOARD_DOF] = v
+        .as_slice()
+        .try_into()
+        .map_err(|_| format!("{} encoders, the right arm has {BOARD_DOF}", v.len()))?;
+    if q.iter().any(|x| !x.is_finite()) {
+        return Err("a non-finite encoder".into());
+    }
+    Ok((stamp_of(m), q))
+}
+
+struct Ports {
+    state: InputPort,
+    ball: Option<InputPort>,
+    torso: Option<InputPort>,
+}
+
+/// The checks every command goes through, in degrees.
+#[derive(Debug, Clone)]
+pub struct Guard {
+    /// Per joint, the limits a target is clamped to \[deg\].
+    pub limits_deg: [(f64, f64); BOARD_DOF],
+    /// Fastest an arm joint's reference may move \[deg/s\].
+    pub max_speed_deg_s: f64,
+}
+
+/// What [`Guard::apply`] changed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Applied {
+    /// A target was beyond a limit.
+    pub clamped: bool,
+    /// An arm step was beyond the speed limit.
+    pub slowed: bool,
+}
+
+impl Guard {
+    /// The iCub's limits (`catchds_robot`), intersected with what the board reports
+    /// (`None` where it reports nothing).
+    pub fn new(board_deg: &[Option<(f64, f64)>], max_speed_deg_s: f64) -> Self {
+        let robot: [JointLimit; BOARD_DOF] =
+            RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();
+        let limits_deg = std::array::from_fn(|i| {
+            let (lo, hi) = (robot[i].min_rad.to_degrees(), robot[i].max_rad.to_degrees());
+            match board_deg.get(i).copied().flatten() {
+                Some((blo, bhi)) if blo.max(lo) <= bhi.min(hi) => (blo.max(lo), bhi.min(hi)),
+                _ => (lo, hi),
+            }
+        });
+        Self {
+            limits_deg,
+            max_speed_deg_s,
+        }
+    }
+
+    /// Clamps `target` to the limits and each arm joint's step from `from` to what
+    /// `dt_s` allows at the speed limit. Refuses a non-finite target.
+    pub fn apply(
+        &self,
+        target: &mut [f64; BOARD_DOF],
+        from: &[f64; BOARD_DOF],
+        dt_s: f64,
+    ) -> Result<Applied, String> {
+        if let Some(i) = target.iter().position(|x| !x.is_finite()) {
+            return Err(format!("joint {i} has a non-finite target"));
+        }
+        let mut a = Applied::default();
+        let step = self.max_speed_deg_s * dt_s;
+        for i in 0..BOARD_DOF {
+            let (lo, hi) = self.limits_deg[i];
+            let c = target[i].clamp(lo, hi);
+            a.clamped |= c != target[i];
+            target[i] = c;
+            if i < ARM_DOF && from[i].is_finite() {
+                let s = (target[i] - from[i]).clamp(-step, step);
+                a.slowed |= from[i] + s != target[i];
+                target[i] = from[i] + s;
+            }
+        }
+        Ok(a)
+    }
+}
+
+/// The board thread: owns the board connection, sends commands, holds on the watchdog,
+/// and supervises the connections.
+struct Driver {
+    ns: NameServer,
+    cfg: AdapterConfig,
+    shared: Arc<Shared>,
+    stats: Arc<AdapterStats>,
+    ports: Ports,
+    board: Option<Connected>,
+    next_supervise: Instant,
+    warned_board: Option<String>,
+}
+
+struct Connected {
+    board: Board,
+    guard: Guard,
+    restore: Vec<i32>,
+    sent_deg: [f64; BOARD_DOF],
+    sent_at: Option<Instant>,
+    hand_sent: Option<[f64; BOARD_DOF - ARM_DOF]>,
+    held: bool,
+    last_command: Option<Instant>,
+}
+
+const ARM_JOINTS: [usize; ARM_DOF] = [0, 1, 2, 3, 4, 5, 6];
+const HAND_JOINTS: [usize; BOARD_DOF - ARM_DOF] = [7, 8, 9, 10, 11, 12, 13, 14, 15];
+
+impl Driver {
+    fn new(
+        cfg: &AdapterConfig,
+        ns: NameServer,
+        shared: Arc<Shared>,
+        stats: Arc<AdapterStats>,
+        ports: Ports,
+    ) -> Self {
+        Self {
+            ns,
+            cfg: cfg.clone(),
+            shared,
+            stats,
+            ports,
+            board: None,
+            next_supervise: Instant::now(),
+            warned_board: None,
+        }
+    }
+
+    fn arm(&self) -> String {
+        format!("{}/right_arm", self.cfg.prefix)
+    }
+
+    fn run(mut self) {
+        while !self.shared.stop.load(Ordering::Relaxed) {
+            if Instant::now() >= self.next_supervise {
+                self.supervise();
+                self.next_supervise = Instant::now() + SUPERVISE_PERIOD;
+            }
+            let wait = self.cfg.watchdog.min(SUPERVISE_PERIOD) / 4;
+            let cmd = {
+                let slot = self.shared.command.lock().unwrap_or_else(|e| e.into_inner());
+                let (mut slot, _) = self
+                    .shared
+                    .wake
+                    .wait_timeout_while(slot, wait, |c| {
+                        c.is_none() && !self.shared.stop.load(Ordering::Relaxed)
+                    })
+                    .unwrap_or_else(|e| e.into_inner());
+                slot.take()
+            };
+            match cmd {
+                Some((c, at)) => self.command(&c, at),
+                None => self.watchdog(),
+            }
+        }
+        self.restore();
+    }
+
+    fn supervise(&mut self) {
+        for p in [
+            Some(&self.ports.state),
+            self.ports.ball.as_ref(),
+            self.ports.torso.as_ref(),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            match p.reregister() {
+                Ok(true) => tracing::info!(port = p.name(), "registered again with the name server"),
+                Ok(false) => {}
+                Err(e) => {
+                    tracing::debug!(port = p.name(), "name server: {e}");
+                    return;
+                }
+            }
+        }
+        let arm = self.arm();
+        let state_out = format!("{arm}/state:o");
+        let state_live = self.ports.state.connected_from(&state_out);
+        if !state_live {
+            if self.board.take().is_some() {
+                tracing::warn!(
+                    board = arm.as_str(),
+                    "the board's state stream stopped; reaching it again"
+                );
+            }
+            if let Err(e) = self.ports.state.subscribe(&state_out) {
+                self.note_board_trouble(&format!("{state_out}: {e}"));
+            }
+        }
+        if self.board.is_none() {
+            self.connect_board();
+        }
+        if let (Some(p), Some(out)) = (&self.ports.ball, &self.cfg.ball_port)
+            && !p.connected_from(out)
+            && let Err(e) = p.subscribe(out)
+        {
+            tracing::debug!(port = out.as_str(), "ball port: {e}");
+        }
+        if let Some(p) = &self.ports.torso {
+            let out = format!("{}/torso/state:o", self.cfg.prefix);
+            if !p.connected_from(&out) {
+                let _ = p.subscribe(&out);
+            }
+        }
+    }
+
+    fn note_board_trouble(&mut self, what: &str) {
+        if self.warned_board.as_deref() != Some(what) {
+            tracing::warn!("board not reachable yet: {what}");
+            self.warned_board = Some(what.to_owned());
+        }
+    }
+
+    fn connect_board(&mut self) {
+        let arm = self.arm();
+        match setup(&self.ns, &arm, self.cfg.max_speed_deg_s) {
+            Ok(c) => {
+                let n = self.stats.board_connects.fetch_add(1, Ordering::Relaxed);
+                tracing::info!(
+                    board = arm.as_str(),
+                    reconnection = n > 0,
+                    "board reached: arm joints 0-6 in position-direct mode, hand joints 7-15 in position mode"
+                );
+                self.warned_board = None;
+                let mut c = c;
+                // Hold the arm where it is: a board may keep an old position-direct
+                // reference from before the mode changed.
+                if let Some(r) = self.measured()
+                    && let Err(e) = send(&mut c, &r.q_deg)
+                {
+                    self.note_board_trouble(&e.to_string());
+                    return;
+                }
+                self.board = Some(c);
+            }
+            Err(e) => self.note_board_trouble(&e.to_string()),
+        }
+    }
+
+    /// The newest encoder reading, if it is fresh (younger than [`SUPERVISE_PERIOD`]).
+    fn measured(&self) -> Option<Reading> {
+        let r = *self.shared.reading.lock().unwrap_or_else(|e| e.into_inner());
+        r.filter(|r| r.at.elapsed() < SUPERVISE_PERIOD)
+    }
+
+    fn command(&mut self, c: &JointCommand, at: Instant) {
+        let measured = self.measured();
+        let Some(b) = self.board.as_mut() else {
+            let n = self.stats.commands_refused.fetch_add(1, Ordering::Relaxed);
+            if throttled(n) {
+                tracing::warn!("a command refused: the board is not connected");
+            }
+            return;
+        };
+        let mut target: [f64; BOARD_DOF] = std::array::from_fn(|i| c.q[i].to_degrees());
+        let from = match (b.sent_at, measured) {
+            (Some(_), _) if !b.held => b.sent_deg,
+            (_, Some(r)) => r.q_deg,
+            _ => [f64::NAN; BOARD_DOF],
+        };
+        let dt = b
+            .sent_at
+            .map_or(0.02, |t| at.duration_since(t).as_secs_f64().clamp(0.005, 0.05));
+        let applied = match b.guard.apply(&mut target, &from, dt) {
+            Ok(a) => a,
+            Err(e) => {
+                self.stats.commands_refused.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!("a command refused: {e}");
+                return;
+            }
+        };
+        if applied.clamped {
+            self.stats.commands_clamped.fetch_add(1, Ordering::Relaxed);
+        }
+        if applied.slowed {
+            self.stats.commands_slowed.fetch_add(1, Ordering::Relaxed);
+        }
+        if b.held {
+            tracing::info!("commands again: the watchdog hold ends");
+            b.held = false;
+        }
+        b.last_command = Some(at);
+        if let Err(e) = send(b, &target) {
+            tracing::warn!("sending to the board: {e}; reaching it again");
+            self.board = None;
+            return;
+        }
+        self.stats.commands.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn watchdog(&mut self) {
+        let measured = self.measured();
+        let Some(b) = self.board.as_mut() else { return };
+        let Some(last) = b.last_command else { return };
+        if b.held || last.elapsed() < self.cfg.watchdog {
+            return;
+        }
+        let Some(r) = measured else { return };
+        b.held = true;
+        let n = self.stats.holds.fetch_add(1, Ordering::Relaxed);
+        tracing::warn!(
+            holds = n + 1,
+            "watchdog: no command for {} ms; holding the arm where its encoders are",
+            self.cfg.watchdog.as_millis()
+        );
+        if let Err(e) = send(b, &r.q_deg) {
+            tracing::warn!("holding the arm: {e}; reaching the board again");
+            self.board = None;
+        }
+    }
+
+    fn restore(&mut self) {
+        let Some(mut b) = self.board.take() else { return };
+        let mut failed = 0;
+        for (j, &m) in b.restore.iter().enumerate() {
+            if b.board.set_control_mode(j, m).is_err() {
+                failed += 1;
+            }
+        }
+        if failed == 0 {
+            tracing::info!(board = b.board.base(), "control modes restored");
+        } else {
+            tracing::warn!(
+                board = b.board.base(),
+                "{failed} control modes could not be restored"
+            );
+        }
+    }
+}
+
+fn setup(ns: &NameServer, arm: &str, max_speed_deg_s: f64) -> Result<Connected, BoardError> {
+    let mut board = Board::connect(ns, arm, &format!("{LOCAL_PREFIX}/right_arm"))?;
+    if board.axes() != BOARD_DOF {
+        return Err(BoardError::Refused {
+            port: format!("{arm}/rpc:i"),
+            request: "[get] [axes]".into(),
+            reply: format!("{} axes; the right arm has {BOARD_DOF}", board.axes()),
+        });
+    }
+    let limits: Vec<Option<(f64, f64)>> = (0..BOARD_DOF).map(|j| board.limits(j).ok()).collect();
+    let reported = limits.iter().filter(|l| l.is_some()).count();
+    if reported < BOARD_DOF {
+        tracing::info!(
+            "the board reports limits for {reported} of {BOARD_DOF} joints; the iCub's own limits apply to the rest"
+        );
+    }
+    let restore = board.control_modes()?;
+    for j in ARM_JOINTS {
+        board.set_control_mode(j, board::MODE_POSITION_DIRECT)?;
+    }
+    for j in HAND_JOINTS {
+        board.set_control_mode(j, board::MODE_POSITION)?;
+    }
+    Ok(Connected {
+        board,
+        guard: Guard::new(&limits, max_speed_deg_s),
+        restore,
+        sent_deg: [f64::NAN; BOARD_DOF],
+        sent_at: None,
+        hand_sent: None,
+        held: false,
+        last_command: None,
+    })
+}
+
+fn send(b: &mut Connected, target_deg: &[f64; BOARD_DOF]) -> Result<(), BoardError> {
+    b.board
+        .stream_position_direct(&ARM_JOINTS, &target_deg[..ARM_DOF])?;
+    let hand: [f64; BOARD_DOF - ARM_DOF] = std::array::from_fn(|i| target_deg[ARM_DOF + i]);
+    let moved = b.hand_sent.is_none_or(|h| {
+        h.iter()
+            .zip(&hand)
+            .any(|(a, c)| (a - c).abs() > HAND_DEADBAND_DEG)
+    });
+    if moved {
+        b.board.position_move(&HAND_JOINTS, &hand)?;
+        b.hand_sent = Some(hand);
+    }
+    b.sent_deg = *target_deg;
+    b.sent_at = Some(Instant::now());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn guard() -> Guard {
+        Guard::new(&[Some((-10.0, 10.0))], 100.0)
+    }
+
+    #[test]
+    fn targets_are_clamped_to_the_tighter_of_the_board_and_the_robot() {
+        let g = guard();
+        assert_eq!(
+            g.limits_deg[0],
+            (-10.0, 10.0),
+            "the board's limits, inside the iCub's"
+        );
+        let robot = RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();
+        assert!(
+            (g.limits_deg[1].1 - robot[1].max_rad.to_degrees()).abs() < 1e-9,
+            "the iCub's where the board says nothing"
+        );
+        let mut t = [0.0; BOARD_DOF];
+        t[0] = 50.0;
+        t[10] = 1e6;
+        let a = g.apply(&mut t, &[f64::NAN; BOARD_DOF], 0.02).expect("finite");
+        assert!(a.clamped && !a.slowed);
+        assert_eq!(t[0], 10.0);
+        assert!((t[10] - g.limits_deg[10].1).abs() < 1e-9);
+    }
+
+    #[test]
+    fn an_arm_step_is_cut_to_the_speed_limit_and_a_nan_is_refused() {
+        let g = guard();
+        let mut t = [0.0; BOARD_DOF];
+        t[3] = 40.0;
+        t[12] = 40.0;
+        let a = g.apply(&mut t, &[0.0; BOARD_DOF], 0.02).expect("finite");
+        assert!(a.slowed);
+        assert!(
+            (t[3] - 2.0).abs() < 1e-12,
+            "100 deg/s for 20 ms is 2 deg, got {}",
+            t[3]
+        );
+        assert_eq!(
+            t[12], 40.0,
+            "hand joints are moved by the board's own trajectory generator"
+        );
+        let mut bad = [0.0; BOARD_DOF];
+        bad[5] = f64::NAN;
+        assert!(g.apply(&mut bad, &[0.0; BOARD_DOF], 0.02).is_err());
+    }
+
+    #[test]
+    fn the_ball_format_picks_scales_and_skips_unseen() {
+        let f = BallFormat {
+            fields: [1, 2, 3],
+            scale_to_m: 0.001,
+            visible_field: Some(0),
+        };
+        let seen = [
+            Value::Int32(1),
+            Value::Float64(100.0),
+            Value::Float64(-200.0),
+            Value::Float64(300.0),
+        ];
+        assert_eq!(f.position(&seen), Ok(Some([0.1, -0.2, 0.3])));
+        let unseen = [
+            Value::Int32(0),
+            Value::Float64(1.0),
+            Value::Float64(1.0),
+            Value::Float64(1.0),
+        ];
+        assert_eq!(f.position(&unseen), Ok(None));
+        assert!(f.position(&[Value::Int32(1), Value::str("x")]).is_err());
+        assert!(
+            BallFormat::default()
+                .position(&[Value::Float64(f64::NAN), Value::Float64(0.0), Value::Float64(0.0)])
+                .is_err()
+        );
+    }
+}
