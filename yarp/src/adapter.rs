@@ -830,7 +830,7 @@ mod tests {
     use super::*;
 
     fn guard() -> Guard {
-        Guard::new(&[Some((-10.0, 10.0))], 100.0)
+        Guard::new(&[Some((-20.0, 5.0))], 100.0)
     }
 
     #[test]
@@ -838,7 +838,7 @@ mod tests {
         let g = guard();
         assert_eq!(
             g.limits_deg[0],
-            (-10.0, 10.0),
+            (-20.0, 5.0),
             "the board's limits, inside the iCub's"
         );
         let robot = RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();
@@ -851,7 +851,7 @@ mod tests {
         t[10] = 1e6;
         let a = g.apply(&mut t, &[f64::NAN; BOARD_DOF], 0.02).expect("finite");
         assert!(a.clamped && !a.slowed);
-        assert_eq!(t[0], 10.0);
+        assert_eq!(t[0], 5.0);
         assert!((t[10] - g.limits_deg[10].1).abs() < 1e-9);
     }
 

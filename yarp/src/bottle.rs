@@ -6,8 +6,9 @@
 //! of them share one primitive code), the item count, then the items, each preceded by its
 //! own code unless the list is so specialised. All numbers are little-endian. A nested list
 //! is written as its code in the parent, then its count and items (its own tag is not
-//! repeated). Strings are a length and bytes; YARP 3.5 writes them with a trailing NUL
-//! counted in the length, and one trailing NUL is dropped on reading. Vocabs are four
+//! repeated). Strings are a length and bytes: YARP 3.5 writes no trailing NUL (the
+//! document's `[5:"this"]` is YARP 2's form, which ended them with one), and one trailing
+//! NUL is dropped on reading, so both forms read the same. Vocabs are four
 //! characters packed into an `i32`, the first in the lowest byte.
 //!
 //! [`Value::encode_into`] writes a list exactly as YARP does (the golden files in
@@ -214,9 +215,8 @@ impl Value {
             Value::Float32(x) => out.extend_from_slice(&x.to_le_bytes()),
             Value::Float64(x) => out.extend_from_slice(&x.to_le_bytes()),
             Value::Str(s) => {
-                put_i32(out, (s.len() + 1) as i32);
+                put_i32(out, s.len() as i32);
                 out.extend_from_slice(s.as_bytes());
-                out.push(0);
             }
             Value::Blob(b) => {
                 put_i32(out, b.len() as i32);
@@ -462,7 +462,8 @@ mod tests {
         assert_eq!(&b[..8], &[0, 1, 0, 0, 2, 0, 0, 0]);
         assert_eq!(i32::from_le_bytes([b[8], b[9], b[10], b[11]]), 257);
         assert_eq!(i32::from_le_bytes([b[28], b[29], b[30], b[31]]), 260);
-        assert_eq!(&b[36..45], b"\x05\0\0\0this\0");
+        // YARP 3.5 writes "this" without the NUL YARP 2 (and the document) had.
+        assert_eq!(&b[36..44], b"\x04\0\0\0this");
         assert_eq!(decode(&b).expect("round trip").len(), 2);
     }
 

@@ -7,6 +7,7 @@
 //! - [`name`]: the name server (`NAME_SERVER query/register`).
 //! - [`port`]: input and output ports.
 //! - [`board`]: a control board served by `controlBoard_nws_yarp`.
+//! - [`testbot`]: a test robot of real YARP processes.
 //! - [`adapter`]: `catchds yarp`, the robot's YARP network behind the Zenoh keys.
 //!
 //! The facts come from YARP 3.5.0's own documents and sources (the `yarp-middleware`
@@ -20,4 +21,5 @@ pub mod board;
 pub mod bottle;
 pub mod name;
 pub mod port;
+pub mod testbot;
 pub mod wire;
