@@ -4,9 +4,9 @@ PY     := $(VENV)/bin/python
 LASA   := target/lasa
 CARGO  ?= cargo
 
-.PHONY: test venv lasa fmt-check clippy rust-test py-test release-check netns bench bench-peers bench-gym demo clean-venv
+.PHONY: test venv lasa fmt-check clippy rust-test py-test release-check netns yarp yarp-test bench bench-peers bench-gym bench-yarp demo clean-venv
 
-test: fmt-check clippy lasa rust-test py-test release-check netns
+test: fmt-check clippy lasa rust-test py-test release-check netns yarp-test
 
 # The main job, as the README's first command: `make demo ARGS="--trials 200 --out d"`.
 demo:
@@ -60,6 +60,26 @@ else
 	$(CARGO) test --workspace --locked --no-run
 endif
 	deploy/netns_demo.sh --bin target/$(NETNS_PROFILE)/catchds --trials $(NETNS_TRIALS)
+
+# A real YARP 3.5 to test the iCub adapter against (yarpserver, yarpdev with
+# fakeMotionControl), built once from PyPI's source distribution (7-9 minutes on 2 cores;
+# apt-get installs cmake, ycm-cmake-modules, libace-dev, libeigen3-dev, g++ if missing) and
+# cached outside the clone, so CI runs on one machine build it once.
+YARP_DIR ?= $(HOME)/.cache/catchds/yarp
+yarp: $(YARP_DIR)/bin/yarpserver
+$(YARP_DIR)/bin/yarpserver:
+	scripts/build_yarp.sh $(YARP_DIR)
+
+# `catchds yarp` against that YARP (tests/yarp_live.rs): YARP binds every interface, so the
+# tests run in a network namespace with only loopback up (root, or user namespaces).
+# CATCHDS_NETNS_OPTIONAL=1 skips them where neither is available.
+YARP_NETNS := unshare --net --fork sh -c 'ip link set lo up && exec "$$0" "$$@"'
+yarp-test: yarp
+	$(CARGO) test --workspace --locked --no-run
+	@if unshare --net true 2>/dev/null; then \
+	  CATCHDS_YARP=$(YARP_DIR) $(YARP_NETNS) $(CARGO) test --workspace --locked --offline --test yarp_live -- --ignored --test-threads 1; \
+	elif [ -n "$$CATCHDS_NETNS_OPTIONAL" ]; then echo "yarp-test: no network namespace here; skipped (CATCHDS_NETNS_OPTIONAL)"; \
+	else echo "yarp-test: needs a network namespace (root or user namespaces); CATCHDS_NETNS_OPTIONAL=1 skips it" >&2; exit 1; fi
 
 # Speed and accuracy figures (not part of the tests).
 bench: lasa

@@ -677,3 +677,63 @@ fn the_catcher_refuses_an_uncertified_ds_whatever_its_file_says() {
     assert!(err.to_string().contains("--allow-uncertified"), "{err}");
     assert!(Catcher::new_uncertified(m, CatcherConfig::default()).is_ok());
 }
+
+/// Phases of one catcher ticked at 50 Hz with an ideal arm (the joints read the last
+/// command) while `throws` fly one after the other, `gap_s` apart, from t = 1000 s.
+fn in_a_row(throws: &[catchds_controller::object::Throw], gap_s: f64) -> Vec<(f64, Phase)> {
+    use catchds_schemas::messages::JointState;
+    let mut c = Catcher::new(models(), CatcherConfig::default()).unwrap();
+    let mut obs: Vec<BallObservation> = Vec::new();
+    let mut start = 1000.0;
+    for th in throws {
+        for (t, p) in th.t_s.iter().zip(&th.position_m) {
+            obs.push(BallObservation::new(start + t - th.t_s[0], [p.x, p.y, p.z]));
+        }
+        start += th.t_s.last().unwrap() - th.t_s[0] + gap_s;
+    }
+    let mut q = [0.0; 16];
+    q[..7].copy_from_slice(&c.rest().as_slice()[3..]);
+    let mut phases = Vec::new();
+    let mut k = 0;
+    for i in 0..((start - 999.0) / 0.02) as usize {
+        let now = 999.0 + 0.02 * i as f64;
+        c.observe_joints(&JointState::new(now, q, [0.0; 16])).unwrap();
+        while k < obs.len() && obs[k].stamp_s <= now + 1e-6 {
+            c.observe_ball(&obs[k], now).unwrap();
+            k += 1;
+        }
+        let out = c.tick(now);
+        q = out.command;
+        phases.push((now, out.phase));
+    }
+    phases
+}
+
+/// The times the catcher started to close the hand.
+fn closes(phases: &[(f64, Phase)]) -> Vec<f64> {
+    phases
+        .windows(2)
+        .filter(|w| w[1].1 == Phase::Close && w[0].1 != Phase::Close)
+        .map(|w| w[1].0)
+        .collect()
+}
+
+/// Regression: on the robot there is no episode reset between throws, and a fall left over
+/// from the first flight, seen turning at the start of the second, made the launch height
+/// the floor: every throw after the first was rejected as out of reach.
+#[test]
+fn throws_one_after_another_are_each_caught_as_if_alone() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let throws = Throws::load(std::path::Path::new(&format!("{root}/data/throws.csv"))).unwrap();
+    let alone: Vec<usize> = throws.throws[..3]
+        .iter()
+        .map(|th| closes(&in_a_row(std::slice::from_ref(th), 3.0)).len())
+        .collect();
+    assert_eq!(
+        alone,
+        [1, 1, 1],
+        "each of the first three shipped throws is caught alone"
+    );
+    let row = closes(&in_a_row(&throws.throws[..3], 3.0));
+    assert_eq!(row.len(), 3, "closed at {row:?}");
+}

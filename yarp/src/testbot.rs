@@ -112,11 +112,13 @@ impl TestRobot {
     }
 
     fn write_conf(&self) -> Result<(), TestbotError> {
-        std::fs::write(self.conf.join("yarp.conf"), format!("127.0.0.1 {} yarp\n", self.port)).map_err(|e| {
-            TestbotError::Start {
-                what: "yarp.conf".into(),
-                why: e.to_string(),
-            }
+        std::fs::write(
+            self.conf.join("yarp.conf"),
+            format!("127.0.0.1 {} yarp\n", self.port),
+        )
+        .map_err(|e| TestbotError::Start {
+            what: "yarp.conf".into(),
+            why: e.to_string(),
         })
     }
 
@@ -179,12 +181,20 @@ impl TestRobot {
         let (name, registered) = match part {
             Part::NameServer => {
                 self.write_conf()?;
-                let child = self.spawn("yarpserver", "yarpserver", &["--read", "--ip", "127.0.0.1", "--socket", &port])?;
+                let child = self.spawn(
+                    "yarpserver",
+                    "yarpserver",
+                    &["--read", "--ip", "127.0.0.1", "--socket", &port],
+                )?;
                 self.server = Some(child);
                 ("yarpserver", "/root".to_owned())
             }
             Part::RightArm | Part::Torso => {
-                let (board, joints) = if part == Part::RightArm { ("right_arm", "16") } else { ("torso", "3") };
+                let (board, joints) = if part == Part::RightArm {
+                    ("right_arm", "16")
+                } else {
+                    ("torso", "3")
+                };
                 let name = format!("{}/{board}", self.prefix);
                 let child = self.spawn(
                     board,
@@ -221,7 +231,10 @@ impl TestRobot {
             {
                 return Err(TestbotError::Start {
                     what: name.into(),
-                    why: format!("exited ({status}); see {}", self.logs.join(format!("{name}.log")).display()),
+                    why: format!(
+                        "exited ({status}); see {}",
+                        self.logs.join(format!("{name}.log")).display()
+                    ),
                 });
             }
             std::thread::sleep(Duration::from_millis(50));

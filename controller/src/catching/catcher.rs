@@ -1010,6 +1010,16 @@ impl Catcher {
         }
     }
 
+    /// The ball is gone: its observations, and whether it was falling, go with it. (A
+    /// fall left over from one flight, seen turning at the start of the next, once made
+    /// the launch height the floor and every throw after the first uncatchable; a robot
+    /// catches throw after throw with no reset between them.) The floor itself is kept,
+    /// for [`CatcherConfig::floor_memory_s`].
+    fn forget_flight(&mut self) {
+        self.filter.clear();
+        self.falling = false;
+    }
+
     /// Cuts the predicted path where it falls below the floor plus
     /// [`CatcherConfig::floor_margin_m`] (at least one point is kept).
     fn cut_at_floor(&mut self, now_s: f64) {
@@ -1122,7 +1132,7 @@ impl Catcher {
                 self.step_toward_rest(now_s);
                 if self.ball_gone(now_s) && (self.q_cmd - self.rest).amax() < 1e-6 {
                     self.set_phase(Phase::Wait, now_s);
-                    self.filter.clear();
+                    self.forget_flight();
                 }
             }
         }
@@ -1179,7 +1189,7 @@ impl Catcher {
     fn tick_track(&mut self, now_s: f64) {
         if self.ball_gone(now_s) {
             self.set_phase(Phase::Wait, now_s);
-            self.filter.clear();
+            self.forget_flight();
             return;
         }
         match self.plan(now_s) {
