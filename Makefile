@@ -81,6 +81,13 @@ yarp-test: yarp
 	elif [ -n "$$CATCHDS_NETNS_OPTIONAL" ]; then echo "yarp-test: no network namespace here; skipped (CATCHDS_NETNS_OPTIONAL)"; \
 	else echo "yarp-test: needs a network namespace (root or user namespaces); CATCHDS_NETNS_OPTIONAL=1 skips it" >&2; exit 1; fi
 
+# The adapter's figures on that YARP (catchds bench yarp, 10 minutes of 50 Hz by default;
+# BENCH_YARP_ARGS="--duration 60" for a quicker run), in a network namespace as above.
+BENCH_YARP_ARGS ?=
+bench-yarp: yarp
+	$(CARGO) build --release --locked
+	CATCHDS_YARP=$(YARP_DIR) $(YARP_NETNS) ./target/release/catchds bench yarp $(BENCH_YARP_ARGS)
+
 # Speed and accuracy figures (not part of the tests).
 bench: lasa
 	$(CARGO) build --release --locked

@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_dmp;
+mod bench_yarp;
 mod catching;
 mod controller_service;
 mod demo;
@@ -114,6 +115,9 @@ enum BenchCommand {
     Physics(physics_cmd::BenchPhysicsArgs),
     /// Ball prediction 0.2/0.4/0.6 s ahead: the learned model against the parabola.
     Ball(catching::BenchBallArgs),
+    /// `catchds yarp` on a real YARP test robot: state and command latency, a sustained
+    /// 50 Hz stream, the watchdog, yarpdev restarts (run it as `make bench-yarp`).
+    Yarp(bench_yarp::BenchYarpArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -168,6 +172,7 @@ fn main() -> std::process::ExitCode {
         Command::Train(TrainCommand::Surfaces(a)) => catching::train_surfaces(a),
         Command::Record(RecordCommand::Throws(a)) => catching::record_throws(a),
         Command::Bench(BenchCommand::Ball(a)) => catching::bench_ball(a),
+        Command::Bench(BenchCommand::Yarp(a)) => bench_yarp::bench_yarp(a),
         Command::Sim(a) => physics_cmd::sim(a),
         Command::Router(a) => router::router(a),
         Command::Status(a) => net::status(a),

@@ -27,7 +27,8 @@
 //!   limits (`[get] [llim] j`) where the board reports them, and always to the iCub's limits
 //!   of `catchds_robot`; each arm joint moves at most `max_speed` per second from the last
 //!   reference; and when no command has come for the watchdog period (100 ms) the arm is
-//!   held where its encoders are, logged once per hold.
+//!   held where its encoders are (the hold is sent [`HOLD_MARGIN`] before the period
+//!   ends, so it is on the board within it), logged once per hold.
 //! - **Reconnection.** Every [`SUPERVISE_PERIOD`] the adapter registers its ports again if
 //!   the name server lost them, asks `state:o` and the ball port to connect again if they
 //!   are not connected, and reaches the board again (and sets its modes again) after it
@@ -53,6 +54,10 @@ use crate::port::{InputPort, Message, PortError};
 pub const SUPERVISE_PERIOD: Duration = Duration::from_millis(250);
 /// A hand target that moves less than this is not sent again \[deg\].
 pub const HAND_DEADBAND_DEG: f64 = 0.5;
+/// The watchdog holds the arm this long before its period ends, so that the hold reaches
+/// the board within the period (a hold is one rpc and one stream message, well under this
+/// on a LAN).
+pub const HOLD_MARGIN: Duration = Duration::from_millis(2);
 /// The adapter's own ports start with this.
 pub const LOCAL_PREFIX: &str = "/catchds/yarp";
 
@@ -165,6 +170,9 @@ pub struct AdapterStats {
     pub balls_dropped: AtomicU64,
     /// Commands sent to the board.
     pub commands: AtomicU64,
+    /// Commands replaced by a newer one before the board thread took them (the newest
+    /// target wins).
+    pub commands_superseded: AtomicU64,
     /// Commands refused (malformed, non-finite, no board).
     pub commands_refused: AtomicU64,
     /// Commands with a target clamped to a limit.
@@ -175,22 +183,31 @@ pub struct AdapterStats {
     pub holds: AtomicU64,
     /// Times the board was reached (1 plus reconnections).
     pub board_connects: AtomicU64,
+    /// From a command's arrival to its last byte written to the board \[µs\], the first
+    /// million.
+    pub command_us: Mutex<Vec<f64>>,
 }
 
 impl AdapterStats {
     /// A one-line summary.
     pub fn summary(&self) -> String {
         let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        let mut us = self.command_us.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        us.sort_by(f64::total_cmp);
+        let q = |p: f64| catchds_robot::stats::quantile(&us, p);
         format!(
-            "{} states ({} dropped), {} ball observations ({} dropped), {} commands ({} refused, {} clamped, {} slowed), {} watchdog holds, {} board connections",
+            "{} states ({} dropped), {} ball observations ({} dropped), {} commands ({} refused, {} superseded, {} clamped, {} slowed; to the board in p50 {:.0} µs, p99 {:.0} µs), {} watchdog holds, {} board connections",
             g(&self.states),
             g(&self.states_dropped),
             g(&self.balls),
             g(&self.balls_dropped),
             g(&self.commands),
             g(&self.commands_refused),
+            g(&self.commands_superseded),
             g(&self.commands_clamped),
             g(&self.commands_slowed),
+            q(0.5),
+            q(0.99),
             g(&self.holds),
             g(&self.board_connects)
         )
@@ -579,7 +596,15 @@ impl Driver {
                 self.supervise();
                 self.next_supervise = Instant::now() + SUPERVISE_PERIOD;
             }
-            let wait = self.cfg.watchdog.min(SUPERVISE_PERIOD) / 4;
+            // Wake for the next command, the watchdog's deadline or the next check.
+            let now = Instant::now();
+            let mut until = self.next_supervise;
+            if let Some(d) = self.hold_deadline() {
+                until = until.min(d);
+            }
+            let wait = until
+                .saturating_duration_since(now)
+                .max(Duration::from_micros(200));
             let cmd = {
                 let slot = self.shared.command.lock().unwrap_or_else(|e| e.into_inner());
                 let (mut slot, _) = self
@@ -730,24 +755,41 @@ impl Driver {
             return;
         }
         self.stats.commands.fetch_add(1, Ordering::Relaxed);
+        let mut us = self.stats.command_us.lock().unwrap_or_else(|e| e.into_inner());
+        if us.len() < 1_000_000 {
+            us.push(at.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+
+    /// When the arm is to be held if no command comes: [`HOLD_MARGIN`] before the
+    /// watchdog period ends, so that the hold is on the board within the period.
+    fn hold_deadline(&self) -> Option<Instant> {
+        let b = self.board.as_ref()?;
+        if b.held {
+            return None;
+        }
+        Some(b.last_command? + self.cfg.watchdog.saturating_sub(HOLD_MARGIN))
     }
 
     fn watchdog(&mut self) {
-        let measured = self.measured();
-        let Some(b) = self.board.as_mut() else { return };
-        let Some(last) = b.last_command else { return };
-        if b.held || last.elapsed() < self.cfg.watchdog {
+        let Some(deadline) = self.hold_deadline() else {
+            return;
+        };
+        if Instant::now() < deadline {
             return;
         }
+        let measured = self.measured();
+        let Some(b) = self.board.as_mut() else { return };
         let Some(r) = measured else { return };
         b.held = true;
+        let sent = send(b, &r.q_deg);
         let n = self.stats.holds.fetch_add(1, Ordering::Relaxed);
         tracing::warn!(
             holds = n + 1,
             "watchdog: no command for {} ms; holding the arm where its encoders are",
             self.cfg.watchdog.as_millis()
         );
-        if let Err(e) = send(b, &r.q_deg) {
+        if let Err(e) = sent {
             tracing::warn!("holding the arm: {e}; reaching the board again");
             self.board = None;
         }
