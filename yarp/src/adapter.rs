@@ -796,7 +796,14 @@ impl Driver {
     }
 
     fn restore(&mut self) {
+        let measured = self.measured();
         let Some(mut b) = self.board.take() else { return };
+        // Hold the arm where it is first, then give the board back its modes.
+        if let Some(r) = measured
+            && let Err(e) = send(&mut b, &r.q_deg)
+        {
+            tracing::warn!("holding the arm before stopping: {e}");
+        }
         let mut failed = 0;
         for (j, &m) in b.restore.iter().enumerate() {
             if b.board.set_control_mode(j, m).is_err() {
