@@ -681,10 +681,15 @@ fn the_catcher_refuses_an_uncertified_ds_whatever_its_file_says() {
 /// Phases of one catcher ticked at 50 Hz with an ideal arm (the joints read the last
 /// command) while `throws` fly one after the other, `gap_s` apart, from t = 1000 s.
 fn in_a_row(throws: &[catchds_controller::object::Throw], gap_s: f64) -> Vec<(f64, Phase)> {
+    in_a_row_from(throws, gap_s, 1000.0)
+}
+
+/// [`in_a_row`] from `t0`.
+fn in_a_row_from(throws: &[catchds_controller::object::Throw], gap_s: f64, t0: f64) -> Vec<(f64, Phase)> {
     use catchds_schemas::messages::JointState;
     let mut c = Catcher::new(models(), CatcherConfig::default()).unwrap();
     let mut obs: Vec<BallObservation> = Vec::new();
-    let mut start = 1000.0;
+    let mut start = t0;
     for th in throws {
         for (t, p) in th.t_s.iter().zip(&th.position_m) {
             obs.push(BallObservation::new(start + t - th.t_s[0], [p.x, p.y, p.z]));
@@ -695,9 +700,10 @@ fn in_a_row(throws: &[catchds_controller::object::Throw], gap_s: f64) -> Vec<(f6
     q[..7].copy_from_slice(&c.rest().as_slice()[3..]);
     let mut phases = Vec::new();
     let mut k = 0;
-    for i in 0..((start - 999.0) / 0.02) as usize {
-        let now = 999.0 + 0.02 * i as f64;
+    for i in 0..((start - t0 + 1.0) / 0.02) as usize {
+        let now = t0 - 1.0 + 0.02 * i as f64;
         c.observe_joints(&JointState::new(now, q, [0.0; 16])).unwrap();
+        // 1 µs: above the spacing of doubles near Unix time (2.4e-7 s).
         while k < obs.len() && obs[k].stamp_s <= now + 1e-6 {
             c.observe_ball(&obs[k], now).unwrap();
             k += 1;
@@ -736,4 +742,22 @@ fn throws_one_after_another_are_each_caught_as_if_alone() {
     );
     let row = closes(&in_a_row(&throws.throws[..3], 3.0));
     assert_eq!(row.len(), 3, "closed at {row:?}");
+}
+
+/// A robot's clock is Unix time (about 1.77e9 s, doubles 2.4e-7 s apart): the catcher plans
+/// on it as on a clock that starts near 0.
+#[test]
+fn the_catcher_catches_on_unix_time_as_on_a_clock_from_zero() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let throws = Throws::load(std::path::Path::new(&format!("{root}/data/throws.csv"))).unwrap();
+    let near = closes(&in_a_row_from(&throws.throws[..3], 3.0, 100.0));
+    let unix = closes(&in_a_row_from(&throws.throws[..3], 3.0, 1.7665e9));
+    assert_eq!(near.len(), 3);
+    assert_eq!(unix.len(), near.len());
+    for (a, b) in near.iter().zip(&unix) {
+        assert!(
+            ((a - 100.0) - (b - 1.7665e9)).abs() < 0.021,
+            "closed at {a} vs {b}: more than a tick apart"
+        );
+    }
 }

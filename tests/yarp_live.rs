@@ -213,6 +213,19 @@ fn go(rig: &Rig, seq: &mut u64, target: [f64; 16]) {
 #[ignore = "needs YARP (make yarp) and a network namespace: make yarp-test"]
 fn the_boards_encoders_reach_zenoh_at_its_rate_and_commands_reach_the_encoders() {
     let rig = Rig::start("flow", &[]);
+    // `catchds status` lists the adapter.
+    let status = common::catchds()
+        .args([
+            "status",
+            "--zenoh-config",
+            "deploy/peer-loopback.json5",
+            "--connect",
+            &rig.endpoint,
+        ])
+        .output()
+        .unwrap();
+    let listed = String::from_utf8_lossy(&status.stdout);
+    assert!(listed.contains("catchds/@alive/icub/yarp"), "status: {listed}");
     // Rate: the board publishes every 10 ms; every message becomes one state.
     let n0 = rig.states.lock().unwrap().len();
     std::thread::sleep(Duration::from_secs(2));

@@ -39,16 +39,21 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use catchds_robot::{ARM_DOF, BOARD_DOF, JointLimit, RobotDescription, TORSO_DOF};
+use catchds_robot::{BOARD_DOF, TORSO_DOF};
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{BallObservation, JointCommand, JointState};
 use zenoh::Wait as _;
 
-use crate::board::{self, Board, BoardError};
+use crate::board;
 use crate::bottle::{self, Value};
 use crate::name::NameServer;
 use crate::port::{InputPort, Message, PortError};
+
+mod driver;
+mod guard;
+
+pub use guard::{Applied, Guard};
 
 /// How often the adapter checks its connections.
 pub const SUPERVISE_PERIOD: Duration = Duration::from_millis(250);
@@ -183,18 +188,64 @@ pub struct AdapterStats {
     pub holds: AtomicU64,
     /// Times the board was reached (1 plus reconnections).
     pub board_connects: AtomicU64,
-    /// From a command's arrival to its last byte written to the board \[µs\], the first
-    /// million.
-    pub command_us: Mutex<Vec<f64>>,
+    /// From a command's arrival to its last byte written to the board.
+    pub command_latency: Mutex<Histogram>,
+}
+
+/// Durations in 1 µs buckets up to 10 ms (and one for longer), allocated once: memory stays
+/// flat however long the adapter runs.
+#[derive(Debug, Clone)]
+pub struct Histogram {
+    buckets: Vec<u64>,
+    count: u64,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Self {
+            buckets: vec![0; 10_001],
+            count: 0,
+        }
+    }
+}
+
+impl Histogram {
+    /// Counts one duration.
+    pub fn record(&mut self, d: Duration) {
+        let us = usize::try_from(d.as_micros())
+            .unwrap_or(usize::MAX)
+            .min(self.buckets.len() - 1);
+        self.buckets[us] += 1;
+        self.count += 1;
+    }
+
+    /// The `q`-quantile \[µs\] (nearest rank; the last bucket reads 10 000), NaN when empty.
+    pub fn quantile_us(&self, q: f64) -> f64 {
+        if self.count == 0 {
+            return f64::NAN;
+        }
+        let rank = catchds_robot::stats::nearest_rank(self.count as usize, q) as u64;
+        let mut seen = 0;
+        for (us, &n) in self.buckets.iter().enumerate() {
+            seen += n;
+            if seen > rank {
+                return us as f64;
+            }
+        }
+        (self.buckets.len() - 1) as f64
+    }
 }
 
 impl AdapterStats {
     /// A one-line summary.
     pub fn summary(&self) -> String {
         let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
-        let mut us = self.command_us.lock().unwrap_or_else(|e| e.into_inner()).clone();
-        us.sort_by(f64::total_cmp);
-        let q = |p: f64| catchds_robot::stats::quantile(&us, p);
+        let h = self
+            .command_latency
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        let q = |p: f64| h.quantile_us(p);
         format!(
             "{} states ({} dropped), {} ball observations ({} dropped), {} commands ({} refused, {} superseded, {} clamped, {} slowed; to the board in p50 {:.0} µs, p99 {:.0} µs), {} watchdog holds, {} board connections",
             g(&self.states),
@@ -216,17 +267,17 @@ impl AdapterStats {
 
 /// The newest encoder reading.
 #[derive(Debug, Clone, Copy)]
-struct Reading {
-    q_deg: [f64; BOARD_DOF],
-    at: Instant,
+pub(crate) struct Reading {
+    pub(crate) q_deg: [f64; BOARD_DOF],
+    pub(crate) at: Instant,
 }
 
 #[derive(Default)]
-struct Shared {
-    reading: Mutex<Option<Reading>>,
-    command: Mutex<Option<(JointCommand, Instant)>>,
-    wake: Condvar,
-    stop: AtomicBool,
+pub(crate) struct Shared {
+    pub(crate) reading: Mutex<Option<Reading>>,
+    pub(crate) command: Mutex<Option<(JointCommand, Instant)>>,
+    pub(crate) wake: Condvar,
+    pub(crate) stop: AtomicBool,
 }
 
 /// This host's clock as Unix time \[s\] (what YARP's `Time::now()` is without a network clock).
@@ -237,7 +288,7 @@ pub fn unix_now_s() -> f64 {
 }
 
 /// A log line for the first ten events of a kind, then every hundredth.
-fn throttled(count: u64) -> bool {
+pub(crate) fn throttled(count: u64) -> bool {
     count < 10 || count.is_multiple_of(100)
 }
 
@@ -434,7 +485,7 @@ pub fn run(
         };
         std::thread::Builder::new()
             .name("yarp board".into())
-            .spawn(move || Driver::new(&cfg, ns, shared, stats, ports).run())
+            .spawn(move || driver::Driver::new(&cfg, ns, shared, stats, ports).run())
             .map_err(|e| AdapterError::Config(format!("starting a thread: {e}")))?
     };
     tracing::info!(robot = robot.as_str(), board = arm.as_str(), "yarp adapter up");
@@ -468,462 +519,31 @@ fn reading(m: &Message) -> Result<(f64, [f64; BOARD_DOF]), String> {
     Ok((stamp_of(m), q))
 }
 
-struct Ports {
-    state: InputPort,
-    ball: Option<InputPort>,
-    torso: Option<InputPort>,
-}
-
-/// The checks every command goes through, in degrees.
-#[derive(Debug, Clone)]
-pub struct Guard {
-    /// Per joint, the limits a target is clamped to \[deg\].
-    pub limits_deg: [(f64, f64); BOARD_DOF],
-    /// Fastest an arm joint's reference may move \[deg/s\].
-    pub max_speed_deg_s: f64,
-}
-
-/// What [`Guard::apply`] changed.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Applied {
-    /// A target was beyond a limit.
-    pub clamped: bool,
-    /// An arm step was beyond the speed limit.
-    pub slowed: bool,
-}
-
-impl Guard {
-    /// The iCub's limits (`catchds_robot`), intersected with what the board reports
-    /// (`None` where it reports nothing).
-    pub fn new(board_deg: &[Option<(f64, f64)>], max_speed_deg_s: f64) -> Self {
-        let robot: [JointLimit; BOARD_DOF] =
-            RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();
-        let limits_deg = std::array::from_fn(|i| {
-            let (lo, hi) = (robot[i].min_rad.to_degrees(), robot[i].max_rad.to_degrees());
-            match board_deg.get(i).copied().flatten() {
-                Some((blo, bhi)) if blo.max(lo) <= bhi.min(hi) => (blo.max(lo), bhi.min(hi)),
-                _ => (lo, hi),
-            }
-        });
-        Self {
-            limits_deg,
-            max_speed_deg_s,
-        }
-    }
-
-    /// Clamps `target` to the limits and each arm joint's step from `from` to what
-    /// `dt_s` allows at the speed limit. Refuses a non-finite target.
-    pub fn apply(
-        &self,
-        target: &mut [f64; BOARD_DOF],
-        from: &[f64; BOARD_DOF],
-        dt_s: f64,
-    ) -> Result<Applied, String> {
-        if let Some(i) = target.iter().position(|x| !x.is_finite()) {
-            return Err(format!("joint {i} has a non-finite target"));
-        }
-        let mut a = Applied::default();
-        let step = self.max_speed_deg_s * dt_s;
-        for i in 0..BOARD_DOF {
-            let (lo, hi) = self.limits_deg[i];
-            let c = target[i].clamp(lo, hi);
-            a.clamped |= c != target[i];
-            target[i] = c;
-            if i < ARM_DOF && from[i].is_finite() {
-                let s = (target[i] - from[i]).clamp(-step, step);
-                a.slowed |= from[i] + s != target[i];
-                target[i] = from[i] + s;
-            }
-        }
-        Ok(a)
-    }
-}
-
-/// The board thread: owns the board connection, sends commands, holds on the watchdog,
-/// and supervises the connections.
-struct Driver {
-    ns: NameServer,
-    cfg: AdapterConfig,
-    shared: Arc<Shared>,
-    stats: Arc<AdapterStats>,
-    ports: Ports,
-    board: Option<Connected>,
-    next_supervise: Instant,
-    warned_board: Option<String>,
-}
-
-struct Connected {
-    board: Board,
-    guard: Guard,
-    restore: Vec<i32>,
-    sent_deg: [f64; BOARD_DOF],
-    sent_at: Option<Instant>,
-    hand_sent: Option<[f64; BOARD_DOF - ARM_DOF]>,
-    held: bool,
-    last_command: Option<Instant>,
-}
-
-const ARM_JOINTS: [usize; ARM_DOF] = [0, 1, 2, 3, 4, 5, 6];
-const HAND_JOINTS: [usize; BOARD_DOF - ARM_DOF] = [7, 8, 9, 10, 11, 12, 13, 14, 15];
-
-impl Driver {
-    fn new(
-        cfg: &AdapterConfig,
-        ns: NameServer,
-        shared: Arc<Shared>,
-        stats: Arc<AdapterStats>,
-        ports: Ports,
-    ) -> Self {
-        Self {
-            ns,
-            cfg: cfg.clone(),
-            shared,
-            stats,
-            ports,
-            board: None,
-            next_supervise: Instant::now(),
-            warned_board: None,
-        }
-    }
-
-    fn arm(&self) -> String {
-        format!("{}/right_arm", self.cfg.prefix)
-    }
-
-    fn run(mut self) {
-        while !self.shared.stop.load(Ordering::Relaxed) {
-            if Instant::now() >= self.next_supervise {
-                self.supervise();
-                self.next_supervise = Instant::now() + SUPERVISE_PERIOD;
-            }
-            // Wake for the next command, the watchdog's deadline or the next check.
-            let now = Instant::now();
-            let mut until = self.next_supervise;
-            if let Some(d) = self.hold_deadline() {
-                until = until.min(d);
-            }
-            let wait = until
-                .saturating_duration_since(now)
-                .max(Duration::from_micros(200));
-            let cmd = {
-                let slot = self.shared.command.lock().unwrap_or_else(|e| e.into_inner());
-                let (mut slot, _) = self
-                    .shared
-                    .wake
-                    .wait_timeout_while(slot, wait, |c| {
-                        c.is_none() && !self.shared.stop.load(Ordering::Relaxed)
-                    })
-                    .unwrap_or_else(|e| e.into_inner());
-                slot.take()
-            };
-            match cmd {
-                Some((c, at)) => self.command(&c, at),
-                None => self.watchdog(),
-            }
-        }
-        self.restore();
-    }
-
-    fn supervise(&mut self) {
-        for p in [
-            Some(&self.ports.state),
-            self.ports.ball.as_ref(),
-            self.ports.torso.as_ref(),
-        ]
-        .into_iter()
-        .flatten()
-        {
-            match p.reregister() {
-                Ok(true) => tracing::info!(port = p.name(), "registered again with the name server"),
-                Ok(false) => {}
-                Err(e) => {
-                    tracing::debug!(port = p.name(), "name server: {e}");
-                    return;
-                }
-            }
-        }
-        let arm = self.arm();
-        let state_out = format!("{arm}/state:o");
-        let state_live = self.ports.state.connected_from(&state_out);
-        if !state_live {
-            if self.board.take().is_some() {
-                tracing::warn!(
-                    board = arm.as_str(),
-                    "the board's state stream stopped; reaching it again"
-                );
-            }
-            if let Err(e) = self.ports.state.subscribe(&state_out) {
-                self.note_board_trouble(&format!("{state_out}: {e}"));
-            }
-        }
-        if self.board.is_none() {
-            self.connect_board();
-        }
-        if let (Some(p), Some(out)) = (&self.ports.ball, &self.cfg.ball_port)
-            && !p.connected_from(out)
-            && let Err(e) = p.subscribe(out)
-        {
-            tracing::debug!(port = out.as_str(), "ball port: {e}");
-        }
-        if let Some(p) = &self.ports.torso {
-            let out = format!("{}/torso/state:o", self.cfg.prefix);
-            if !p.connected_from(&out) {
-                let _ = p.subscribe(&out);
-            }
-        }
-    }
-
-    fn note_board_trouble(&mut self, what: &str) {
-        if self.warned_board.as_deref() != Some(what) {
-            tracing::warn!("board not reachable yet: {what}");
-            self.warned_board = Some(what.to_owned());
-        }
-    }
-
-    fn connect_board(&mut self) {
-        let arm = self.arm();
-        match setup(&self.ns, &arm, self.cfg.max_speed_deg_s) {
-            Ok(c) => {
-                let n = self.stats.board_connects.fetch_add(1, Ordering::Relaxed);
-                tracing::info!(
-                    board = arm.as_str(),
-                    reconnection = n > 0,
-                    "board reached: arm joints 0-6 in position-direct mode, hand joints 7-15 in position mode"
-                );
-                self.warned_board = None;
-                let mut c = c;
-                // Hold the arm where it is: a board may keep an old position-direct
-                // reference from before the mode changed.
-                if let Some(r) = self.measured()
-                    && let Err(e) = send(&mut c, &r.q_deg)
-                {
-                    self.note_board_trouble(&e.to_string());
-                    return;
-                }
-                self.board = Some(c);
-            }
-            Err(e) => self.note_board_trouble(&e.to_string()),
-        }
-    }
-
-    /// The newest encoder reading, if it is fresh (younger than [`SUPERVISE_PERIOD`]).
-    fn measured(&self) -> Option<Reading> {
-        let r = *self.shared.reading.lock().unwrap_or_else(|e| e.into_inner());
-        r.filter(|r| r.at.elapsed() < SUPERVISE_PERIOD)
-    }
-
-    fn command(&mut self, c: &JointCommand, at: Instant) {
-        let measured = self.measured();
-        let Some(b) = self.board.as_mut() else {
-            let n = self.stats.commands_refused.fetch_add(1, Ordering::Relaxed);
-            if throttled(n) {
-                tracing::warn!("a command refused: the board is not connected");
-            }
-            return;
-        };
-        let mut target: [f64; BOARD_DOF] = std::array::from_fn(|i| c.q[i].to_degrees());
-        let from = match (b.sent_at, measured) {
-            (Some(_), _) if !b.held => b.sent_deg,
-            (_, Some(r)) => r.q_deg,
-            _ => [f64::NAN; BOARD_DOF],
-        };
-        let dt = b
-            .sent_at
-            .map_or(0.02, |t| at.duration_since(t).as_secs_f64().clamp(0.005, 0.05));
-        let applied = match b.guard.apply(&mut target, &from, dt) {
-            Ok(a) => a,
-            Err(e) => {
-                self.stats.commands_refused.fetch_add(1, Ordering::Relaxed);
-                tracing::warn!("a command refused: {e}");
-                return;
-            }
-        };
-        if applied.clamped {
-            self.stats.commands_clamped.fetch_add(1, Ordering::Relaxed);
-        }
-        if applied.slowed {
-            self.stats.commands_slowed.fetch_add(1, Ordering::Relaxed);
-        }
-        if b.held {
-            tracing::info!("commands again: the watchdog hold ends");
-            b.held = false;
-        }
-        b.last_command = Some(at);
-        if let Err(e) = send(b, &target) {
-            tracing::warn!("sending to the board: {e}; reaching it again");
-            self.board = None;
-            return;
-        }
-        self.stats.commands.fetch_add(1, Ordering::Relaxed);
-        let mut us = self.stats.command_us.lock().unwrap_or_else(|e| e.into_inner());
-        if us.len() < 1_000_000 {
-            us.push(at.elapsed().as_secs_f64() * 1e6);
-        }
-    }
-
-    /// When the arm is to be held if no command comes: [`HOLD_MARGIN`] before the
-    /// watchdog period ends, so that the hold is on the board within the period.
-    fn hold_deadline(&self) -> Option<Instant> {
-        let b = self.board.as_ref()?;
-        if b.held {
-            return None;
-        }
-        Some(b.last_command? + self.cfg.watchdog.saturating_sub(HOLD_MARGIN))
-    }
-
-    fn watchdog(&mut self) {
-        let Some(deadline) = self.hold_deadline() else {
-            return;
-        };
-        if Instant::now() < deadline {
-            return;
-        }
-        let measured = self.measured();
-        let Some(b) = self.board.as_mut() else { return };
-        let Some(r) = measured else { return };
-        b.held = true;
-        let sent = send(b, &r.q_deg);
-        let n = self.stats.holds.fetch_add(1, Ordering::Relaxed);
-        tracing::warn!(
-            holds = n + 1,
-            "watchdog: no command for {} ms; holding the arm where its encoders are",
-            self.cfg.watchdog.as_millis()
-        );
-        if let Err(e) = sent {
-            tracing::warn!("holding the arm: {e}; reaching the board again");
-            self.board = None;
-        }
-    }
-
-    fn restore(&mut self) {
-        let measured = self.measured();
-        let Some(mut b) = self.board.take() else { return };
-        // Hold the arm where it is first, then give the board back its modes.
-        if let Some(r) = measured
-            && let Err(e) = send(&mut b, &r.q_deg)
-        {
-            tracing::warn!("holding the arm before stopping: {e}");
-        }
-        let mut failed = 0;
-        for (j, &m) in b.restore.iter().enumerate() {
-            if b.board.set_control_mode(j, m).is_err() {
-                failed += 1;
-            }
-        }
-        if failed == 0 {
-            tracing::info!(board = b.board.base(), "control modes restored");
-        } else {
-            tracing::warn!(
-                board = b.board.base(),
-                "{failed} control modes could not be restored"
-            );
-        }
-    }
-}
-
-fn setup(ns: &NameServer, arm: &str, max_speed_deg_s: f64) -> Result<Connected, BoardError> {
-    let mut board = Board::connect(ns, arm, &format!("{LOCAL_PREFIX}/right_arm"))?;
-    if board.axes() != BOARD_DOF {
-        return Err(BoardError::Refused {
-            port: format!("{arm}/rpc:i"),
-            request: "[get] [axes]".into(),
-            reply: format!("{} axes; the right arm has {BOARD_DOF}", board.axes()),
-        });
-    }
-    let limits: Vec<Option<(f64, f64)>> = (0..BOARD_DOF).map(|j| board.limits(j).ok()).collect();
-    let reported = limits.iter().filter(|l| l.is_some()).count();
-    if reported < BOARD_DOF {
-        tracing::info!(
-            "the board reports limits for {reported} of {BOARD_DOF} joints; the iCub's own limits apply to the rest"
-        );
-    }
-    let restore = board.control_modes()?;
-    for j in ARM_JOINTS {
-        board.set_control_mode(j, board::MODE_POSITION_DIRECT)?;
-    }
-    for j in HAND_JOINTS {
-        board.set_control_mode(j, board::MODE_POSITION)?;
-    }
-    Ok(Connected {
-        board,
-        guard: Guard::new(&limits, max_speed_deg_s),
-        restore,
-        sent_deg: [f64::NAN; BOARD_DOF],
-        sent_at: None,
-        hand_sent: None,
-        held: false,
-        last_command: None,
-    })
-}
-
-fn send(b: &mut Connected, target_deg: &[f64; BOARD_DOF]) -> Result<(), BoardError> {
-    b.board
-        .stream_position_direct(&ARM_JOINTS, &target_deg[..ARM_DOF])?;
-    let hand: [f64; BOARD_DOF - ARM_DOF] = std::array::from_fn(|i| target_deg[ARM_DOF + i]);
-    let moved = b.hand_sent.is_none_or(|h| {
-        h.iter()
-            .zip(&hand)
-            .any(|(a, c)| (a - c).abs() > HAND_DEADBAND_DEG)
-    });
-    if moved {
-        b.board.position_move(&HAND_JOINTS, &hand)?;
-        b.hand_sent = Some(hand);
-    }
-    b.sent_deg = *target_deg;
-    b.sent_at = Some(Instant::now());
-    Ok(())
+pub(crate) struct Ports {
+    pub(crate) state: InputPort,
+    pub(crate) ball: Option<InputPort>,
+    pub(crate) torso: Option<InputPort>,
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn guard() -> Guard {
-        Guard::new(&[Some((-20.0, 5.0))], 100.0)
-    }
-
     #[test]
-    fn targets_are_clamped_to_the_tighter_of_the_board_and_the_robot() {
-        let g = guard();
+    fn the_histogram_reads_quantiles_by_nearest_rank() {
+        let mut h = Histogram::default();
+        assert!(h.quantile_us(0.5).is_nan());
+        for us in 1..=100u64 {
+            h.record(Duration::from_micros(us));
+        }
+        h.record(Duration::from_secs(3));
+        assert_eq!(h.quantile_us(0.5), 51.0);
+        assert_eq!(h.quantile_us(0.0), 1.0);
         assert_eq!(
-            g.limits_deg[0],
-            (-20.0, 5.0),
-            "the board's limits, inside the iCub's"
+            h.quantile_us(1.0),
+            10_000.0,
+            "longer than 10 ms reads as the last bucket"
         );
-        let robot = RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();
-        assert!(
-            (g.limits_deg[1].1 - robot[1].max_rad.to_degrees()).abs() < 1e-9,
-            "the iCub's where the board says nothing"
-        );
-        let mut t = [0.0; BOARD_DOF];
-        t[0] = 50.0;
-        t[10] = 1e6;
-        let a = g.apply(&mut t, &[f64::NAN; BOARD_DOF], 0.02).expect("finite");
-        assert!(a.clamped && !a.slowed);
-        assert_eq!(t[0], 5.0);
-        assert!((t[10] - g.limits_deg[10].1).abs() < 1e-9);
-    }
-
-    #[test]
-    fn an_arm_step_is_cut_to_the_speed_limit_and_a_nan_is_refused() {
-        let g = guard();
-        let mut t = [0.0; BOARD_DOF];
-        t[3] = 40.0;
-        t[12] = 40.0;
-        let a = g.apply(&mut t, &[0.0; BOARD_DOF], 0.02).expect("finite");
-        assert!(a.slowed);
-        assert!(
-            (t[3] - 2.0).abs() < 1e-12,
-            "100 deg/s for 20 ms is 2 deg, got {}",
-            t[3]
-        );
-        assert_eq!(
-            t[12], 40.0,
-            "hand joints are moved by the board's own trajectory generator"
-        );
-        let mut bad = [0.0; BOARD_DOF];
-        bad[5] = f64::NAN;
-        assert!(g.apply(&mut bad, &[0.0; BOARD_DOF], 0.02).is_err());
     }
 
     #[test]
