@@ -100,6 +100,19 @@ struct Rig {
 
 impl Rig {
     fn start(name: &str, extra: &[&str]) -> Self {
+        // YARP listens on every interface: only loopback may exist here.
+        // (/proc/self/net is this process's namespace; /sys/class/net is the mounter's.)
+        let interfaces: Vec<String> = std::fs::read_to_string("/proc/self/net/dev")
+            .unwrap()
+            .lines()
+            .skip(2)
+            .filter_map(|l| l.split(':').next().map(|n| n.trim().to_owned()))
+            .collect();
+        assert_eq!(
+            interfaces,
+            ["lo"],
+            "run these tests in a network namespace with only loopback (make yarp-test)"
+        );
         let dir = common::scratch(&format!("yarp-{name}"));
         let robot = TestRobot::start(&testbot::default_dir(), &dir, "/icub").expect("the test robot starts");
         let endpoint = format!("tcp/127.0.0.1:{}", common::free_port());
