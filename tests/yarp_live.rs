@@ -4,7 +4,8 @@
 //! session on loopback: the board's encoders reach `right_arm/state` at its rate and
 //! commands reach the encoders; the watchdog holds the arm once when commands stop; bad
 //! commands are refused, clamped or slowed; the adapter comes back after yarpdev is killed
-//! and after yarpserver restarts; it restores the control modes when it stops; and the
+//! and after yarpserver restarts, and ball observations after the tracker restarts; it
+//! restores the control modes when it stops; and the
 //! whole catcher (`catchds controller --robot icub`) tracks, reaches and closes the hand on
 //! throws played by the tracker stand-in, planning as it does in lockstep.
 //!
@@ -719,4 +720,59 @@ fn off_path(th: &catchds_controller::object::Throw, p: [f64; 3]) -> f64 {
             (a + ab * t - p).norm()
         })
         .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+#[ignore = "needs YARP (make yarp) and a network namespace: make yarp-test"]
+fn ball_observations_come_back_after_the_tracker_restarts() {
+    let rig = Rig::start("tracker", &["--ball-port", "/pf3dTracker/data:o"]);
+    let balls: Arc<Mutex<Vec<BallObservation>>> = Arc::default();
+    let b2 = balls.clone();
+    let _sub = rig
+        .session
+        .declare_subscriber(keys::ball_observation(&RobotName::hardware()))
+        .callback(move |s| {
+            if let Ok(b) = codec::decode::<BallObservation>(&s.payload().to_bytes()) {
+                b2.lock().unwrap().push(b);
+            }
+        })
+        .wait()
+        .unwrap();
+    let ns = rig.robot.name_server_addr().to_string();
+    let file = catchds_controller::object::Throws::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/throws.csv"),
+    )
+    .unwrap();
+    let first = file.throws[0].len();
+    for round in 1..=2 {
+        // A tracker process plays one throw and exits; the next one is a new process.
+        let status = common::catchds()
+            .args([
+                "yarp",
+                "tracker",
+                "--yarp-name-server",
+                &ns,
+                "--count",
+                "1",
+                "--gap",
+                "0.2",
+            ])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .unwrap();
+        assert!(status.success());
+        std::thread::sleep(Duration::from_millis(200));
+        let got = balls.lock().unwrap().len();
+        assert_eq!(
+            got,
+            round * first,
+            "every observation of throw 1, played {round} times"
+        );
+    }
+    // In metres, in the root frame, as recorded.
+    let b = balls.lock().unwrap()[0].clone();
+    let p = file.throws[0].position_m[0];
+    assert_eq!(b.position_m, [p.x, p.y, p.z]);
 }
