@@ -66,16 +66,26 @@ struct AdapterArgs {
     #[arg(long = "ball-port", value_name = "PORT")]
     ball_port: Option<String>,
     /// Indices of x, y, z in the ball port's Bottle.
-    #[arg(long = "ball-fields", value_delimiter = ',', num_args = 3, default_values_t = [0, 1, 2])]
+    #[arg(
+        long = "ball-fields",
+        value_name = "X,Y,Z",
+        value_delimiter = ',',
+        default_value = "0,1,2"
+    )]
     ball_fields: Vec<usize>,
     /// Factor from the ball port's unit to metres (0.001 for millimetres).
-    #[arg(long = "ball-scale", default_value_t = 1.0)]
+    #[arg(long = "ball-scale", default_value_t = 1.0, allow_negative_numbers = true)]
     ball_scale: f64,
     /// Index of a field that is 0 when the tracker does not see the ball [default: none].
     #[arg(long = "ball-visible-field")]
     ball_visible: Option<usize>,
     /// Fastest an arm joint's reference may move [deg/s].
-    #[arg(long = "max-speed", default_value_t = 150.0, value_name = "DEG_PER_S")]
+    #[arg(
+        long = "max-speed",
+        default_value_t = 150.0,
+        value_name = "DEG_PER_S",
+        allow_negative_numbers = true
+    )]
     max_speed: f64,
     /// Hold the arm when no command has come for this long [ms].
     #[arg(long = "watchdog-ms", default_value_t = 100)]
@@ -96,7 +106,7 @@ struct TrackerArgs {
     #[arg(long, default_value = "/pf3dTracker/data:o")]
     port: String,
     /// Seconds between two throws.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     gap: f64,
     /// How many throws to play [default: all in the file, once].
     #[arg(long)]
@@ -122,6 +132,15 @@ fn run_adapter(a: AdapterArgs) -> anyhow::Result<()> {
     if a.watchdog_ms == 0 || a.watchdog_ms > 10_000 {
         bail!("--watchdog-ms {}: give 1 to 10000 ms", a.watchdog_ms);
     }
+    if !(a.max_speed.is_finite() && a.max_speed > 0.0) {
+        bail!("--max-speed {}: give a positive speed in deg/s", a.max_speed);
+    }
+    let [x, y, z] = a.ball_fields[..] else {
+        bail!(
+            "--ball-fields {:?}: give three indices, X,Y,Z (e.g. 0,1,2)",
+            a.ball_fields
+        );
+    };
     if !(a.ball_scale.is_finite() && a.ball_scale > 0.0) {
         bail!("--ball-scale {}: give a positive factor to metres", a.ball_scale);
     }
@@ -130,7 +149,7 @@ fn run_adapter(a: AdapterArgs) -> anyhow::Result<()> {
         prefix: a.prefix.clone(),
         ball_port: a.ball_port.clone(),
         ball_format: BallFormat {
-            fields: [a.ball_fields[0], a.ball_fields[1], a.ball_fields[2]],
+            fields: [x, y, z],
             scale_to_m: a.ball_scale,
             visible_field: a.ball_visible,
         },

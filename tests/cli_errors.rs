@@ -448,3 +448,65 @@ fn ik_on_an_unreachable_target_prints_the_closest_pose_and_fails() {
     let near = run("-0.35,0.10,0.10", true);
     assert!(near.status.success(), "{}", String::from_utf8_lossy(&near.stderr));
 }
+
+#[test]
+fn catchds_yarp_names_what_is_wrong_before_it_touches_the_robot() {
+    let dead = format!("127.0.0.1:{}", common::free_port());
+    for (args, want) in [
+        (
+            vec![
+                "yarp",
+                "--yarp-name-server",
+                "127.0.0.1:1",
+                "--ball-fields",
+                "3,4",
+            ],
+            "--ball-fields [3, 4]: give three indices",
+        ),
+        (
+            vec!["yarp", "--yarp-name-server", "127.0.0.1:1", "--watchdog-ms", "0"],
+            "--watchdog-ms 0: give 1 to 10000 ms",
+        ),
+        (
+            vec!["yarp", "--yarp-name-server", "127.0.0.1:1", "--ball-scale", "-1"],
+            "--ball-scale -1: give a positive factor",
+        ),
+        (
+            vec!["yarp", "--yarp-name-server", "127.0.0.1:1", "--max-speed", "-5"],
+            "--max-speed -5: give a positive speed",
+        ),
+        (
+            vec!["yarp", "--yarp-name-server", "no-port"],
+            "expected HOST:PORT",
+        ),
+        (
+            vec![
+                "yarp",
+                "--yarp-name-server",
+                &dead,
+                "--zenoh-config",
+                "deploy/peer-loopback.json5",
+            ],
+            "(is yarpserver running there?",
+        ),
+        (
+            vec!["yarp", "tracker", "--yarp-name-server", &dead, "--gap", "-1"],
+            "--gap -1: give seconds",
+        ),
+        (
+            vec![
+                "yarp",
+                "tracker",
+                "--yarp-name-server",
+                &dead,
+                "--throws",
+                "nope.csv",
+            ],
+            "nope.csv",
+        ),
+    ] {
+        let out = catchds(&repo()).args(&args).output().unwrap();
+        let err = failed_with(&out);
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
