@@ -68,6 +68,27 @@ def test_check_env_passes_with_no_warnings(server: GymServer) -> None:
     assert isinstance(text, str) and "seed 3" in text
 
 
+def test_steps_work_after_a_first_reset_that_failed(server: GymServer) -> None:
+    """Regression: gymnasium's passive checker marks the first reset checked before it runs,
+    so after a failed first reset every step raised its TypeError; catchds registers its
+    own checker (catchds.CheckedEnv)."""
+    env = gym.make(catchds.ENV_ID, connect=server.endpoint, env_id="13")
+    chain = []
+    e = env
+    while isinstance(e, gym.Wrapper):
+        chain.append(type(e))
+        e = e.env
+    assert catchds.CheckedEnv in chain and gym.wrappers.PassiveEnvChecker not in chain, chain
+    with pytest.raises(catchds.BadSeedError):
+        env.reset(seed=-1)
+    obs, _ = env.reset(seed=2)
+    assert env.observation_space.contains(obs)
+    for _ in range(5):
+        obs, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert env.observation_space.contains(obs)
+    env.close()
+
+
 def test_seeded_resets_repeat_the_episode_and_other_seeds_do_not(server: GymServer) -> None:
     env = make(server, "1")
     acts = actions(60, 16, 0)

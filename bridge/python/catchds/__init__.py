@@ -16,7 +16,7 @@ from __future__ import annotations
 from gymnasium.envs.registration import register, registry
 
 from ._client import PROTOCOL_VERSION, Client, client
-from .env import ACTION_MODES, CatchEnv
+from .env import ACTION_MODES, CatchEnv, CheckedEnv
 from .errors import (
     BadRequestError,
     BadSeedError,
@@ -40,7 +40,9 @@ ENV_ID = "catchds/ICubCatch-v0"
 if ENV_ID not in registry:
     register(
         id=ENV_ID,
-        entry_point="catchds.env:CatchEnv",
+        # gymnasium's passive checker, fixed for a first reset that fails (env.CheckedEnv).
+        entry_point="catchds.env:make_checked",
+        disable_env_checker=True,
         vector_entry_point="catchds.vector:CatchVectorEnv",
         nondeterministic=False,
     )
@@ -52,6 +54,7 @@ __all__ = [
     "BadRequestError",
     "BadSeedError",
     "CatchEnv",
+    "CheckedEnv",
     "CatchVectorEnv",
     "CatchdsError",
     "Client",

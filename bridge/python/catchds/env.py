@@ -211,3 +211,31 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         self._closed = True
         self._client.release(self.env_id, self.client_id, min(self.timeout, 2.0))
         super().close()
+
+
+class CheckedEnv(gym.wrappers.PassiveEnvChecker):
+    """gymnasium's passive env checker around a :class:`CatchEnv`, as ``gym.make`` puts one,
+    except that a first ``reset`` that raises (a bad seed, an env another client holds)
+    leaves the checker waiting for the first reset that succeeds. gymnasium's own marks the
+    reset checked before it runs, and after a failed first reset every ``step`` raised
+    ``TypeError: cannot unpack non-iterable NoneType``. ``gym.make("catchds/ICubCatch-v0")``
+    uses this one in place of gymnasium's (the id is registered with
+    ``disable_env_checker=True``)."""
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        first = not self.checked_reset
+        try:
+            return super().reset(seed=seed, options=options)
+        except BaseException:
+            if first:
+                self.checked_reset = False
+            raise
+
+
+def make_checked(**kwargs: Any) -> CheckedEnv:
+    """The entry point of ``catchds/ICubCatch-v0``: a :class:`CatchEnv` in a :class:`CheckedEnv`."""
+    return CheckedEnv(CatchEnv(**kwargs))
+
+
+# gym.make reads the entry point's metadata for the render modes.
+make_checked.metadata = CatchEnv.metadata  # type: ignore[attr-defined]
