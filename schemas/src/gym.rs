@@ -306,14 +306,39 @@ impl Message for Transition {
     }
     fn validate(&self) -> Result<(), CodecError> {
         all_finite(Self::NAME, "obs", &self.obs)?;
-        if !self.reward.is_finite() {
-            return Err(CodecError::NonFinite {
-                message: Self::NAME,
-                field: "reward".into(),
-                value: self.reward,
-            });
+        // Every number, the info's and the timings' too: the fuzz harness (tests/fuzz.rs)
+        // found a NaN distance decoded, which then did not survive re-encoding.
+        let i = &self.info;
+        let t = &self.timing;
+        for (field, v) in [
+            ("reward", self.reward),
+            ("info.time_s", i.time_s),
+            ("info.distance_m", i.distance_m),
+            ("info.reward_approach", i.reward_approach),
+            ("info.reward_catch", i.reward_catch),
+            ("info.reward_effort", i.reward_effort),
+            ("timing.physics_us", t.physics_us),
+            ("timing.env_us", t.env_us),
+            ("timing.server_us", t.server_us),
+        ] {
+            if !v.is_finite() {
+                return Err(CodecError::NonFinite {
+                    message: Self::NAME,
+                    field: field.into(),
+                    value: v,
+                });
+            }
         }
-        Ok(())
+        all_finite(
+            Self::NAME,
+            "info.expert_action",
+            i.expert_action.as_deref().unwrap_or(&[]),
+        )?;
+        all_finite(
+            Self::NAME,
+            "info.expert_command",
+            i.expert_command.as_deref().unwrap_or(&[]),
+        )
     }
 }
 
@@ -695,7 +720,32 @@ impl Message for BatchReply {
                 value: f64::from(self.obs.0[i]),
             });
         }
-        all_finite(Self::NAME, "reward", &self.reward)
+        all_finite(Self::NAME, "reward", &self.reward)?;
+        // Timings too: a NaN here decoded once, and then did not compare equal to itself
+        // after re-encoding (found by the fuzz harness, tests/fuzz.rs).
+        all_finite(Self::NAME, "physics_us", &self.physics_us)?;
+        all_finite(Self::NAME, "env_us", &self.env_us)?;
+        let i = &self.info;
+        for (field, v) in [
+            ("info.time_s", &i.time_s),
+            ("info.distance_m", &i.distance_m),
+            ("info.reward_approach", &i.reward_approach),
+            ("info.reward_catch", &i.reward_catch),
+            ("info.reward_effort", &i.reward_effort),
+        ] {
+            all_finite(Self::NAME, field, v)?;
+        }
+        for v in i.expert_action.iter().chain(&i.expert_command).flatten() {
+            all_finite(Self::NAME, "info.expert", v)?;
+        }
+        if !self.server_us.is_finite() {
+            return Err(CodecError::NonFinite {
+                message: Self::NAME,
+                field: "server_us".into(),
+                value: self.server_us,
+            });
+        }
+        Ok(())
     }
 }
 

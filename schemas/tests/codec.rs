@@ -7,79 +7,11 @@ use catchds_schemas::codec::{self, CodecError, Message};
 use catchds_schemas::*;
 use proptest::prelude::*;
 
+mod common;
+use common::samples::*;
+
 fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-fn joint_state() -> JointState {
-    let mut q = [0.0; 16];
-    let mut qd = [0.0; 16];
-    for i in 0..16 {
-        q[i] = 0.125 * i as f64;
-        qd[i] = -0.5 * i as f64;
-    }
-    JointState::new(1.5, q, qd)
-}
-
-fn joint_command() -> JointCommand {
-    let mut q = [0.0; 16];
-    q[3] = 0.75;
-    JointCommand::new(2.0, 7, q)
-}
-
-fn catch_plan() -> CatchPlan {
-    CatchPlan {
-        version: PROTOCOL_VERSION,
-        stamp_s: 0.5,
-        catchable: true,
-        target: [-0.25, 0.125, 0.0, 1.0, 0.0, 0.0, 0.0],
-        duration_s: 0.75,
-        predicted_s: 0.8125,
-        lambda: 1.25,
-        phase: Phase::Reach,
-    }
-}
-
-fn reset_reply() -> ResetReply {
-    ResetReply {
-        version: PROTOCOL_VERSION,
-        episode: 3,
-        scenario: "throw".into(),
-        seed: 42,
-        stamp_s: 0.0,
-    }
-}
-
-fn episode_event() -> EpisodeEvent {
-    EpisodeEvent {
-        version: PROTOCOL_VERSION,
-        episode: 3,
-        stamp_s: 2.5,
-        outcome: Outcome::Caught,
-        contact_time_s: Some(1.25),
-        catch_position_m: Some([-0.25, 0.125, 0.0]),
-        ball_speed_at_contact_mps: Some(4.5),
-        reason: "ball held 0.5 s".into(),
-    }
-}
-
-fn step_request() -> StepRequest {
-    StepRequest::new(5).after_command(0.25)
-}
-
-fn step_reply() -> StepReply {
-    StepReply {
-        version: PROTOCOL_VERSION,
-        episode: 3,
-        stamp_s: 0.5,
-        outcome: None,
-        commands_refused: 2,
-        command_late: false,
-    }
-}
-
-fn service_error() -> ServiceError {
-    ServiceError::new(ErrorKind::UnknownScenario, "no")
 }
 
 #[test]
