@@ -19,7 +19,12 @@
 //! a direct peer link between them it is all but certain. With both handshakes,
 //! the same seeds give the same trials in-process, across processes and across machines.
 //! A step the physics had to take without the controller's answer is logged as a warning:
-//! such a run is not reproducible. The trial's metrics come from what crossed the network
+//! such a trial is not reproducible, and says so (`reproducible` in `trials.csv`,
+//! `not_reproducible` in the summary). With `--attach`, a trial that fails because a
+//! service went away (a crash, a restart) waits up to `--recover-s` (30 s) for the physics
+//! and the controller to be alive again and runs again from its seed, twice at most;
+//! failing that, the demo prints and writes the trials it completed and exits non-zero
+//! with the reason. The trial's metrics come from what crossed the network
 //! (the plans on `catch/plan`, the event), and its ground truth from an in-process replay
 //! of the same scene and seed with the arm at rest: a trial is **catchable** when the true
 //! ball path crosses the reachable workspace at a time the arm can make from rest (the same
@@ -81,6 +86,16 @@ pub struct DemoArgs {
     /// ignored: the demo runs on its own in-process session).
     #[arg(long)]
     attach: bool,
+    /// With `--attach`: when a trial fails because a service went away, wait this long for
+    /// the physics and the controller to come back, then run the trial again from its seed
+    /// (twice at most); failing that, write the trials completed so far and exit non-zero.
+    #[arg(
+        long = "recover-s",
+        default_value_t = 30.0,
+        value_name = "SECONDS",
+        allow_negative_numbers = true
+    )]
+    recover_s: f64,
     /// Pace the trials at the wall clock (the physics runs its realtime clock).
     #[arg(long)]
     realtime: bool,
@@ -125,6 +140,10 @@ pub struct Trial {
     pub contact_s: Option<f64>,
     /// Episode length \[s\].
     pub end_s: f64,
+    /// Lockstep, and every step had the controller's answer: the same seed gives this
+    /// trial again. False when the physics had to step without the answer (a slow or
+    /// lost controller) or the clock was the wall's (`--realtime`).
+    pub reproducible: bool,
 }
 
 /// A scene's summary (the JSON of `--json`).
@@ -161,6 +180,8 @@ pub struct SceneSummary {
     pub tick_us_p99: f64,
     /// The catchable trials that were not caught, by where they were lost.
     pub missed: Misses,
+    /// Trials that are not reproducible ([`Trial::reproducible`]).
+    pub not_reproducible: usize,
 }
 
 /// Where the catchable trials that were not caught were lost (the three counts add up to
@@ -421,6 +442,8 @@ pub struct Seen {
     pub event: Option<EpisodeEvent>,
     /// The joint states.
     pub states: Vec<JointState>,
+    /// Whether the trial can be had again from its seed ([`Trial::reproducible`]).
+    pub reproducible: bool,
 }
 
 /// Index ranges (first, last) of the runs of consecutive `reach` plans.
@@ -475,6 +498,7 @@ fn trial_metrics(scenario: &str, seed: u64, truth: &Truth, seen: &Seen, end_s: f
         planned_catch_s: planned,
         contact_s: contact,
         end_s,
+        reproducible: seen.reproducible,
     }
 }
 
@@ -522,6 +546,7 @@ fn summarise(trials: &[Trial], tick_us: &[f64]) -> SceneSummary {
         tick_us_p50: t50,
         tick_us_p99: t99,
         missed: Misses::of(trials),
+        not_reproducible: trials.iter().filter(|t| !t.reproducible).count(),
     }
 }
 
@@ -593,6 +618,7 @@ async fn run_trial(
     let mut t = reset.stamp_s;
     let mut end = t;
     let mut event = None;
+    let mut late = 0usize;
     if realtime {
         let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(limit + 2.0);
         while event.is_none() && tokio::time::Instant::now() < deadline {
@@ -603,7 +629,6 @@ async fn run_trial(
         }
         end = event.as_ref().map_or(limit, |e| e.stamp_s);
     } else {
-        let mut late = 0usize;
         while t < limit {
             let reply: StepReply = ask(
                 session,
@@ -662,6 +687,7 @@ async fn run_trial(
             predictions,
             event,
             states,
+            reproducible: !realtime && late == 0,
         },
         end,
     ))
@@ -683,6 +709,9 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
     let scenes = scenes(&args.scenario)?;
     if let Some(dir) = &args.out {
         crate::outputs::dir("--out", dir)?;
+    }
+    if !(args.recover_s.is_finite() && (0.0..=3600.0).contains(&args.recover_s)) {
+        bail!("--recover-s {}: give seconds, 0 to 3600", args.recover_s);
     }
     if !args.attach && args.zenoh.is_set() {
         tracing::warn!(
@@ -712,7 +741,7 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
     };
     let rt = crate::net::runtime()?;
     let stats = Arc::new(Mutex::new(ControllerStats::default()));
-    let (results, summaries) = rt.block_on(async {
+    let (results, summaries, aborted) = rt.block_on(async {
         let session = if args.attach {
             args.zenoh.open().await?
         } else {
@@ -807,6 +836,10 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
         };
         let mut results: BTreeMap<String, Vec<(Trial, Truth, Seen)>> = BTreeMap::new();
         let mut summaries = BTreeMap::new();
+        // A trial that could not be run, even after waiting for the services (`--attach`):
+        // the run stops there, and what was completed is still reported.
+        let mut aborted: Option<anyhow::Error> = None;
+        let recover = Duration::from_secs_f64(args.recover_s);
         for scenario in &scenes {
             let pb = crate::progress::show(indicatif::ProgressBar::new(args.trials as u64));
             pb.set_style(
@@ -820,9 +853,35 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
                 let seed = args.seed + i as u64;
                 let truth = judge.truth(scenario, seed)?;
                 let keep = args.out.is_some() && i < crate::demo_plot::SHOWN;
-                let (seen, end) = run_trial(&session, &robot, &wire, scenario, seed, args.realtime, keep)
-                    .await
-                    .with_context(|| format!("trial {} of `{}` (seed {seed})", i + 1, scenario.name))?;
+                let what = || format!("trial {} of `{}` (seed {seed})", i + 1, scenario.name);
+                let mut attempt = 0;
+                let ran = loop {
+                    match run_trial(&session, &robot, &wire, scenario, seed, args.realtime, keep).await {
+                        Ok(x) => break Some(x),
+                        Err(e) if args.attach && attempt < 2 => {
+                            attempt += 1;
+                            // (Logs are drawn above the bar by progress::LogWriter.)
+                            tracing::warn!(
+                                "{}: {e:#}; waiting up to {} s for the physics and the controller, then running it again from its seed",
+                                what(),
+                                args.recover_s
+                            );
+                            let back = async {
+                                wait_alive(&session, &robot, "physics", recover).await?;
+                                wait_alive(&session, &robot, "controller", recover).await
+                            };
+                            if let Err(why) = back.await {
+                                aborted = Some(e.context(what()).context(format!("{why:#}")));
+                                break None;
+                            }
+                        }
+                        Err(e) => {
+                            aborted = Some(e.context(what()));
+                            break None;
+                        }
+                    }
+                };
+                let Some((seen, end)) = ran else { break };
                 let trial = trial_metrics(&scenario.name, seed, &truth, &seen, end);
                 rows.push((trial, truth, seen));
                 pb.inc(1);
@@ -833,16 +892,27 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
             } else {
                 stats.lock().unwrap_or_else(|p| p.into_inner()).tick_us[ticks_before..].to_vec()
             };
-            let trials: Vec<Trial> = rows.iter().map(|r| r.0.clone()).collect();
-            summaries.insert(scenario.name.clone(), summarise(&trials, &ticks));
-            results.insert(scenario.name.clone(), rows);
+            if !rows.is_empty() {
+                let trials: Vec<Trial> = rows.iter().map(|r| r.0.clone()).collect();
+                summaries.insert(scenario.name.clone(), summarise(&trials, &ticks));
+                results.insert(scenario.name.clone(), rows);
+            }
+            if aborted.is_some() {
+                break;
+            }
         }
         let _ = stop_tx.send(true);
         for t in tasks {
-            t.await??;
+            match t.await {
+                Ok(Ok(())) => {}
+                // The run's own error says more; keep the trials it completed.
+                Ok(Err(e)) if aborted.is_some() => tracing::warn!("an in-process service: {e:#}"),
+                Ok(Err(e)) => return Err(e),
+                Err(e) => return Err(e.into()),
+            }
         }
         session.close().await.map_err(crate::net::zenoh_error)?;
-        anyhow::Ok((results, summaries))
+        anyhow::Ok((results, summaries, aborted))
     })?;
 
     // The table on stdout, unless stdout carries the JSON.
@@ -857,6 +927,16 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
     }
     if args.json {
         println!("{}", serde_json::json!({ "scenarios": summaries }));
+    }
+    if let Some(e) = aborted {
+        let done: usize = results.values().map(Vec::len).sum();
+        let kept = args
+            .out
+            .as_ref()
+            .map_or(String::new(), |d| format!(", written to {}", d.display()));
+        return Err(e.context(format!(
+            "the demo stopped after {done} completed trials (reported above{kept})"
+        )));
     }
     Ok(())
 }
@@ -934,13 +1014,13 @@ fn write_outputs(
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut csv = String::from(
-        "scenario,seed,catchable,attempted,outcome,timing_error_s,position_error_m,planned_catch_s,contact_s,end_s,reason\n",
+        "scenario,seed,catchable,attempted,outcome,timing_error_s,position_error_m,planned_catch_s,contact_s,end_s,reason,reproducible\n",
     );
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
     for rows in results.values() {
         for (t, _, _) in rows {
             csv.push_str(&format!(
-                "{},{},{},{},{:?},{},{},{},{},{},\"{}\"\n",
+                "{},{},{},{},{:?},{},{},{},{},{},\"{}\",{}\n",
                 t.scenario,
                 t.seed,
                 t.catchable,
@@ -951,7 +1031,8 @@ fn write_outputs(
                 opt(t.planned_catch_s),
                 opt(t.contact_s),
                 t.end_s,
-                t.reason.replace('"', "'")
+                t.reason.replace('"', "'"),
+                t.reproducible
             ));
         }
     }
@@ -1019,6 +1100,7 @@ mod tests {
             planned_catch_s: None,
             contact_s,
             end_s: 1.0,
+            reproducible: true,
         }
     }
 

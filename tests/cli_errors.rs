@@ -87,6 +87,10 @@ fn durations_no_clock_can_hold_are_refused_before_anything_starts() {
             "--idle-timeout -1: give a positive",
         ),
         (
+            &["demo", "--attach", "--recover-s", "-1"][..],
+            "--recover-s -1: give seconds, 0 to 3600",
+        ),
+        (
             &["status", "--timeout", "inf"][..],
             "--timeout inf: give a number of seconds",
         ),

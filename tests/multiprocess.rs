@@ -121,6 +121,24 @@ impl Proc {
         }
     }
 
+    /// Waits (up to `timeout`) for the process to exit by itself; returns the status and
+    /// the log.
+    fn wait_exit(mut self, timeout: Duration) -> (ExitStatus, String) {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return (status, self.log());
+            }
+            assert!(
+                Instant::now() < deadline,
+                "{} did not finish:\n{}",
+                self.name,
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     /// SIGTERM, then waits (up to 20 s) for the exit; returns the status and the log.
     fn terminate(mut self) -> (ExitStatus, String) {
         let pid = self.pid().to_string();
@@ -433,6 +451,90 @@ fn the_controller_service_survives_the_physics_service_restarting() {
     assert!(!err.contains("not reproducible"), "{err}");
     let (status, log) = d.controller.take().unwrap().terminate();
     assert!(status.success(), "controller: {status}\n{log}");
+}
+
+#[test]
+fn a_demo_that_loses_the_physics_runs_the_trial_again_or_keeps_what_it_completed() {
+    let _ = in_process();
+    let mut d = Deployment::start("recover");
+    let dir = PathBuf::from(TMP).join(format!("recover-{}", std::process::id()));
+    let demo = |d: &Deployment, name: &str, trials: &str, recover: &str| {
+        let out = dir.join(name);
+        let mut args: Vec<String> = [
+            "demo",
+            "--scenario",
+            "throw",
+            "--trials",
+            trials,
+            "--log",
+            "warn",
+            "--attach",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        args.extend([
+            "--recover-s".into(),
+            recover.into(),
+            "--out".into(),
+            out.display().to_string(),
+        ]);
+        args.extend(client_args(&d.endpoint).iter().map(|s| s.to_string()));
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        (Proc::spawn("recover", name, &args), out)
+    };
+    let rows = |out: &PathBuf| -> Vec<String> {
+        let csv = std::fs::read_to_string(out.join("trials.csv")).unwrap();
+        csv.lines().skip(1).map(String::from).collect()
+    };
+    // Kills the physics (SIGKILL) once it has ended `episodes` more episodes.
+    let kill_physics_after = |d: &mut Deployment, episodes: usize| {
+        let physics = d.physics.as_mut().unwrap();
+        let before = physics.log().matches("outcome").count();
+        physics.wait_log(Duration::from_secs(120), "ended some episodes", |log| {
+            log.matches("outcome").count() >= before + episodes
+        });
+        drop(d.physics.take());
+    };
+
+    // The physics crashes (SIGKILL) mid-run and a new one starts: the demo waits for it,
+    // runs the interrupted trial again from its seed, and finishes every trial.
+    let (run, out) = demo(&d, "demo-1", "40", "30");
+    kill_physics_after(&mut d, 3);
+    // Long enough for the trial in flight to fail (a new physics at once would simply
+    // answer the next reset).
+    std::thread::sleep(Duration::from_millis(1500));
+    d.start_physics("physics-2");
+    let (status, log) = run.wait_exit(Duration::from_secs(240));
+    assert!(status.success(), "{log}");
+    assert!(log.contains("running it again from its seed"), "{log}");
+    let r = rows(&out);
+    let seeds: Vec<u64> = r
+        .iter()
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(seeds, (1..=40).collect::<Vec<u64>>(), "every trial, once");
+    assert!(
+        r.iter().all(|l| l.ends_with(",true") || l.ends_with(",false")),
+        "a reproducible column: {r:?}"
+    );
+
+    // It crashes and nothing comes back: the demo gives up after --recover-s, keeps the
+    // trials it completed (CSV, summary, table) and exits non-zero saying so.
+    let (run, out) = demo(&d, "demo-2", "1000", "2");
+    kill_physics_after(&mut d, 3);
+    let (status, log) = run.wait_exit(Duration::from_secs(120));
+    assert!(!status.success(), "{log}");
+    assert!(log.contains("the demo stopped after"), "{log}");
+    let r = rows(&out);
+    assert!(r.len() >= 3, "the completed trials are kept: {r:?}\n{log}");
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["scenarios"]["throw"]["trials"], r.len(), "{summary}");
+    assert!(
+        log.contains(&format!("stopped after {} completed trials", r.len())),
+        "{log}"
+    );
 }
 
 /// Puts `payloads` on `key` from a client session of the router at `endpoint`.
