@@ -67,14 +67,30 @@ pub struct TestRobot {
     torso: Option<Child>,
 }
 
+/// A port for yarpserver with the block after it free: the name server hands out the
+/// ports after its own to the ports that register, so the block is taken below the
+/// kernel's ephemeral range (32768 and up), where no outgoing connection's port can land
+/// on it (one did, and yarpdev failed with "address conflict").
 fn free_port() -> Result<u16, TestbotError> {
-    let l = TcpListener::bind("127.0.0.1:0").map_err(|e| TestbotError::Start {
+    const BLOCK: u16 = 64;
+    let seed = std::process::id() as u64
+        ^ std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+    for k in 0..200u64 {
+        let start = 10_000
+            + ((seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(k * 1_442_695_040_888_963_407)
+                >> 33)
+                % 20_000) as u16;
+        if (start..start + BLOCK).all(|p| TcpListener::bind(("127.0.0.1", p)).is_ok()) {
+            return Ok(start);
+        }
+    }
+    Err(TestbotError::Start {
         what: "a free port".into(),
-        why: e.to_string(),
-    })?;
-    l.local_addr().map(|a| a.port()).map_err(|e| TestbotError::Start {
-        what: "a free port".into(),
-        why: e.to_string(),
+        why: "no free block of 64 ports in 10000-30000".into(),
     })
 }
 
