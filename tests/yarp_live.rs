@@ -219,6 +219,28 @@ fn record<M: codec::Message + Send + 'static>(
     (log, sub)
 }
 
+/// Plays `count` throws of data/throws.csv with `catchds yarp tracker`, `gap` seconds
+/// apart, to the end.
+fn play_throws(name_server: &str, count: usize, gap: &str) {
+    let status = common::catchds()
+        .args([
+            "yarp",
+            "tracker",
+            "--yarp-name-server",
+            name_server,
+            "--count",
+            &count.to_string(),
+            "--gap",
+            gap,
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "the tracker stand-in failed: {status}");
+}
+
 /// The posture the tests start from: every joint inside the iCub's limits.
 fn home() -> [f64; 16] {
     let limits = catchds_robot::RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();
@@ -535,24 +557,7 @@ fn the_catcher_tracks_reaches_and_closes_over_yarp() {
     plans.lock().unwrap().clear();
     let ns = rig.robot.name_server_addr().to_string();
     let throws = 3;
-    let mut tracker = common::catchds()
-        .args([
-            "yarp",
-            "tracker",
-            "--yarp-name-server",
-            &ns,
-            "--count",
-            &throws.to_string(),
-            "--gap",
-            "4",
-        ])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let status = tracker.wait().unwrap();
-    assert!(status.success());
+    play_throws(&ns, throws, "4");
     std::thread::sleep(Duration::from_millis(500));
     let plans = plans.lock().unwrap().clone();
     // Each throw: tracked, reached for, hand closed, then back to waiting.
@@ -747,23 +752,7 @@ fn ball_observations_come_back_after_the_tracker_restarts() {
     let first = file.throws[0].len();
     for round in 1..=2 {
         // A tracker process plays one throw and exits; the next one is a new process.
-        let status = common::catchds()
-            .args([
-                "yarp",
-                "tracker",
-                "--yarp-name-server",
-                &ns,
-                "--count",
-                "1",
-                "--gap",
-                "0.2",
-            ])
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .status()
-            .unwrap();
-        assert!(status.success());
+        play_throws(&ns, 1, "0.2");
         std::thread::sleep(Duration::from_millis(200));
         let got = balls.lock().unwrap().len();
         assert_eq!(
