@@ -14,7 +14,9 @@
 //! against it: an observation before the first state is refused (its time cannot be
 //! checked), and one stamped more than [`MAX_BALL_LEAD_S`] after the newest state is refused
 //! as from the future. So an observation with a wrong stamp, far ahead or far behind, is
-//! refused and changes nothing, instead of clearing the ball's history. A state stamped
+//! refused and changes nothing, instead of clearing the ball's history. One that may belong
+//! to an episode whose first state is still on the way (older than the ball the catcher
+//! holds, or than the robot's clock allows) is held and judged when the next state comes. A state stamped
 //! earlier than the one before means the other side restarted (a new episode, or the
 //! physics service restarted): the catcher is reset, and leaves from the posture that state
 //! measures (see [`Catcher::reset`]). A state stamped the same as the one the last command
@@ -209,10 +211,15 @@ pub async fn run(
             sample = balls.recv_async() => {
                 let Ok(sample) = sample else { break };
                 match codec::decode::<BallObservation>(&sample.payload().to_bytes()) {
-                    // Before the first joint state, or too old for the robot's clock: the
+                    // Before the first joint state, too old for the robot's clock, or older
+                    // than the ball the catcher holds though before the newest state: the
                     // clock may have restarted (a new episode) with its first state still
-                    // on the way. Judged when the next state arrives.
-                    Ok(obs) if !last_stamp.is_finite() || last_stamp - obs.stamp_s > max_age_s => {
+                    // on the way (the physics service publishes it first, but it may be
+                    // read second). Judged when the next state arrives.
+                    Ok(obs) if !last_stamp.is_finite()
+                        || last_stamp - obs.stamp_s > max_age_s
+                        || (obs.stamp_s < last_stamp
+                            && catcher.last_observation_s().is_some_and(|t| obs.stamp_s <= t)) => {
                         if pending.len() == pending.capacity() {
                             let oldest = pending.remove(0);
                             if let Err(e) = observe_at(&mut catcher, &oldest, last_stamp) {

@@ -525,9 +525,13 @@ fn a_demo_that_loses_the_physics_runs_the_trial_again_or_keeps_what_it_completed
     );
 }
 
-/// Puts `payloads` on `key` from a client session of the router at `endpoint`.
 /// Puts `payloads` on `key` from a client session of its own, `gap` apart.
 fn publish(endpoint: &str, key: &str, payloads: Vec<Vec<u8>>, gap: Duration) {
+    publish_in_turn(endpoint, payloads.into_iter().map(|p| (key.to_string(), p)).collect(), gap);
+}
+
+/// Puts each `(key, payload)` in turn from a client session of its own, `gap` apart.
+fn publish_in_turn(endpoint: &str, puts: Vec<(String, Vec<u8>)>, gap: Duration) {
     common::runtime().block_on(async {
         let file = PathBuf::from(ROOT).join("deploy/client.json5");
         let mut config = zenoh::Config::from_file(&file).unwrap();
@@ -537,12 +541,61 @@ fn publish(endpoint: &str, key: &str, payloads: Vec<Vec<u8>>, gap: Duration) {
         let session = zenoh::open(config).await.unwrap();
         // Let the router tell this session about the controller's subscription.
         tokio::time::sleep(Duration::from_millis(500)).await;
-        for p in payloads {
+        for (key, p) in puts {
             session.put(key, p).await.unwrap();
             tokio::time::sleep(gap).await;
         }
         session.close().await.unwrap();
     });
+}
+
+#[test]
+fn the_first_ball_of_an_episode_read_before_its_first_state_is_kept() {
+    // A realtime physics service restarts its clock on a reset 0.1 s into a run and
+    // publishes the new episode's first state, then its first ball; the controller reads
+    // the ball first. The ball is older than the one the catcher holds but within the
+    // filter's 0.15 s age of the robot's clock, so it is neither stale nor out of order:
+    // the next state says the clock went back, and the ball belongs to the new episode.
+    let port = free_port();
+    let router = spawn_router("episode-start", port);
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut args = vec!["controller", "--robot", "icubSim", "--log", "info"];
+    args.extend(client_args(&endpoint));
+    let mut controller = Proc::spawn("episode-start", "controller", &args);
+    controller.wait_log(Duration::from_secs(120), "came up", |log| {
+        log.contains("controller service up")
+    });
+    let robot = RobotName::new("icubSim").unwrap();
+    let (state_key, ball_key) = (keys::joint_state(&robot), keys::ball_observation(&robot));
+    let state = |t: f64| {
+        let js = JointState::new(t, [0.0; RIGHT_ARM_JOINTS], [0.0; RIGHT_ARM_JOINTS]);
+        (state_key.clone(), codec::encode(&js))
+    };
+    let ball = |t: f64| {
+        let obs = BallObservation::new(t, [-1.5 + t, 0.2, 0.6]);
+        (ball_key.clone(), codec::encode(&obs))
+    };
+    let mut puts = Vec::new();
+    for k in 0..=10 {
+        let t = 0.01 * f64::from(k);
+        puts.extend([state(t), ball(t)]);
+    }
+    // The reset: the new episode's ball read before its state, then the episode goes on.
+    puts.extend([ball(0.0), state(0.0), ball(0.01), state(0.01)]);
+    publish_in_turn(&endpoint, puts, Duration::from_millis(20));
+    // The last ball is taken when the last state comes: then stop and read the counts.
+    std::thread::sleep(Duration::from_millis(500));
+    let (status, log) = controller.terminate();
+    drop(router);
+    assert!(status.success(), "controller: {status}\n{log}");
+    assert!(
+        !log.contains("refused a ball observation"),
+        "the new episode's first ball was refused:\n{log}"
+    );
+    assert!(
+        log.contains("1 episodes, 0 observations and 0 states refused"),
+        "the stats line does not say one new episode and nothing refused:\n{log}"
+    );
 }
 
 /// Observations with wrong stamps put on the controller's input during a run.

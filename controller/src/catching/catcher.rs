@@ -772,6 +772,12 @@ impl Catcher {
         Ok(())
     }
 
+    /// The stamp of the newest ball observation it holds \[s\], if any: one stamped at or
+    /// before it is refused as out of order by [`Catcher::observe_ball`].
+    pub fn last_observation_s(&self) -> Option<f64> {
+        self.filter.last_observation_s()
+    }
+
     /// Gives the catcher the measured joint state (16 board joints).
     pub fn observe_joints(&mut self, js: &JointState) -> Result<(), CatcherError> {
         if js.q.len() != BOARD_DOF || js.q.iter().any(|v| !v.is_finite()) {
