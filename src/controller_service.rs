@@ -119,7 +119,7 @@ fn refuse(
         *c += 1;
         *c
     };
-    if n <= 10 || n.is_multiple_of(100) {
+    if catchds_schemas::throttle::logged(n) {
         tracing::warn!(refused = n, "refused a {what}: {e}");
     }
 }

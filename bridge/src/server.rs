@@ -279,7 +279,7 @@ impl Shared {
 
     fn refused(&self, err: ServiceError) -> ServiceError {
         let n = self.counters.refused.fetch_add(1, Ordering::Relaxed) + 1;
-        if n <= 10 || n.is_multiple_of(100) {
+        if catchds_schemas::throttle::logged(n) {
             tracing::warn!(refused = n, "refused a gym request: {err}");
         }
         err

@@ -352,7 +352,7 @@ impl Node {
             Err(e) => {
                 self.stats.commands_refused += 1;
                 let n = self.stats.commands_refused;
-                if n <= 10 || n.is_multiple_of(100) {
+                if catchds_schemas::throttle::logged(n) {
                     tracing::warn!(
                         refused = n,
                         "refused a right_arm/command ({e}); the last good command stays in force"

@@ -22,6 +22,7 @@ pub mod codec;
 pub mod gym;
 pub mod keys;
 pub mod messages;
+pub mod throttle;
 
 pub use codec::{CodecError, PROTOCOL_VERSION};
 pub use messages::*;

@@ -8,10 +8,11 @@ use std::time::{Duration, Instant};
 
 use catchds_robot::{ARM_DOF, BOARD_DOF};
 use catchds_schemas::messages::JointCommand;
+use catchds_schemas::throttle::logged;
 
 use super::{
     AdapterConfig, AdapterStats, Guard, HAND_DEADBAND_DEG, HOLD_MARGIN, LOCAL_PREFIX, Ports, Reading,
-    SUPERVISE_PERIOD, Shared, throttled,
+    SUPERVISE_PERIOD, Shared,
 };
 use crate::board::{self, Board, BoardError};
 use crate::name::NameServer;
@@ -193,7 +194,7 @@ impl Driver {
         let measured = self.measured();
         let Some(b) = self.board.as_mut() else {
             let n = self.stats.commands_refused.fetch_add(1, Ordering::Relaxed);
-            if throttled(n) {
+            if logged(n) {
                 tracing::warn!("a command refused: the board is not connected");
             }
             return;

@@ -43,6 +43,7 @@ use catchds_robot::{BOARD_DOF, TORSO_DOF};
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{BallObservation, JointCommand, JointState};
+use catchds_schemas::throttle::logged;
 use zenoh::Wait as _;
 
 use crate::board;
@@ -287,11 +288,6 @@ pub fn unix_now_s() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-/// A log line for the first ten events of a kind, then every hundredth.
-pub(crate) fn throttled(count: u64) -> bool {
-    count < 10 || count.is_multiple_of(100)
-}
-
 /// Runs the adapter until `shutdown` completes.
 pub fn run(
     session: &zenoh::Session,
@@ -362,7 +358,7 @@ pub fn run(
                     }
                     Err(e) => {
                         let n = stats.states_dropped.fetch_add(1, Ordering::Relaxed);
-                        if throttled(n) {
+                        if logged(n) {
                             tracing::warn!(from = m.from.as_str(), "a board message refused: {e}");
                         }
                     }
@@ -399,7 +395,7 @@ pub fn run(
                         }
                         Err(e) => {
                             let n = stats.balls_dropped.fetch_add(1, Ordering::Relaxed);
-                            if throttled(n) {
+                            if logged(n) {
                                 tracing::warn!(from = m.from.as_str(), "a ball message refused: {e}");
                             }
                         }
@@ -458,7 +454,7 @@ pub fn run(
                     }
                     Err(e) => {
                         let n = stats.commands_refused.fetch_add(1, Ordering::Relaxed);
-                        if throttled(n) {
+                        if logged(n) {
                             tracing::warn!("a command refused: {e}");
                         }
                     }
