@@ -1,25 +1,6 @@
 //! `catchds`: the one command-line entry point. See `catchds --help` and the README.
 
-mod bench;
-mod bench_dmp;
-mod bench_yarp;
-mod catching;
-mod controller_service;
-mod demo;
-mod demo_plot;
-mod gym_cmd;
-mod kin;
-mod models;
-mod net;
-mod outputs;
-mod physics_cmd;
-mod plot;
-mod progress;
-mod record;
-mod repro;
-mod router;
-mod train;
-mod yarp_cmd;
+mod cli;
 
 use std::io::IsTerminal as _;
 
@@ -41,9 +22,9 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// The main job: the iCub catching balls in the paper's three scenes, over Zenoh.
-    Demo(demo::DemoArgs),
+    Demo(cli::demo::DemoArgs),
     /// The controller service: Algorithm 1 behind the robot's Zenoh keys.
-    Controller(catching::ControllerArgs),
+    Controller(cli::controller::ControllerArgs),
     /// Learn models from data.
     #[command(subcommand)]
     Train(TrainCommand),
@@ -52,7 +33,7 @@ enum Command {
     Bench(BenchCommand),
     /// iCub right-arm kinematics: forward kinematics and IK.
     #[command(subcommand)]
-    Kin(kin::KinCommand),
+    Kin(cli::kin::KinCommand),
     /// Generate data sets (catching demonstrations, observed ball throws).
     #[command(subcommand)]
     Record(RecordCommand),
@@ -60,64 +41,64 @@ enum Command {
     #[command(subcommand)]
     Repro(ReproCommand),
     /// The physics service: the Rapier world behind the robot's Zenoh keys.
-    Physics(physics_cmd::PhysicsArgs),
+    Physics(cli::physics::PhysicsArgs),
     /// One simulated episode in-process, written as a CSV trace (for determinism checks).
-    Sim(physics_cmd::SimArgs),
+    Sim(cli::physics::SimArgs),
     /// A Zenoh router for deployments across machines.
-    Router(router::RouterArgs),
+    Router(cli::router::RouterArgs),
     /// List the catchds services alive on the Zenoh network.
-    Status(net::StatusArgs),
+    Status(cli::status::StatusArgs),
     /// The gymnasium env server: reset/step/spec queryables per env over Zenoh.
-    Gym(gym_cmd::GymArgs),
+    Gym(cli::gym::GymArgs),
     /// The real iCub: its YARP control board and ball tracker behind the robot's Zenoh keys.
-    Yarp(yarp_cmd::YarpArgs),
+    Yarp(cli::yarp::YarpArgs),
 }
 
 #[derive(Debug, Subcommand)]
 enum TrainCommand {
     /// Learn a dynamical system ξ̇ = f(ξ) from demonstrations (SEDS or plain GMR).
-    Ds(train::TrainDsArgs),
+    Ds(cli::train::TrainDsArgs),
     /// Learn the ball's dynamics ẍ = f(ẋ) (Eq. 10) from recorded throws.
-    Ball(catching::TrainBallArgs),
+    Ball(cli::train::TrainBallArgs),
     /// Learn the surfaces a ball rolls on (plane, edge, rolling dynamics) from recordings.
-    Surfaces(catching::TrainSurfacesArgs),
+    Surfaces(cli::train::TrainSurfacesArgs),
 }
 
 #[derive(Debug, Subcommand)]
 enum RecordCommand {
     /// Human-like catching demonstrations of ξ = [x; o; ρ] (synthetic; see the README).
-    Demos(record::RecordDemosArgs),
+    Demos(cli::record::RecordDemosArgs),
     /// Ball throws observed in a physics scene, arm at rest (CSV throw,t,x,y,z).
-    Throws(catching::RecordThrowsArgs),
+    Throws(cli::record::RecordThrowsArgs),
 }
 
 #[derive(Debug, Subcommand)]
 enum ReproCommand {
     /// Fig. 3: DS and DMP timed to a target that jumps twice, in space and in time.
-    Fig3(repro::Fig3Args),
+    Fig3(cli::repro::Fig3Args),
     /// Arrival-time accuracy over wanted durations 0.3–1.5 s with random target jumps.
-    TimingGrid(repro::TimingGridArgs),
+    TimingGrid(cli::repro::TimingGridArgs),
 }
 
 #[derive(Debug, Subcommand)]
 enum BenchCommand {
     /// DS learning on the LASA handwriting set: accuracy and convergence per shape.
-    Lasa(bench::LasaArgs),
+    Lasa(cli::bench::learning::LasaArgs),
     /// EM iteration speed and log-likelihood on a CSV of samples.
-    Gmm(bench::GmmArgs),
+    Gmm(cli::bench::learning::GmmArgs),
     /// Damped-least-squares IK on random reachable targets.
-    Ik(kin::BenchIkArgs),
+    Ik(cli::kin::BenchIkArgs),
     /// One timing-controller step on the 7-D SEDS DS (prediction + λ update).
-    Timing(repro::BenchTimingArgs),
+    Timing(cli::repro::BenchTimingArgs),
     /// One DMP integration step (Eq. 7–9): µs per step.
-    Dmp(bench_dmp::BenchDmpArgs),
+    Dmp(cli::bench::dmp::BenchDmpArgs),
     /// The physics world's 1 ms step on a scene: real-time factor, µs per step.
-    Physics(physics_cmd::BenchPhysicsArgs),
+    Physics(cli::physics::BenchPhysicsArgs),
     /// Ball prediction 0.2/0.4/0.6 s ahead: the learned model against the parabola.
-    Ball(catching::BenchBallArgs),
+    Ball(cli::bench::ball::BenchBallArgs),
     /// `catchds yarp` on a real YARP test robot: state and command latency, a sustained
     /// 50 Hz stream, the watchdog, yarpdev restarts (run it as `make bench-yarp`).
-    Yarp(bench_yarp::BenchYarpArgs),
+    Yarp(cli::bench::yarp::BenchYarpArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -139,13 +120,13 @@ fn main() -> std::process::ExitCode {
         use tracing_subscriber::util::SubscriberInitExt as _;
         let lines = tracing_subscriber::fmt::layer()
             .with_ansi(ansi)
-            .with_writer(|| progress::LogWriter)
+            .with_writer(|| catchds::progress::LogWriter)
             .with_filter(filter);
         // The router reads zenoh's access-control decisions (trace events) to log denials.
         let denials = matches!(cli.command, Command::Router(_)).then(|| {
-            router::DenialLog.with_filter(
+            cli::router::DenialLog.with_filter(
                 tracing_subscriber::filter::Targets::new()
-                    .with_target(router::ACL_TARGET, tracing::Level::TRACE),
+                    .with_target(cli::router::ACL_TARGET, tracing::Level::TRACE),
             )
         });
         tracing_subscriber::registry().with(lines).with(denials).init();
@@ -154,30 +135,30 @@ fn main() -> std::process::ExitCode {
         tracing::warn!("--log {log:?} is not a log filter ({e}); logging at {default_log}");
     }
     let result = match cli.command {
-        Command::Train(TrainCommand::Ds(a)) => train::train_ds(a),
-        Command::Bench(BenchCommand::Lasa(a)) => bench::lasa(a),
-        Command::Bench(BenchCommand::Gmm(a)) => bench::gmm(a),
-        Command::Bench(BenchCommand::Ik(a)) => kin::bench_ik(a),
-        Command::Bench(BenchCommand::Timing(a)) => repro::run_bench_timing(a),
-        Command::Bench(BenchCommand::Dmp(a)) => bench_dmp::bench_dmp(a),
-        Command::Kin(c) => kin::run(c),
-        Command::Record(RecordCommand::Demos(a)) => record::record_demos(a),
-        Command::Repro(ReproCommand::Fig3(a)) => repro::run_fig3(a),
-        Command::Repro(ReproCommand::TimingGrid(a)) => repro::run_timing_grid(a),
-        Command::Bench(BenchCommand::Physics(a)) => physics_cmd::bench_physics(a),
-        Command::Physics(a) => physics_cmd::physics(a),
-        Command::Demo(a) => demo::demo(a),
-        Command::Controller(a) => catching::controller(a),
-        Command::Train(TrainCommand::Ball(a)) => catching::train_ball(a),
-        Command::Train(TrainCommand::Surfaces(a)) => catching::train_surfaces(a),
-        Command::Record(RecordCommand::Throws(a)) => catching::record_throws(a),
-        Command::Bench(BenchCommand::Ball(a)) => catching::bench_ball(a),
-        Command::Bench(BenchCommand::Yarp(a)) => bench_yarp::bench_yarp(a),
-        Command::Sim(a) => physics_cmd::sim(a),
-        Command::Router(a) => router::router(a),
-        Command::Status(a) => net::status(a),
-        Command::Gym(a) => gym_cmd::gym(a),
-        Command::Yarp(a) => yarp_cmd::yarp(a),
+        Command::Train(TrainCommand::Ds(a)) => cli::train::train_ds(a),
+        Command::Bench(BenchCommand::Lasa(a)) => cli::bench::learning::lasa(a),
+        Command::Bench(BenchCommand::Gmm(a)) => cli::bench::learning::gmm(a),
+        Command::Bench(BenchCommand::Ik(a)) => cli::kin::bench_ik(a),
+        Command::Bench(BenchCommand::Timing(a)) => cli::repro::run_bench_timing(a),
+        Command::Bench(BenchCommand::Dmp(a)) => cli::bench::dmp::bench_dmp(a),
+        Command::Kin(c) => cli::kin::run(c),
+        Command::Record(RecordCommand::Demos(a)) => cli::record::record_demos(a),
+        Command::Repro(ReproCommand::Fig3(a)) => cli::repro::run_fig3(a),
+        Command::Repro(ReproCommand::TimingGrid(a)) => cli::repro::run_timing_grid(a),
+        Command::Bench(BenchCommand::Physics(a)) => cli::physics::bench_physics(a),
+        Command::Physics(a) => cli::physics::physics(a),
+        Command::Demo(a) => cli::demo::run(a),
+        Command::Controller(a) => cli::controller::run(a),
+        Command::Train(TrainCommand::Ball(a)) => cli::train::train_ball(a),
+        Command::Train(TrainCommand::Surfaces(a)) => cli::train::train_surfaces(a),
+        Command::Record(RecordCommand::Throws(a)) => cli::record::record_throws(a),
+        Command::Bench(BenchCommand::Ball(a)) => cli::bench::ball::bench_ball(a),
+        Command::Bench(BenchCommand::Yarp(a)) => cli::bench::yarp::bench_yarp(a),
+        Command::Sim(a) => cli::physics::sim(a),
+        Command::Router(a) => cli::router::router(a),
+        Command::Status(a) => cli::status::status(a),
+        Command::Gym(a) => cli::gym::gym(a),
+        Command::Yarp(a) => cli::yarp::yarp(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -15,7 +15,6 @@ use catchds_controller::learning::{Components, SedsParams, fit};
 use catchds_controller::model::{load_ds, save_ds};
 use catchds_controller::object::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
 use catchds_controller::timing::TimedDs;
-use catchds_schemas::keys::RobotName;
 
 /// Default model directory.
 pub const DEFAULT_DIR: &str = "target/models";
@@ -27,6 +26,9 @@ pub const THROWS: &str = "data/throws.csv";
 pub const ROLLS: &str = "data/slope_throws.csv";
 /// Components of the catching DS.
 pub const DS_K: usize = 6;
+/// Fastest contraction of the catching DS \[1/s\]: keeps it non-stiff for the explicit
+/// Euler steps of Δt' = 2 ms even at λ = 8 (h λ r = 0.32).
+pub const MAX_RATE: f64 = 20.0;
 
 fn spinner(msg: &str) -> indicatif::ProgressBar {
     let pb = crate::progress::show(indicatif::ProgressBar::new_spinner());
@@ -49,7 +51,7 @@ pub fn train_ds(demos: &Path) -> anyhow::Result<catchds_controller::learning::Ds
     let params = SedsParams {
         components: Components::Fixed(DS_K),
         seed: 0,
-        max_rate: Some(crate::repro::MAX_RATE),
+        max_rate: Some(MAX_RATE),
         ..SedsParams::default()
     };
     let (ds, _) = fit(&d.relative_to_end(), &params).context("learning the SEDS DS")?;
@@ -165,7 +167,7 @@ pub fn load_or_train(dir: &Path, allow: Uncertified) -> anyhow::Result<CatcherMo
         surfaces.save(&surfaces_path)?;
         pb.finish_with_message(format!(
             "{} → {}",
-            crate::catching::describe_surfaces(&surfaces),
+            describe_surfaces(&surfaces),
             surfaces_path.display()
         ));
         surfaces
@@ -182,31 +184,6 @@ pub enum Uncertified {
     Allowed,
 }
 
-/// `--allow-uncertified`, for the commands that run the catcher on an arm.
-#[derive(Debug, Clone, Copy, Default, clap::Args)]
-pub struct UncertifiedArgs {
-    /// Run a catching DS that has no stability certificate (an unconstrained
-    /// `train ds --method gmr` model, say), with a warning: for experiments in simulation;
-    /// refused with --robot icub.
-    #[arg(long)]
-    pub allow_uncertified: bool,
-}
-
-impl UncertifiedArgs {
-    /// The policy for `robot`: `--allow-uncertified` is refused on the real robot.
-    pub fn policy(self, robot: &RobotName) -> anyhow::Result<Uncertified> {
-        if !self.allow_uncertified {
-            return Ok(Uncertified::Refused);
-        }
-        if robot.as_str() == RobotName::hardware().as_str() {
-            bail!(
-                "--allow-uncertified is refused with --robot {robot}: the real arm only runs a certified DS"
-            );
-        }
-        Ok(Uncertified::Allowed)
-    }
-}
-
 /// The catcher for `models`: [`Catcher::new`], which refuses an uncertified DS, unless the
 /// user allowed one.
 pub fn catcher(models: CatcherModels, cfg: CatcherConfig, allow: Uncertified) -> anyhow::Result<Catcher> {
@@ -219,4 +196,29 @@ pub fn catcher(models: CatcherModels, cfg: CatcherConfig, allow: Uncertified) ->
 /// The model directory: the flag, or the default.
 pub fn dir(flag: &Option<PathBuf>) -> PathBuf {
     flag.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_DIR))
+}
+
+/// One line on learned surfaces.
+pub fn describe_surfaces(surfaces: &Surfaces) -> String {
+    let mut out = String::new();
+    for s in surfaces.as_slice() {
+        let [lo, edge] = s.downhill_m();
+        out += &format!(
+            "surface: {:.1}° plane, {:.2} m long to its edge, rolling model K = {}",
+            s.angle_deg(),
+            edge - lo,
+            s.roll().k()
+        );
+        if let Some(r) = surfaces.report() {
+            out += &format!(
+                " ({} rolling samples of {} recordings, plane RMS {:.1} mm, edge from {} departures ± {:.1} mm)",
+                r.rolling_samples,
+                r.throws,
+                r.plane_rms_m * 1e3,
+                r.edge_estimates,
+                r.edge_mad_m * 1e3
+            );
+        }
+    }
+    out
 }

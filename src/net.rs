@@ -1,118 +1,5 @@
-//! Zenoh session flags shared by every subcommand that opens a session (the same as
-//! zenoh's own examples), and `catchds status`.
-//!
-//! With no flag the session is zenoh's default peer: it listens on an ephemeral TCP port and
-//! finds other catchds processes on this host or LAN by multicast scouting, so nothing has
-//! to be started by hand. `--connect`/`--listen` add explicit endpoints (repeatable),
-//! `--mode` picks peer, client or router, and `--zenoh-config FILE` (or `ZENOH_CONFIG`)
-//! loads a full zenoh json5 configuration first; flags given beside it override it.
-
-use std::path::PathBuf;
-use std::time::Duration;
-
-use anyhow::{Context as _, bail};
-use catchds_schemas::keys;
-
-/// Zenoh session mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Mode {
-    /// Peer-to-peer (the default).
-    Peer,
-    /// Client of a router.
-    Client,
-    /// Router.
-    Router,
-}
-
-impl Mode {
-    fn as_str(self) -> &'static str {
-        match self {
-            Self::Peer => "peer",
-            Self::Client => "client",
-            Self::Router => "router",
-        }
-    }
-}
-
-/// How to reach the Zenoh network.
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct ZenohArgs {
-    /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).
-    #[arg(long = "connect", value_name = "ENDPOINT")]
-    pub connect: Vec<String>,
-    /// Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
-    #[arg(long = "listen", value_name = "ENDPOINT")]
-    pub listen: Vec<String>,
-    /// Zenoh json5 configuration file.
-    #[arg(long = "zenoh-config", value_name = "FILE", env = "ZENOH_CONFIG")]
-    pub zenoh_config: Option<PathBuf>,
-    /// Session mode (default: peer, or what the configuration file says).
-    #[arg(long, value_enum)]
-    pub mode: Option<Mode>,
-}
-
-impl ZenohArgs {
-    /// Whether any flag (or `ZENOH_CONFIG`) was given.
-    pub fn is_set(&self) -> bool {
-        !self.connect.is_empty()
-            || !self.listen.is_empty()
-            || self.zenoh_config.is_some()
-            || self.mode.is_some()
-    }
-
-    /// The zenoh configuration these flags describe.
-    pub fn config(&self) -> anyhow::Result<zenoh::Config> {
-        let mut config = match &self.zenoh_config {
-            Some(path) => zenoh::Config::from_file(path)
-                .map_err(zenoh_error)
-                .with_context(|| format!("reading zenoh configuration {}", path.display()))?,
-            None => zenoh::Config::default(),
-        };
-        if let Some(mode) = self.mode {
-            insert(&mut config, "mode", &format!("{:?}", mode.as_str()))?;
-        }
-        for (flag, endpoints) in [("--connect", &self.connect), ("--listen", &self.listen)] {
-            for e in endpoints {
-                if let Err(why) = e.parse::<zenoh::config::EndPoint>() {
-                    bail!(
-                        "{flag} {e}: not a zenoh endpoint ({}); give PROTOCOL/ADDRESS:PORT, such as tcp/192.168.1.10:7447",
-                        zenoh_error(why)
-                    );
-                }
-            }
-        }
-        if !self.connect.is_empty() {
-            insert(&mut config, "connect/endpoints", &json_list(&self.connect))?;
-        }
-        if !self.listen.is_empty() {
-            insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
-        }
-        // Zenoh's own message for a missing password file does not name it.
-        let key = "transport/auth/usrpwd/dictionary_file";
-        let dictionary = config
-            .get_json(key)
-            .ok()
-            .and_then(|v| serde_json::from_str::<Option<String>>(&v).ok());
-        if let Some(file) = dictionary.flatten()
-            && !std::path::Path::new(&file).is_file()
-        {
-            bail!(
-                "the zenoh configuration's {key} {file:?} does not exist (a relative path is taken from the working directory, {})",
-                std::env::current_dir().map_or_else(|_| "unknown".into(), |d| d.display().to_string())
-            );
-        }
-        Ok(config)
-    }
-
-    /// Opens a session with this configuration.
-    pub async fn open(&self) -> anyhow::Result<zenoh::Session> {
-        let config = self.config()?;
-        zenoh::open(config)
-            .await
-            .map_err(zenoh_error)
-            .context("opening the zenoh session (check the --connect/--listen endpoints, --zenoh-config, and for a secured router the user name and password)")
-    }
-}
+//! Zenoh helpers every service and command shares: errors as a user reads them, the tokio
+//! runtime, and the signal that stops a service.
 
 /// A zenoh error as a user should read it: its message without the ` at …/file.rs:N.`
 /// with which zenoh ends it (the source line of the crate that raised it).
@@ -135,73 +22,6 @@ fn without_source_location(text: &str) -> &str {
     }
 }
 
-fn json_list(items: &[String]) -> String {
-    serde_json::to_string(items).unwrap_or_else(|_| "[]".to_string())
-}
-
-fn insert(config: &mut zenoh::Config, key: &str, json5: &str) -> anyhow::Result<()> {
-    config
-        .insert_json5(key, json5)
-        .map_err(zenoh_error)
-        .with_context(|| format!("setting zenoh config `{key}` to {json5}"))
-}
-
-/// `catchds status`: which catchds services are alive.
-#[derive(Debug, clap::Args)]
-pub struct StatusArgs {
-    #[command(flatten)]
-    zenoh: ZenohArgs,
-    /// How long to wait for answers, in seconds.
-    #[arg(
-        long,
-        default_value_t = 1.0,
-        value_name = "SECONDS",
-        allow_negative_numbers = true
-    )]
-    timeout: f64,
-    /// Print JSON.
-    #[arg(long)]
-    json: bool,
-}
-
-/// Runs `catchds status`.
-pub fn status(args: StatusArgs) -> anyhow::Result<()> {
-    if !(args.timeout.is_finite() && args.timeout > 0.0 && args.timeout <= 3600.0) {
-        anyhow::bail!(
-            "--timeout {}: give a number of seconds above 0, at most 3600",
-            args.timeout
-        );
-    }
-    let rt = runtime()?;
-    rt.block_on(async move {
-        let session = args.zenoh.open().await?;
-        let replies = session
-            .liveliness()
-            .get(keys::alive_all())
-            .timeout(Duration::from_secs_f64(args.timeout))
-            .await
-            .map_err(zenoh_error)?;
-        let mut alive = Vec::new();
-        while let Ok(reply) = replies.recv_async().await {
-            if let Ok(sample) = reply.result() {
-                alive.push(sample.key_expr().as_str().to_string());
-            }
-        }
-        alive.sort();
-        if args.json {
-            println!("{}", serde_json::json!({ "alive": alive }));
-        } else if alive.is_empty() {
-            println!("no catchds service answered within {} s", args.timeout);
-        } else {
-            for a in &alive {
-                println!("{a}");
-            }
-        }
-        session.close().await.map_err(zenoh_error)?;
-        Ok(())
-    })
-}
-
 /// The tokio runtime of every subcommand that opens a Zenoh session: two worker threads
 /// (this project's machines have two cores; Zenoh runs its own threads beside them).
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
@@ -209,6 +29,32 @@ pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .worker_threads(2)
         .enable_all()
         .build()?)
+}
+
+/// Completes on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!("cannot listen for SIGTERM ({e}); only Ctrl-C stops the service");
+                let _ = ctrl_c.await;
+                return;
+            }
+        };
+        tokio::select! {
+            _ = ctrl_c => {},
+            _ = term.recv() => {},
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = ctrl_c.await;
+    }
+    // Every service waits here: the line names the binary, not this module.
+    tracing::info!(target: "catchds", "shutting down");
 }
 
 #[cfg(test)]

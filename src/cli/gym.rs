@@ -11,8 +11,8 @@ use catchds_bridge::server::{self, ServerConfig};
 use catchds_controller::catching::CatcherConfig;
 use catchds_schemas::keys::RobotName;
 
-use crate::net::ZenohArgs;
-use crate::physics_cmd::{load_scenario, shutdown_signal};
+use super::ZenohArgs;
+use catchds::{net::shutdown_signal, scenes::load as load_scenario};
 
 /// Where an env's physics comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -64,7 +64,7 @@ pub struct GymArgs {
     #[arg(long)]
     no_expert: bool,
     #[command(flatten)]
-    uncertified: crate::models::UncertifiedArgs,
+    uncertified: crate::cli::UncertifiedArgs,
 }
 
 /// Runs `catchds gym`.
@@ -80,8 +80,8 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
     let expert = if args.no_expert {
         None
     } else {
-        let models = crate::models::load_or_train(&crate::models::dir(&args.models), uncertified)?;
-        Some(crate::models::catcher(
+        let models = catchds::models::load_or_train(&catchds::models::dir(&args.models), uncertified)?;
+        Some(catchds::models::catcher(
             models,
             CatcherConfig::default(),
             uncertified,
@@ -102,7 +102,7 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
         ..KeysConfig::default()
     };
     let backend = args.backend;
-    let rt = crate::net::runtime()?;
+    let rt = catchds::net::runtime()?;
     rt.block_on(async move {
         let session = args.zenoh.open().await?;
         let stats = match backend {
@@ -113,7 +113,7 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
             "gym: {} resets, {} steps, {} batches, {} requests refused, {} envs reclaimed",
             stats.resets, stats.steps, stats.batches, stats.refused, stats.reclaimed
         );
-        session.close().await.map_err(crate::net::zenoh_error)?;
+        session.close().await.map_err(catchds::net::zenoh_error)?;
         Ok(())
     })
 }

@@ -403,7 +403,7 @@ pub fn bench_ik(args: BenchIkArgs) -> anyhow::Result<()> {
     let pb = if args.json {
         indicatif::ProgressBar::hidden()
     } else {
-        let pb = crate::progress::show(indicatif::ProgressBar::new(2 * n as u64));
+        let pb = catchds::progress::show(indicatif::ProgressBar::new(2 * n as u64));
         pb.set_style(
             indicatif::ProgressStyle::with_template("bench ik [{bar:30}] {pos}/{len} ({elapsed})")
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),

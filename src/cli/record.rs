@@ -2,39 +2,27 @@
 //! human-like ones (`catchds_controller::learning`), or, with `--from-keys`, recorded from
 //! a robot's `right_arm/state` while a person moves its arm (on the iCub, in its compliant
 //! mode, through `catchds yarp`).
+//! (the recorder is [`catchds::record`], which says how the stream is split).
 //!
-//! From the keys, each joint state becomes one sample: the palm position x and direction o
-//! by the forward kinematics (the torso at the posture the catcher's kinematics assume), and
-//! the grasp ρ from the hand joints by Eq. 11 inverted (least squares, `Hand::grasp_of`).
-//! Demonstrations are split at rest: one starts when the palm moves faster than
-//! `--move-speed` (from the last sample before it did) and ends once it has stayed slower
-//! than half that for `--rest-s`, at the first of those slow samples; or, with `--split
-//! key`, at each press of Enter (start, stop, start, …). A state whose clock goes back (a
-//! new episode of the simulation, a restarted adapter) drops the demonstration in progress.
+//! Also `catchds record throws`: ball throws observed in a scene, arm at rest.
 
 use std::io::BufRead as _;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context as _, bail};
-use catchds_controller::learning::{self, Demo, Demos, Table};
-use catchds_robot::hand::{ClosedPreset, Hand};
-use catchds_robot::kinematics::{ArmKinematics, JointVector, with_arm};
-use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, HAND_DOF};
+use catchds::record::{Recorder, Split};
+use catchds::scenes::load as load_scenario;
+use catchds::throws::record_many;
+use catchds_controller::learning::{self, Demos};
+use catchds_robot::kinematics::ArmKinematics;
+use catchds_robot::ArmVersion;
 use catchds_schemas::codec;
 use catchds_schemas::keys::{self, RobotName};
 use catchds_schemas::messages::JointState;
 
-use crate::net::ZenohArgs;
+use super::ZenohArgs;
 
-/// How `--from-keys` splits the stream into demonstrations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Split {
-    /// At rest: a demonstration is a motion between two rests.
-    Rest,
-    /// At each press of Enter.
-    Key,
-}
 
 /// Arguments of `catchds record demos`.
 #[derive(Debug, clap::Args)]
@@ -76,7 +64,7 @@ pub struct RecordDemosArgs {
 
 /// Runs `catchds record demos`.
 pub fn record_demos(args: RecordDemosArgs) -> anyhow::Result<()> {
-    crate::outputs::file("--out", &args.out)?;
+    catchds::outputs::file("--out", &args.out)?;
     if args.from_keys {
         return record_from_keys(args);
     }
@@ -105,147 +93,6 @@ fn write(out: &std::path::Path, d: &Demos) -> anyhow::Result<()> {
     std::fs::write(out, d.to_csv()).with_context(|| format!("writing {}", out.display()))
 }
 
-/// One sample: time and ξ = [x; o; ρ].
-type Sample = (f64, [f64; 7]);
-
-/// Turns joint states into samples and samples into demonstrations.
-pub struct Recorder {
-    kin: ArmKinematics,
-    hand: Hand,
-    base: JointVector,
-    split: Split,
-    move_speed: f64,
-    rest_s: f64,
-    prev: Option<Sample>,
-    current: Vec<Sample>,
-    slow_since: Option<usize>,
-    recording: bool,
-    /// The demonstrations so far.
-    pub demos: Vec<Vec<Sample>>,
-}
-
-impl Recorder {
-    /// A recorder with the iCub's kinematics of `version`.
-    pub fn new(version: ArmVersion, split: Split, move_speed: f64, rest_s: f64) -> Self {
-        Self {
-            kin: ArmKinematics::icub(version),
-            hand: Hand::icub(ClosedPreset::Real),
-            base: JointVector::zeros(),
-            split,
-            move_speed,
-            rest_s,
-            prev: None,
-            current: Vec::new(),
-            slow_since: None,
-            recording: false,
-            demos: Vec::new(),
-        }
-    }
-
-    /// ξ of a joint state.
-    pub fn xi(&self, js: &JointState) -> anyhow::Result<[f64; 7]> {
-        if js.q.len() != BOARD_DOF || js.q.iter().any(|v| !v.is_finite()) {
-            bail!("a joint state without {BOARD_DOF} finite positions");
-        }
-        let pose = self.kin.fk(&with_arm(&self.base, &js.q[..ARM_DOF]));
-        let o = pose.palm_direction();
-        let hand: [f64; HAND_DOF] = std::array::from_fn(|i| js.q[ARM_DOF + i]);
-        let rho = self.hand.grasp_of(&hand)?;
-        let p = pose.position_m;
-        Ok([p.x, p.y, p.z, o.x, o.y, o.z, rho])
-    }
-
-    /// Takes one joint state; true if it completed a demonstration.
-    pub fn push(&mut self, js: &JointState) -> anyhow::Result<bool> {
-        let s = (js.stamp_s, self.xi(js)?);
-        if let Some((t0, _)) = self.prev
-            && s.0 <= t0
-        {
-            if s.0 < t0 && !self.current.is_empty() {
-                tracing::warn!("the state clock went back; the demonstration in progress is dropped");
-            }
-            self.current.clear();
-            self.slow_since = None;
-            self.recording = false;
-            self.prev = (s.0 < t0).then_some(s);
-            return Ok(false);
-        }
-        let prev = self.prev.replace(s);
-        if self.split == Split::Key {
-            if self.recording {
-                self.current.push(s);
-            }
-            return Ok(false);
-        }
-        let Some(prev) = prev else { return Ok(false) };
-        let dt = s.0 - prev.0;
-        let speed = ((0..3).map(|k| (s.1[k] - prev.1[k]).powi(2)).sum::<f64>()).sqrt() / dt;
-        if !self.recording {
-            if speed > self.move_speed {
-                self.recording = true;
-                self.current = vec![prev, s];
-                self.slow_since = None;
-            }
-            return Ok(false);
-        }
-        self.current.push(s);
-        if speed < 0.5 * self.move_speed {
-            let since = *self.slow_since.get_or_insert(self.current.len() - 1);
-            if s.0 - self.current[since].0 >= self.rest_s {
-                self.current.truncate(since + 1);
-                return Ok(self.finish());
-            }
-        } else {
-            self.slow_since = None;
-        }
-        Ok(false)
-    }
-
-    /// Enter pressed (`--split key`): starts or ends a demonstration; true if it ended one.
-    pub fn toggle(&mut self) -> bool {
-        if self.recording {
-            self.finish()
-        } else {
-            self.recording = true;
-            self.current.clear();
-            false
-        }
-    }
-
-    fn finish(&mut self) -> bool {
-        self.recording = false;
-        self.slow_since = None;
-        let d = std::mem::take(&mut self.current);
-        if d.len() >= 3 {
-            self.demos.push(d);
-            true
-        } else {
-            false
-        }
-    }
-
-    /// The demonstrations as a data set (`t` from each one's first sample).
-    pub fn to_demos(&self) -> Demos {
-        let demos = self
-            .demos
-            .iter()
-            .map(|d| Demo {
-                t: d.iter().map(|(t, _)| t - d[0].0).collect(),
-                x: Table {
-                    d: 7,
-                    values: d.iter().flat_map(|(_, x)| x.iter().copied()).collect(),
-                },
-                v: None,
-            })
-            .collect();
-        Demos {
-            columns: ["x", "y", "z", "ox", "oy", "oz", "rho"]
-                .map(String::from)
-                .to_vec(),
-            demos,
-        }
-    }
-}
 
 fn record_from_keys(args: RecordDemosArgs) -> anyhow::Result<()> {
     if !(args.move_speed.is_finite() && args.move_speed > 0.0) {
@@ -257,14 +104,14 @@ fn record_from_keys(args: RecordDemosArgs) -> anyhow::Result<()> {
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
     let mut rec = Recorder::new(args.version, args.split, args.move_speed, args.rest_s);
     let count = args.count.unwrap_or(usize::MAX);
-    let rt = crate::net::runtime()?;
+    let rt = catchds::net::runtime()?;
     let out = args.out.clone();
     rt.block_on(async {
         let session = args.zenoh.open().await?;
         let states = session
             .declare_subscriber(keys::joint_state(&robot))
             .await
-            .map_err(crate::net::zenoh_error)?;
+            .map_err(catchds::net::zenoh_error)?;
         let (keys_tx, mut keys_rx) = tokio::sync::mpsc::unbounded_channel();
         if args.split == Split::Key {
             std::thread::spawn(move || {
@@ -284,7 +131,7 @@ fn record_from_keys(args: RecordDemosArgs) -> anyhow::Result<()> {
             );
         }
         let limit = tokio::time::sleep(Duration::from_secs_f64(args.max_s.unwrap_or(1e9).max(0.0)));
-        let shutdown = crate::physics_cmd::shutdown_signal();
+        let shutdown = catchds::net::shutdown_signal();
         tokio::pin!(limit, shutdown);
         let mut seen = 0u64;
         while rec.demos.len() < count {
@@ -323,7 +170,7 @@ fn record_from_keys(args: RecordDemosArgs) -> anyhow::Result<()> {
         if seen == 0 {
             tracing::warn!("no joint state arrived on {}", keys::joint_state(&robot));
         }
-        session.close().await.map_err(crate::net::zenoh_error)?;
+        session.close().await.map_err(catchds::net::zenoh_error)?;
         anyhow::Ok(())
     })?;
     if rec.demos.is_empty() {
@@ -335,6 +182,42 @@ fn record_from_keys(args: RecordDemosArgs) -> anyhow::Result<()> {
         rec.demos.len(),
         keys::joint_state(&robot),
         out.display()
+    );
+    Ok(())
+}
+/// `catchds record throws`.
+#[derive(Debug, clap::Args)]
+pub struct RecordThrowsArgs {
+    /// Scenario: a built-in name or a TOML file.
+    #[arg(long, default_value = "throw")]
+    scenario: String,
+    /// Number of throws (the paper uses 5–6).
+    #[arg(long, default_value_t = 6)]
+    count: usize,
+    /// Seed of the first throw (throw i uses seed + i).
+    #[arg(long, default_value_t = 2010)]
+    seed: u64,
+    /// CSV to write: `throw,t,x,y,z`, positions as observed.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+
+/// Runs `catchds record throws`.
+pub fn record_throws(args: RecordThrowsArgs) -> anyhow::Result<()> {
+    if args.count == 0 || args.count > 10_000 {
+        bail!("--count {}: give 1..=10000 throws", args.count);
+    }
+    let scenario = load_scenario(&args.scenario)?;
+    catchds::outputs::file("--out", &args.out)?;
+    let (observed, _) = record_many(&scenario, args.count, args.seed)?;
+    observed.save(&args.out)?;
+    eprintln!(
+        "recorded {} throws of `{}` ({} observations) → {}",
+        observed.len(),
+        scenario.name,
+        observed.observations(),
+        args.out.display()
     );
     Ok(())
 }

@@ -17,14 +17,12 @@ use catchds_robot::rng::Rng;
 use nalgebra::SVector;
 use serde::Serialize;
 
-use crate::plot;
+use catchds::plot;
 
 /// ξ = [x; o; ρ].
 type Xi = SVector<f64, 7>;
 
-/// Fastest contraction of the catching DS [1/s]: keeps it non-stiff for the explicit
-/// Euler steps of Δt' = 2 ms even at λ = 8 (h λ r = 0.32).
-pub const MAX_RATE: f64 = 20.0;
+use catchds::models::MAX_RATE;
 
 /// Default demonstration file (`catchds record demos --count 40 --seed 2010`).
 pub const DEFAULT_DEMOS: &str = "data/catch_demos.csv";
@@ -41,7 +39,7 @@ pub struct Models {
 
 /// Trains the 7-D SEDS DS (on the demonstrations relative to their targets) and the DMP.
 pub fn train(demos_path: &Path, k: usize, seed: u64) -> anyhow::Result<Models> {
-    if let Some(why) = crate::models::not_here(demos_path) {
+    if let Some(why) = catchds::models::not_here(demos_path) {
         bail!(
             "{} is {why}, or make it with `catchds record demos`",
             demos_path.display()
@@ -401,7 +399,7 @@ pub fn fig3(models: &Models) -> anyhow::Result<(Fig3, [Run; 4], [Wish; 3])> {
 
 /// Runs `catchds repro fig3`.
 pub fn run_fig3(args: Fig3Args) -> anyhow::Result<()> {
-    crate::outputs::dir("--out", &args.out)?;
+    catchds::outputs::dir("--out", &args.out)?;
     let models = train(&args.demos, args.k, args.seed)?;
     let (fig, runs, wishes) = fig3(&models)?;
     let figure = fig3_figure(&models.demos, &runs, &wishes);
@@ -536,7 +534,7 @@ pub fn run_timing_grid(args: TimingGridArgs) -> anyhow::Result<()> {
     let pb = if args.json {
         indicatif::ProgressBar::hidden()
     } else {
-        crate::progress::show(indicatif::ProgressBar::new((2 * 13 * args.runs) as u64))
+        catchds::progress::show(indicatif::ProgressBar::new((2 * 13 * args.runs) as u64))
     };
     let mut out = serde_json::json!({
         "wanted_s": [0.3, 1.5],

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use tracing::field::{Field, Visit};
 use tracing_subscriber::layer::Context;
 
-use crate::net::ZenohArgs;
+use super::ZenohArgs;
 
 /// `catchds router`.
 #[derive(Debug, clap::Args)]
@@ -31,9 +31,9 @@ pub struct RouterArgs {
 /// Runs the router until SIGINT/SIGTERM.
 pub fn router(mut args: RouterArgs) -> anyhow::Result<()> {
     if args.zenoh.mode.is_none() {
-        args.zenoh.mode = Some(crate::net::Mode::Router);
+        args.zenoh.mode = Some(crate::cli::zenoh_flags::Mode::Router);
     }
-    if args.zenoh.mode != Some(crate::net::Mode::Router) {
+    if args.zenoh.mode != Some(crate::cli::zenoh_flags::Mode::Router) {
         anyhow::bail!("catchds router runs a zenoh router: leave --mode out or give --mode router");
     }
     let config = args.zenoh.config()?;
@@ -43,15 +43,15 @@ pub fn router(mut args: RouterArgs) -> anyhow::Result<()> {
     if acl_on {
         start_denial_writer(usernames(&config));
     }
-    let rt = crate::net::runtime()?;
+    let rt = catchds::net::runtime()?;
     rt.block_on(async move {
         let session = zenoh::open(config)
             .await
-            .map_err(crate::net::zenoh_error)
+            .map_err(catchds::net::zenoh_error)
             .map_err(|e| e.context("opening the zenoh router (check --listen and --zenoh-config)"))?;
         tracing::info!(zid = %session.zid(), access_control = acl_on, "zenoh router up; Ctrl-C or SIGTERM stops it");
-        crate::physics_cmd::shutdown_signal().await;
-        session.close().await.map_err(crate::net::zenoh_error)?;
+        catchds::net::shutdown_signal().await;
+        session.close().await.map_err(catchds::net::zenoh_error)?;
         Ok(())
     })
 }

@@ -1,4 +1,6 @@
-//! `catchds train ds`: learn a DS from a demonstration CSV and write its model file.
+//! `catchds train ds|ball|surfaces`: learn a DS from a demonstration CSV, the ball's
+//! dynamics (Eq. 10) or the surfaces it rolls on from recorded throws, and write the model
+//! file.
 
 use std::path::PathBuf;
 
@@ -7,6 +9,7 @@ use catchds_controller::learning::Demos;
 use catchds_controller::learning::Method;
 use catchds_controller::learning::{Components, SedsParams, fit};
 use catchds_controller::model::save_ds;
+use catchds_controller::object::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
 
 /// Arguments of `catchds train ds`.
 #[derive(Debug, clap::Args)]
@@ -43,7 +46,7 @@ pub struct TrainDsArgs {
 /// Runs `catchds train ds`.
 pub fn train_ds(args: TrainDsArgs) -> anyhow::Result<()> {
     let demos = Demos::read_csv(&args.demos)?;
-    crate::outputs::file("--out", &args.out)?;
+    catchds::outputs::file("--out", &args.out)?;
     tracing::info!(
         demos = demos.demos.len(),
         dim = demos.dim(),
@@ -96,5 +99,84 @@ pub fn train_ds(args: TrainDsArgs) -> anyhow::Result<()> {
         );
         println!("wrote {}", args.out.display());
     }
+    Ok(())
+}
+/// `catchds train ball`.
+#[derive(Debug, clap::Args)]
+pub struct TrainBallArgs {
+    /// Throws CSV `throw,t,x,y,z` (from `catchds record throws`).
+    #[arg(long, value_name = "FILE")]
+    throws: PathBuf,
+    /// Number of Gaussian components; leave it out to choose it by BIC (K ≤ 5).
+    #[arg(long, value_parser = components)]
+    k: Option<usize>,
+    /// Seed of the EM initialisation.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Model file to write.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+/// `train ball --k`: a positive number of components (none given: BIC).
+fn components(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(k) if k > 0 => Ok(k),
+        _ => Err(format!(
+            "{s:?}: give a positive number, or leave --k out to choose K by BIC"
+        )),
+    }
+}
+
+/// Runs `catchds train ball`.
+pub fn train_ball(args: TrainBallArgs) -> anyhow::Result<()> {
+    let throws = Throws::load(&args.throws)?;
+    catchds::outputs::file("--out", &args.out)?;
+    let cfg = BallModelConfig {
+        k: args.k,
+        seed: args.seed,
+        ..BallModelConfig::default()
+    };
+    let model = BallModel::fit(&throws, &cfg)?;
+    model.save(&args.out)?;
+    match model.report() {
+        Some(r) => eprintln!(
+            "ball model: K = {}{} from {} throws ({} samples), log-likelihood {:.3}/sample → {}",
+            r.k,
+            if r.k_by_bic { " (BIC)" } else { "" },
+            r.throws,
+            r.samples,
+            r.loglik_per_sample,
+            args.out.display()
+        ),
+        None => eprintln!("ball model: K = {} → {}", model.k(), args.out.display()),
+    }
+    Ok(())
+}
+
+/// Arguments of `catchds train surfaces`.
+#[derive(Debug, clap::Args)]
+pub struct TrainSurfacesArgs {
+    /// Recordings CSV `throw,t,x,y,z` of a scene where the ball rolls (from `catchds record
+    /// throws --scenario slope`).
+    #[arg(long, value_name = "FILE")]
+    throws: PathBuf,
+    /// The flight model the rolling is told apart from (from `catchds train ball`).
+    #[arg(long, value_name = "FILE")]
+    ball: PathBuf,
+    /// Surface file to write.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+/// Runs `catchds train surfaces`.
+pub fn train_surfaces(args: TrainSurfacesArgs) -> anyhow::Result<()> {
+    let throws = Throws::load(&args.throws)?;
+    let flight = BallModel::load(&args.ball)?;
+    catchds::outputs::file("--out", &args.out)?;
+    let surfaces = Surfaces::fit(&throws, &flight, &SurfaceConfig::default())
+        .with_context(|| format!("learning the surfaces of {}", args.throws.display()))?;
+    surfaces.save(&args.out)?;
+    eprintln!("{} → {}", catchds::models::describe_surfaces(&surfaces), args.out.display());
     Ok(())
 }

@@ -15,7 +15,7 @@ use catchds_yarp::name::NameServer;
 use catchds_yarp::port::OutputPort;
 use catchds_yarp::wire::Envelope;
 
-use crate::net::ZenohArgs;
+use super::ZenohArgs;
 
 /// `catchds yarp`.
 #[derive(Debug, clap::Args)]
@@ -100,7 +100,7 @@ struct TrackerArgs {
     #[command(flatten)]
     name_server: NameServerArgs,
     /// The throws to play.
-    #[arg(long, default_value = crate::models::THROWS)]
+    #[arg(long, default_value = catchds::models::THROWS)]
     throws: PathBuf,
     /// The port to write them on.
     #[arg(long, default_value = "/pf3dTracker/data:o")]
@@ -158,16 +158,16 @@ fn run_adapter(a: AdapterArgs) -> anyhow::Result<()> {
         torso: !a.no_torso,
     };
     tracing::info!(name_server = %ns.addr(), prefix = a.prefix.as_str(), "YARP name server");
-    let rt = crate::net::runtime()?;
+    let rt = catchds::net::runtime()?;
     let session = rt.block_on(a.zenoh.open())?;
     let stats = Arc::new(AdapterStats::default());
     let handle = rt.handle().clone();
     adapter::run(&session, &ns, &cfg, stats.clone(), move || {
-        handle.block_on(crate::physics_cmd::shutdown_signal());
+        handle.block_on(catchds::net::shutdown_signal());
     })?;
     eprintln!("yarp: {}", stats.summary());
     rt.block_on(async { session.close().await })
-        .map_err(crate::net::zenoh_error)?;
+        .map_err(catchds::net::zenoh_error)?;
     Ok(())
 }
 
@@ -190,7 +190,7 @@ fn tracker(a: TrackerArgs) -> anyhow::Result<()> {
         let stop = stop.clone();
         std::thread::spawn(move || {
             if let Ok(rt) = tokio::runtime::Builder::new_current_thread().enable_all().build() {
-                rt.block_on(crate::physics_cmd::shutdown_signal());
+                rt.block_on(catchds::net::shutdown_signal());
             }
             stop.store(true, std::sync::atomic::Ordering::Relaxed);
         });

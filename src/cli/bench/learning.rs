@@ -85,7 +85,7 @@ fn progress(n: usize, show: bool) -> indicatif::ProgressBar {
     if !show {
         return indicatif::ProgressBar::hidden();
     }
-    let pb = crate::progress::show(indicatif::ProgressBar::new(n as u64));
+    let pb = catchds::progress::show(indicatif::ProgressBar::new(n as u64));
     pb.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())

@@ -233,7 +233,7 @@ pub fn bench_yarp(a: BenchYarpArgs) -> anyhow::Result<()> {
     ] {
         zc.insert_json5(k, &v).map_err(|e| anyhow::anyhow!("{e}"))?;
     }
-    let session = zenoh::open(zc).wait().map_err(crate::net::zenoh_error)?;
+    let session = zenoh::open(zc).wait().map_err(catchds::net::zenoh_error)?;
     let robot_name = RobotName::hardware();
     let states: States = Arc::default();
     let s2 = states.clone();
@@ -246,11 +246,11 @@ pub fn bench_yarp(a: BenchYarpArgs) -> anyhow::Result<()> {
             }
         })
         .wait()
-        .map_err(crate::net::zenoh_error)?;
+        .map_err(catchds::net::zenoh_error)?;
     let publisher = session
         .declare_publisher(keys::joint_command(&robot_name))
         .wait()
-        .map_err(crate::net::zenoh_error)?;
+        .map_err(catchds::net::zenoh_error)?;
     let seq = std::cell::Cell::new(0u64);
     let send = |q: [f64; 16]| -> anyhow::Result<()> {
         seq.set(seq.get() + 1);
@@ -258,7 +258,7 @@ pub fn bench_yarp(a: BenchYarpArgs) -> anyhow::Result<()> {
         publisher
             .put(codec::encode(&JointCommand::new(stamp, seq.get(), q)))
             .wait()
-            .map_err(crate::net::zenoh_error)?;
+            .map_err(catchds::net::zenoh_error)?;
         Ok(())
     };
     let limits = catchds_robot::RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();

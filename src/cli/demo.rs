@@ -1,0 +1,167 @@
+//! `catchds demo`: the flags of the main job, checked and named in errors; the trials run in
+//! [`catchds::demo::run`]; the table, the files and the JSON written here.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context as _, bail};
+use catchds::demo::{self, DemoConfig, Services};
+use catchds_controller::catching::CatcherConfig;
+use catchds_schemas::keys::RobotName;
+
+use super::ZenohArgs;
+
+/// `catchds demo`.
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// Scene: throw, slope, wire, all, a comma-separated list of them, or a scenario TOML
+    /// file.
+    #[arg(long, default_value = "all")]
+    scenario: String,
+    /// Seeded trials per scene.
+    #[arg(long, default_value_t = 20, allow_negative_numbers = true)]
+    trials: usize,
+    /// Seed of the first trial (trial i uses seed + i).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Directory for per-trial CSV, summary JSON and PNG plots (without it, no files are
+    /// written).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Run against services already running elsewhere, found through the Zenoh flags
+    /// (`--connect`, `--listen`, `--zenoh-config`, `--mode`; without `--attach` they are
+    /// ignored: the demo runs on its own in-process session).
+    #[arg(long)]
+    attach: bool,
+    /// With `--attach`: when a trial fails because a service went away, wait this long for
+    /// the physics and the controller to come back, then run the trial again from its seed
+    /// (twice at most); failing that, write the trials completed so far and exit non-zero.
+    #[arg(
+        long = "recover-s",
+        default_value_t = 30.0,
+        value_name = "SECONDS",
+        allow_negative_numbers = true
+    )]
+    recover_s: f64,
+    /// Pace the trials at the wall clock (the physics runs its realtime clock).
+    #[arg(long)]
+    realtime: bool,
+    /// Model directory, relative to the working directory (default: target/models; missing
+    /// models are trained from the shipped data/ and written there).
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
+    /// The `{robot}` key segment.
+    #[arg(long, default_value = "icubSim")]
+    robot: String,
+    /// Consecutive "catchable" verdicts before the arm moves: 1 starts at once (a plan
+    /// with the palm tilted beyond 11° waits for 10 anyway); more leaves more uncatchable
+    /// balls alone but starts later and catches fewer (controller/CATCHER.md).
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    accept_ticks: usize,
+    #[command(flatten)]
+    uncertified: super::UncertifiedArgs,
+}
+
+/// Runs `catchds demo`.
+pub fn run(args: DemoArgs) -> anyhow::Result<()> {
+    if args.trials == 0 || args.trials > 100_000 {
+        bail!("--trials {}: give 1..=100000", args.trials);
+    }
+    if args.seed.checked_add(args.trials as u64 - 1).is_none() {
+        bail!(
+            "--seed {} --trials {}: trial i uses seed + i, and the last seed would pass 2^64 - 1; give a seed of at most {}",
+            args.seed,
+            args.trials,
+            u64::MAX - (args.trials as u64 - 1)
+        );
+    }
+    let scenes = demo::scenes(&args.scenario)?;
+    if let Some(dir) = &args.out {
+        catchds::outputs::dir("--out", dir)?;
+    }
+    if !(args.recover_s.is_finite() && (0.0..=3600.0).contains(&args.recover_s)) {
+        bail!("--recover-s {}: give seconds, 0 to 3600", args.recover_s);
+    }
+    if !args.attach && args.zenoh.is_set() {
+        tracing::warn!(
+            "--connect, --listen, --zenoh-config (ZENOH_CONFIG) and --mode apply only with --attach; \
+             this demo runs its own in-process session and ignores them"
+        );
+    }
+    let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
+    let uncertified = args.uncertified.policy(&robot)?;
+    if args.attach && args.uncertified.allow_uncertified {
+        tracing::warn!(
+            "--allow-uncertified applies to the in-process controller; with --attach the attached controller has its own flags"
+        );
+    }
+    let services = if args.attach {
+        Services::Attached {
+            recover: Duration::from_secs_f64(args.recover_s),
+        }
+    } else {
+        Services::InProcess {
+            models: Box::new(catchds::models::load_or_train(
+                &catchds::models::dir(&args.models),
+                uncertified,
+            )?),
+            uncertified,
+        }
+    };
+    let cfg = DemoConfig {
+        scenes,
+        trials: args.trials,
+        seed: args.seed,
+        robot,
+        catcher: CatcherConfig {
+            accept_ticks: args.accept_ticks,
+            ..CatcherConfig::default()
+        },
+        realtime: args.realtime,
+        keep_for_plots: args.out.is_some(),
+    };
+    let rt = catchds::net::runtime()?;
+    let run = rt.block_on(async {
+        let session = if args.attach {
+            args.zenoh.open().await?
+        } else {
+            zenoh::open(demo::embedded_config()?)
+                .await
+                .map_err(catchds::net::zenoh_error)
+                .context("opening the in-process zenoh session")?
+        };
+        let run = demo::run(&session, &cfg, services).await?;
+        session.close().await.map_err(catchds::net::zenoh_error)?;
+        anyhow::Ok(run)
+    })?;
+
+    // The table on stdout, unless stdout carries the JSON.
+    if args.json {
+        eprint!("{}", demo::table(&run.summaries));
+    } else {
+        print!("{}", demo::table(&run.summaries));
+    }
+    if let Some(dir) = &args.out {
+        demo::write(dir, &run)?;
+        eprintln!("wrote {}", dir.display());
+    }
+    if args.json {
+        println!("{}", serde_json::json!({ "scenarios": run.summaries }));
+    }
+    if let Some(e) = run.aborted {
+        let done: usize = run.results.values().map(Vec::len).sum();
+        let kept = args
+            .out
+            .as_ref()
+            .map_or(String::new(), |d| format!(", written to {}", d.display()));
+        return Err(e.context(format!(
+            "the demo stopped after {done} completed trials (reported above{kept})"
+        )));
+    }
+    Ok(())
+}
