@@ -218,7 +218,10 @@ mod tests {
             assert!(!rec.push(js).unwrap());
         }
         assert!(rec.demos.is_empty());
-        assert!(rec.xi(&state(0.0, f64::NAN)).is_err(), "a NaN position is refused");
+        assert!(
+            rec.xi(&state(0.0, f64::NAN)).is_err(),
+            "a NaN position is refused"
+        );
     }
 
     #[test]

@@ -101,7 +101,6 @@ pub fn record_throw(scenario: &Scenario, seed: u64, id: &str) -> anyhow::Result<
     Ok(Recorded { observed, truth })
 }
 
-
 /// Records `count` throws that were observed at least 0.3 s (out-of-reach throws included).
 pub fn record_many(scenario: &Scenario, count: usize, seed: u64) -> anyhow::Result<(Throws, Throws)> {
     let mut observed = Vec::new();

@@ -527,7 +527,11 @@ fn a_demo_that_loses_the_physics_runs_the_trial_again_or_keeps_what_it_completed
 
 /// Puts `payloads` on `key` from a client session of its own, `gap` apart.
 fn publish(endpoint: &str, key: &str, payloads: Vec<Vec<u8>>, gap: Duration) {
-    publish_in_turn(endpoint, payloads.into_iter().map(|p| (key.to_string(), p)).collect(), gap);
+    publish_in_turn(
+        endpoint,
+        payloads.into_iter().map(|p| (key.to_string(), p)).collect(),
+        gap,
+    );
 }
 
 /// Puts each `(key, payload)` in turn from a client session of its own, `gap` apart.

@@ -45,4 +45,3 @@ impl UncertifiedArgs {
         Ok(Uncertified::Allowed)
     }
 }
-

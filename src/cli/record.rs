@@ -15,14 +15,13 @@ use catchds::record::{Recorder, Split};
 use catchds::scenes::load as load_scenario;
 use catchds::throws::record_many;
 use catchds_controller::learning::{self, Demos};
-use catchds_robot::kinematics::ArmKinematics;
 use catchds_robot::ArmVersion;
+use catchds_robot::kinematics::ArmKinematics;
 use catchds_schemas::codec;
 use catchds_schemas::keys::{self, RobotName};
 use catchds_schemas::messages::JointState;
 
 use super::ZenohArgs;
-
 
 /// Arguments of `catchds record demos`.
 #[derive(Debug, clap::Args)]
@@ -92,7 +91,6 @@ fn write(out: &std::path::Path, d: &Demos) -> anyhow::Result<()> {
     }
     std::fs::write(out, d.to_csv()).with_context(|| format!("writing {}", out.display()))
 }
-
 
 fn record_from_keys(args: RecordDemosArgs) -> anyhow::Result<()> {
     if !(args.move_speed.is_finite() && args.move_speed > 0.0) {
@@ -201,7 +199,6 @@ pub struct RecordThrowsArgs {
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
 }
-
 
 /// Runs `catchds record throws`.
 pub fn record_throws(args: RecordThrowsArgs) -> anyhow::Result<()> {

@@ -177,6 +177,10 @@ pub fn train_surfaces(args: TrainSurfacesArgs) -> anyhow::Result<()> {
     let surfaces = Surfaces::fit(&throws, &flight, &SurfaceConfig::default())
         .with_context(|| format!("learning the surfaces of {}", args.throws.display()))?;
     surfaces.save(&args.out)?;
-    eprintln!("{} → {}", catchds::models::describe_surfaces(&surfaces), args.out.display());
+    eprintln!(
+        "{} → {}",
+        catchds::models::describe_surfaces(&surfaces),
+        args.out.display()
+    );
     Ok(())
 }

@@ -12,7 +12,6 @@ use std::path::PathBuf;
 use anyhow::{Context as _, bail};
 use catchds::net::zenoh_error;
 
-
 /// Zenoh session mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Mode {
@@ -113,7 +112,6 @@ impl ZenohArgs {
             .context("opening the zenoh session (check the --connect/--listen endpoints, --zenoh-config, and for a secured router the user name and password)")
     }
 }
-
 
 fn json_list(items: &[String]) -> String {
     serde_json::to_string(items).unwrap_or_else(|_| "[]".to_string())

@@ -507,4 +507,3 @@ impl Catcher {
         self.kin.fk(&self.q_cmd).position_m
     }
 }
-
