@@ -40,7 +40,7 @@ const SEED: u64 = 1;
 ///
 /// With the lockstep handshake as it is (each step waits for the controller's answer to
 /// the last state, each trial waits for the answer to its final state before the next
-/// reset; see src/demo.rs), the runs are not merely close: a multi-process run gives the
+/// reset; see src/demo/mod.rs), the runs are not merely close: a multi-process run gives the
 /// in-process trials one for one (measured: identical per-trial CSVs over 100 seeds,
 /// in-process and across processes, also under CPU load). So 5 points is the figure, not
 /// a noise bound: were the runs independent draws, their success rates (p ≈ 0.4 over

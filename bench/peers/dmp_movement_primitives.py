@@ -30,7 +30,7 @@ DT_S = 0.002
 
 
 def demo(dims: int) -> tuple[np.ndarray, np.ndarray]:
-    """The demonstration `catchds bench dmp` learns from (src/bench_dmp.rs)."""
+    """The demonstration `catchds bench dmp` learns from (src/cli/bench/dmp.rs)."""
     t = np.linspace(0.0, 1.0, 1001)
     s = t / t[-1]
     shape = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
