@@ -88,6 +88,21 @@ pub enum CodecError {
     },
 }
 
+/// Implements [`Message`] for a message type named as its type, with a `version` field, and
+/// the checks in the block: `message!(JointState, self => { finite(…, self.stamp_s) })`.
+macro_rules! message {
+    ($ty:ident, $this:ident => $checks:block) => {
+        impl $crate::codec::Message for $ty {
+            const NAME: &'static str = stringify!($ty);
+            fn version(&self) -> u16 {
+                self.version
+            }
+            fn validate(&$this) -> Result<(), $crate::codec::CodecError> $checks
+        }
+    };
+}
+pub(crate) use message;
+
 /// A message of the catchds protocol: named, versioned and checkable after decoding.
 pub trait Message: Serialize + DeserializeOwned {
     /// Type name used in error messages.

@@ -13,7 +13,7 @@
 //! Errors are Zenoh `reply_err`s carrying a [`crate::ServiceError`].
 
 use crate::PROTOCOL_VERSION;
-use crate::codec::{CodecError, Message};
+use crate::codec::{CodecError, message};
 use crate::keys::EnvId;
 use crate::messages::{Outcome, Phase};
 use serde::{Deserialize, Serialize};
@@ -154,15 +154,9 @@ impl GymReset {
     }
 }
 
-impl Message for GymReset {
-    const NAME: &'static str = "GymReset";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(GymReset, self => {
         check_scenario(Self::NAME, &self.params.scenario)
-    }
-}
+});
 
 /// `catchds/gym/{env}/step`: one 20 ms control period with `action`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -188,15 +182,9 @@ impl GymStep {
     }
 }
 
-impl Message for GymStep {
-    const NAME: &'static str = "GymStep";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(GymStep, self => {
         check_action(Self::NAME, &self.action)
-    }
-}
+});
 
 /// The `info` of a [`Transition`]: deterministic for a seed and an action sequence (no
 /// wall-clock figures here; those are in [`Transition::timing`]).
@@ -299,12 +287,7 @@ pub struct Transition {
     pub timing: Timing,
 }
 
-impl Message for Transition {
-    const NAME: &'static str = "Transition";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(Transition, self => {
         all_finite(Self::NAME, "obs", &self.obs)?;
         // Every number, the info's and the timings' too: the fuzz harness (tests/fuzz.rs)
         // found a NaN distance decoded, which then did not survive re-encoding.
@@ -339,8 +322,7 @@ impl Message for Transition {
             "info.expert_command",
             i.expert_command.as_deref().unwrap_or(&[]),
         )
-    }
-}
+});
 
 fn all_finite(message: &'static str, field: &'static str, v: &[f64]) -> Result<(), CodecError> {
     match v.iter().position(|x| !x.is_finite()) {
@@ -365,15 +347,9 @@ pub struct Released {
     pub episodes: u64,
 }
 
-impl Message for Released {
-    const NAME: &'static str = "Released";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(Released, self => {
         Ok(())
-    }
-}
+});
 
 /// One env of a [`BatchStep`]: exactly one of `action` and `reset`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -402,12 +378,7 @@ pub struct BatchStep {
     pub items: Vec<BatchItem>,
 }
 
-impl Message for BatchStep {
-    const NAME: &'static str = "BatchStep";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(BatchStep, self => {
         if self.items.is_empty() || self.items.len() > MAX_BATCH {
             return Err(invalid(
                 Self::NAME,
@@ -450,8 +421,7 @@ impl Message for BatchStep {
             }
         }
         Ok(())
-    }
-}
+});
 
 /// Float32 values sent as one MessagePack `bin` (little-endian), so that a client reads a
 /// whole batch of observations with one copy (`numpy.frombuffer(data, "<f4")`).
@@ -681,12 +651,7 @@ impl BatchReply {
     }
 }
 
-impl Message for BatchReply {
-    const NAME: &'static str = "BatchReply";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(BatchReply, self => {
         let n = self.env.len();
         let columns = [
             ("episode", self.episode.len()),
@@ -746,8 +711,7 @@ impl Message for BatchReply {
             });
         }
         Ok(())
-    }
-}
+});
 
 /// A `Box` space: one name, bound pair per entry.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -848,15 +812,9 @@ pub struct GymSpec {
     pub status: EnvStatus,
 }
 
-impl Message for GymSpec {
-    const NAME: &'static str = "GymSpec";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(GymSpec, self => {
         Ok(())
-    }
-}
+});
 
 #[cfg(test)]
 mod tests {

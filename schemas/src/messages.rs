@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::codec::{CodecError, Message, PROTOCOL_VERSION, all_finite, finite, length};
+use crate::codec::{CodecError, PROTOCOL_VERSION, all_finite, finite, length, message};
 
 /// Number of joints on the iCub right_arm control board: 7 arm + 9 hand.
 pub const RIGHT_ARM_JOINTS: usize = 16;
@@ -39,19 +39,13 @@ impl JointState {
     }
 }
 
-impl Message for JointState {
-    const NAME: &'static str = "JointState";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(JointState, self => {
         finite(Self::NAME, "stamp_s", self.stamp_s)?;
         length(Self::NAME, "q", &self.q, RIGHT_ARM_JOINTS)?;
         length(Self::NAME, "qdot", &self.qdot, RIGHT_ARM_JOINTS)?;
         all_finite(Self::NAME, "q", &self.q)?;
         all_finite(Self::NAME, "qdot", &self.qdot)
-    }
-}
+});
 
 /// `catchds/{robot}/right_arm/command`: position-direct targets for the 16 joints.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -82,17 +76,11 @@ impl JointCommand {
     }
 }
 
-impl Message for JointCommand {
-    const NAME: &'static str = "JointCommand";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(JointCommand, self => {
         finite(Self::NAME, "stamp_s", self.stamp_s)?;
         length(Self::NAME, "q", &self.q, RIGHT_ARM_JOINTS)?;
         all_finite(Self::NAME, "q", &self.q)
-    }
-}
+});
 
 /// `catchds/{robot}/ball/observation`: one measured ball position. Nothing is published
 /// while the ball is not detected.
@@ -118,16 +106,10 @@ impl BallObservation {
     }
 }
 
-impl Message for BallObservation {
-    const NAME: &'static str = "BallObservation";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(BallObservation, self => {
         finite(Self::NAME, "stamp_s", self.stamp_s)?;
         all_finite(Self::NAME, "position_m", &self.position_m)
-    }
-}
+});
 
 /// Phase of the catcher (Algorithm 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -169,19 +151,13 @@ pub struct CatchPlan {
     pub phase: Phase,
 }
 
-impl Message for CatchPlan {
-    const NAME: &'static str = "CatchPlan";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(CatchPlan, self => {
         finite(Self::NAME, "stamp_s", self.stamp_s)?;
         all_finite(Self::NAME, "target", &self.target)?;
         finite(Self::NAME, "duration_s", self.duration_s)?;
         finite(Self::NAME, "predicted_s", self.predicted_s)?;
         finite(Self::NAME, "lambda", self.lambda)
-    }
-}
+});
 
 /// Most points a [`BallPrediction`] carries.
 pub const MAX_PREDICTION_POINTS: usize = 64;
@@ -215,12 +191,7 @@ impl BallPrediction {
     }
 }
 
-impl Message for BallPrediction {
-    const NAME: &'static str = "BallPrediction";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(BallPrediction, self => {
         finite(Self::NAME, "stamp_s", self.stamp_s)?;
         finite(Self::NAME, "dt_s", self.dt_s)?;
         if self.dt_s <= 0.0 {
@@ -250,8 +221,7 @@ impl Message for BallPrediction {
             }
         }
         Ok(())
-    }
-}
+});
 
 /// Longest scenario name accepted in a [`ResetRequest`].
 pub const MAX_SCENARIO_NAME: usize = 128;
@@ -279,12 +249,7 @@ impl ResetRequest {
     }
 }
 
-impl Message for ResetRequest {
-    const NAME: &'static str = "ResetRequest";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(ResetRequest, self => {
         let ok = !self.scenario.is_empty()
             && self.scenario.len() <= MAX_SCENARIO_NAME
             && self
@@ -303,8 +268,7 @@ impl Message for ResetRequest {
                 ),
             })
         }
-    }
-}
+});
 
 /// `catchds/{robot}/sim/reset` reply: the episode that started.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -322,15 +286,9 @@ pub struct ResetReply {
     pub stamp_s: f64,
 }
 
-impl Message for ResetReply {
-    const NAME: &'static str = "ResetReply";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(ResetReply, self => {
         finite(Self::NAME, "stamp_s", self.stamp_s)
-    }
-}
+});
 
 /// How an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -366,12 +324,7 @@ pub struct EpisodeEvent {
     pub reason: String,
 }
 
-impl Message for EpisodeEvent {
-    const NAME: &'static str = "EpisodeEvent";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(EpisodeEvent, self => {
         finite(Self::NAME, "stamp_s", self.stamp_s)?;
         if let Some(t) = self.contact_time_s {
             finite(Self::NAME, "contact_time_s", t)?;
@@ -383,8 +336,7 @@ impl Message for EpisodeEvent {
             finite(Self::NAME, "ball_speed_at_contact_mps", v)?;
         }
         Ok(())
-    }
-}
+});
 
 /// Longest lockstep step accepted in one [`StepRequest`]: 500 control periods (10 s).
 pub const MAX_STEP_PERIODS: u32 = 500;
@@ -425,12 +377,7 @@ impl StepRequest {
     }
 }
 
-impl Message for StepRequest {
-    const NAME: &'static str = "StepRequest";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(StepRequest, self => {
         if self.periods == 0 || self.periods > MAX_STEP_PERIODS {
             return Err(CodecError::Invalid {
                 message: Self::NAME,
@@ -445,8 +392,7 @@ impl Message for StepRequest {
             finite(Self::NAME, "after_command_stamp_s", t)?;
         }
         Ok(())
-    }
-}
+});
 
 /// `catchds/{robot}/sim/step` reply: where the simulation is after the step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -467,15 +413,9 @@ pub struct StepReply {
     pub command_late: bool,
 }
 
-impl Message for StepReply {
-    const NAME: &'static str = "StepReply";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(StepReply, self => {
         finite(Self::NAME, "stamp_s", self.stamp_s)
-    }
-}
+});
 
 /// What kind of request a service refused (the `kind` of a [`ServiceError`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -525,12 +465,6 @@ impl std::fmt::Display for ServiceError {
 
 impl std::error::Error for ServiceError {}
 
-impl Message for ServiceError {
-    const NAME: &'static str = "ServiceError";
-    fn version(&self) -> u16 {
-        self.version
-    }
-    fn validate(&self) -> Result<(), CodecError> {
+message!(ServiceError, self => {
         Ok(())
-    }
-}
+});
