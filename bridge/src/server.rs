@@ -635,6 +635,20 @@ pub(crate) fn payload(query: &Query) -> Vec<u8> {
         .unwrap_or_default()
 }
 
+/// Declares a queryable on `key` whose queries `answer` replies to in the callback.
+async fn answering(
+    session: &Session,
+    key: String,
+    what: &'static str,
+    answer: impl Fn(&Query) + Send + Sync + 'static,
+) -> Result<zenoh::query::Queryable<()>, StartError> {
+    session
+        .declare_queryable(key)
+        .callback(move |q| answer(&q))
+        .await
+        .map_err(zerr(what))
+}
+
 fn answer_now(query: &Query, result: Result<Vec<u8>, ServiceError>) {
     use zenoh::Wait as _;
     let sent = match result {
@@ -661,34 +675,22 @@ async fn serve_env(
 ) -> Result<(), StartError> {
     let id = shared.slots[i].id.clone();
     let s = shared.clone();
-    let _resets = session
-        .declare_queryable(keys::gym_reset(&id))
-        .callback(move |q| {
-            let started = Instant::now();
-            let r = s.reset(i, &payload(&q), started);
-            answer_now(&q, r);
-        })
-        .await
-        .map_err(zerr("queryable gym reset"))?;
+    let _resets = answering(&session, keys::gym_reset(&id), "queryable gym reset", move |q| {
+        let started = Instant::now();
+        answer_now(q, s.reset(i, &payload(q), started));
+    })
+    .await?;
     let s = shared.clone();
-    let _steps = session
-        .declare_queryable(keys::gym_step(&id))
-        .callback(move |q| {
-            let started = Instant::now();
-            let r = s.step(i, &payload(&q), started);
-            answer_now(&q, r);
-        })
-        .await
-        .map_err(zerr("queryable gym step"))?;
+    let _steps = answering(&session, keys::gym_step(&id), "queryable gym step", move |q| {
+        let started = Instant::now();
+        answer_now(q, s.step(i, &payload(q), started));
+    })
+    .await?;
     let s = shared.clone();
-    let _specs = session
-        .declare_queryable(keys::gym_spec(&id))
-        .callback(move |q| {
-            let r = s.spec(i);
-            answer_now(&q, Ok(r));
-        })
-        .await
-        .map_err(zerr("queryable gym spec"))?;
+    let _specs = answering(&session, keys::gym_spec(&id), "queryable gym spec", move |q| {
+        answer_now(q, Ok(s.spec(i)));
+    })
+    .await?;
     let name = ServiceName::new(&format!("gym-{id}")).map_err(|e| StartError::Config(e.to_string()))?;
     let _token = session
         .liveliness()

@@ -274,33 +274,32 @@ pub fn dh_table(version: ArmVersion) -> [DhLink; CHAIN_DOF] {
 /// iKin's built-in limits for `version` (iKinFwd.cpp), chain order. iKin replaces them with
 /// the control-board limits when it connects to a robot.
 pub fn ikin_limits(version: ArmVersion) -> [JointLimit; CHAIN_DOF] {
-    let l = JointLimit::from_deg;
-    match version {
+    degrees(match version {
         ArmVersion::V1 | ArmVersion::V2 => [
-            l(-22.0, 84.0),
-            l(-39.0, 39.0),
-            l(-59.0, 59.0),
-            l(-95.5, 5.0),
-            l(0.0, 160.8),
-            l(-37.0, 100.0),
-            l(5.5, 106.0),
-            l(-50.0, 50.0),
-            l(-65.0, 10.0),
-            l(-25.0, 25.0),
+            (-22.0, 84.0),
+            (-39.0, 39.0),
+            (-59.0, 59.0),
+            (-95.5, 5.0),
+            (0.0, 160.8),
+            (-37.0, 100.0),
+            (5.5, 106.0),
+            (-50.0, 50.0),
+            (-65.0, 10.0),
+            (-25.0, 25.0),
         ],
         ArmVersion::V3 => [
-            l(-20.0, 20.0),
-            l(-40.0, 40.0),
-            l(-20.0, 60.0),
-            l(-90.0, 2.0),
-            l(-5.0, 140.0),
-            l(-45.0, 80.0),
-            l(-5.0, 110.0),
-            l(-60.0, 60.0),
-            l(-70.0, 25.0),
-            l(-15.0, 35.0),
+            (-20.0, 20.0),
+            (-40.0, 40.0),
+            (-20.0, 60.0),
+            (-90.0, 2.0),
+            (-5.0, 140.0),
+            (-45.0, 80.0),
+            (-5.0, 110.0),
+            (-60.0, 60.0),
+            (-70.0, 25.0),
+            (-15.0, 35.0),
         ],
-    }
+    })
 }
 
 /// Control-board limits of the real robot iCubErzelli02 (robots-configuration
@@ -309,19 +308,23 @@ pub fn ikin_limits(version: ArmVersion) -> [JointLimit; CHAIN_DOF] {
 /// −95.5..8°, roll 0..160°, yaw −32..80°, elbow 15..106°, wrist pro-supination −60..60°,
 /// pitch −70..25°, yaw −15..35°. Limits differ per robot: load your robot's from a file.
 pub fn control_board_limits() -> [JointLimit; CHAIN_DOF] {
-    let l = JointLimit::from_deg;
-    [
-        l(-20.0, 70.0),
-        l(-30.0, 30.0),
-        l(-50.0, 50.0),
-        l(-95.5, 8.0),
-        l(0.0, 160.0),
-        l(-32.0, 80.0),
-        l(15.0, 106.0),
-        l(-60.0, 60.0),
-        l(-70.0, 25.0),
-        l(-15.0, 35.0),
-    ]
+    degrees([
+        (-20.0, 70.0),
+        (-30.0, 30.0),
+        (-50.0, 50.0),
+        (-95.5, 8.0),
+        (0.0, 160.0),
+        (-32.0, 80.0),
+        (15.0, 106.0),
+        (-60.0, 60.0),
+        (-70.0, 25.0),
+        (-15.0, 35.0),
+    ])
+}
+
+/// Limits from (lower, upper) pairs in degrees.
+fn degrees(pairs: [(f64, f64); CHAIN_DOF]) -> [JointLimit; CHAIN_DOF] {
+    pairs.map(|(lo, hi)| JointLimit::from_deg(lo, hi))
 }
 
 /// Chain joint names (control boards and the official URDF agree on them).
