@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 LASA   := target/lasa
 CARGO  ?= cargo
 
-.PHONY: test venv lasa fmt-check clippy rust-test py-test release-check netns yarp yarp-test bench bench-peers bench-gym bench-yarp demo clean-venv
+.PHONY: test venv lasa openssl fmt-check clippy rust-test py-test release-check netns yarp yarp-test bench bench-peers bench-gym bench-yarp demo clean-venv
 
 test: fmt-check clippy lasa rust-test py-test release-check netns yarp-test
 
@@ -31,8 +31,13 @@ fmt-check:
 clippy:
 	$(CARGO) clippy --workspace --all-targets --locked -- -D warnings
 
-rust-test: lasa
+rust-test: lasa openssl
 	$(CARGO) test --workspace --locked
+
+# tests/secured_tls.rs makes its certificates with the openssl CLI (Debian's `openssl`,
+# installed if missing: root only).
+openssl:
+	@command -v openssl >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openssl >/dev/null; }
 
 py-test: venv
 	$(PY) -m pytest -q tests/python

@@ -48,6 +48,17 @@ pub struct ZenohArgs {
     /// Session mode (default: peer, or what the configuration file says).
     #[arg(long, value_enum)]
     pub mode: Option<Mode>,
+    /// Mutual TLS on `tls/` endpoints: the certificate authority (PEM) that signs every
+    /// certificate of the deployment; peers without a certificate it signed get no link
+    /// (deploy/secured/tls/make_certs.sh makes a test one). Needs --tls-cert and --tls-key.
+    #[arg(long = "tls-ca", value_name = "FILE", requires_all = ["tls_cert", "tls_key"])]
+    pub tls_ca: Option<PathBuf>,
+    /// This process's certificate (PEM), signed by --tls-ca.
+    #[arg(long = "tls-cert", value_name = "FILE", requires = "tls_ca")]
+    pub tls_cert: Option<PathBuf>,
+    /// This process's private key (PEM).
+    #[arg(long = "tls-key", value_name = "FILE", requires = "tls_ca")]
+    pub tls_key: Option<PathBuf>,
 }
 
 impl ZenohArgs {
@@ -57,6 +68,7 @@ impl ZenohArgs {
             || !self.listen.is_empty()
             || self.zenoh_config.is_some()
             || self.mode.is_some()
+            || self.tls_ca.is_some()
     }
 
     /// The zenoh configuration these flags describe.
@@ -85,6 +97,27 @@ impl ZenohArgs {
         }
         if !self.listen.is_empty() {
             insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
+        }
+        if let (Some(ca), Some(cert), Some(key)) = (&self.tls_ca, &self.tls_cert, &self.tls_key) {
+            for (flag, file) in [("--tls-ca", ca), ("--tls-cert", cert), ("--tls-key", key)] {
+                if !file.is_file() {
+                    bail!("{flag} {}: no such file", file.display());
+                }
+            }
+            let path = |p: &PathBuf| serde_json::to_string(&p.display().to_string()).unwrap_or_default();
+            // The same certificate on both sides of every link: a router both accepts and
+            // opens links, a peer too, a client only opens them.
+            for (k, v) in [
+                ("root_ca_certificate", path(ca)),
+                ("listen_certificate", path(cert)),
+                ("listen_private_key", path(key)),
+                ("connect_certificate", path(cert)),
+                ("connect_private_key", path(key)),
+                ("enable_mtls", "true".to_string()),
+                ("verify_name_on_connect", "true".to_string()),
+            ] {
+                insert(&mut config, &format!("transport/link/tls/{k}"), &v)?;
+            }
         }
         // Zenoh's own message for a missing password file does not name it.
         let key = "transport/auth/usrpwd/dictionary_file";
