@@ -49,10 +49,10 @@ use anyhow::Context as _;
 use catchds_controller::catching::{CatcherConfig, CatcherModels};
 use catchds_physics::scenario::Scenario;
 use catchds_physics::service::{Clock, ServiceConfig};
-use catchds_schemas::keys::{self, RobotName};
+use catchds_schemas::keys::RobotName;
 use zenoh::Session;
 
-use crate::controller_service::{self, ControllerConfig, ControllerStats};
+use crate::controller_service::{self, ControllerConfig, ControllerStats, SharedStats};
 use crate::models::Uncertified;
 use trial::{Wire, run_trial, trial_metrics, wait_alive};
 
@@ -114,63 +114,78 @@ impl DemoRun {
     }
 }
 
+/// The tasks of the in-process services, stopped by a `true` on the watch channel.
+type Tasks = Vec<tokio::task::JoinHandle<anyhow::Result<()>>>;
+
+/// Starts the physics and the controller services on `session` as tasks, if `services`
+/// says they run in-process; returns the tasks and, for attached services, how long to wait
+/// for a lost one.
+fn start_services(
+    session: &Session,
+    cfg: &DemoConfig,
+    services: Services,
+    stats: &SharedStats,
+    stop: &tokio::sync::watch::Receiver<bool>,
+) -> (Tasks, Option<Duration>) {
+    let (models, uncertified) = match services {
+        Services::Attached { recover } => return (Vec::new(), Some(recover)),
+        Services::InProcess { models, uncertified } => (models, uncertified),
+    };
+    let mut pcfg = ServiceConfig::new(cfg.scenes[0].clone());
+    pcfg.robot = cfg.robot.clone();
+    pcfg.clock = if cfg.realtime {
+        Clock::Realtime
+    } else {
+        Clock::Lockstep
+    };
+    pcfg.extra_scenarios = cfg.scenes.clone();
+    pcfg.auto_reset_s = None;
+    pcfg.seed = cfg.seed;
+    let mut tasks: Tasks = Vec::new();
+    let s = session.clone();
+    let mut rx = stop.clone();
+    tasks.push(tokio::spawn(async move {
+        catchds_physics::service::run(&s, pcfg, async move {
+            let _ = rx.wait_for(|v| *v).await;
+        })
+        .await
+        .map(|_| ())
+        .map_err(anyhow::Error::from)
+    }));
+    let ccfg = ControllerConfig {
+        robot: cfg.robot.clone(),
+        models: *models,
+        catcher: cfg.catcher,
+        uncertified,
+    };
+    let s = session.clone();
+    let st = stats.clone();
+    let mut rx = stop.clone();
+    tasks.push(tokio::spawn(async move {
+        controller_service::run(&s, ccfg, st, async move {
+            let _ = rx.wait_for(|v| *v).await;
+        })
+        .await
+    }));
+    (tasks, None)
+}
+
+/// Waits up to `wait` for the physics and the controller services' liveliness tokens.
+async fn wait_for_services(session: &Session, robot: &RobotName, wait: Duration) -> anyhow::Result<()> {
+    wait_alive(session, robot, "physics", wait).await?;
+    wait_alive(session, robot, "controller", wait).await
+}
+
 /// Runs the trials of `cfg` on `session` against `services`. An error before the first
 /// trial (a service that never came up) is returned; one during the trials ends the run,
 /// which is returned with what it completed and [`DemoRun::aborted`] set.
 pub async fn run(session: &Session, cfg: &DemoConfig, services: Services) -> anyhow::Result<DemoRun> {
     let judge = Judge::new(cfg.catcher.catch)?;
-    let robot = &cfg.robot;
     let stats = Arc::new(Mutex::new(ControllerStats::default()));
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let mut tasks = Vec::new();
-    let recover = match services {
-        Services::Attached { recover } => Some(recover),
-        Services::InProcess { models, uncertified } => {
-            let mut pcfg = ServiceConfig::new(cfg.scenes[0].clone());
-            pcfg.robot = robot.clone();
-            pcfg.clock = if cfg.realtime {
-                Clock::Realtime
-            } else {
-                Clock::Lockstep
-            };
-            pcfg.extra_scenarios = cfg.scenes.clone();
-            pcfg.auto_reset_s = None;
-            pcfg.seed = cfg.seed;
-            let s = session.clone();
-            let mut rx = stop_rx.clone();
-            tasks.push(tokio::spawn(async move {
-                catchds_physics::service::run(&s, pcfg, async move {
-                    let _ = rx.wait_for(|v| *v).await;
-                })
-                .await
-                .map(|_| ())
-                .map_err(anyhow::Error::from)
-            }));
-            let ccfg = ControllerConfig {
-                robot: robot.clone(),
-                models: *models,
-                catcher: cfg.catcher,
-                uncertified,
-            };
-            let s = session.clone();
-            let st = stats.clone();
-            let mut rx = stop_rx.clone();
-            tasks.push(tokio::spawn(async move {
-                controller_service::run(&s, ccfg, st, async move {
-                    let _ = rx.wait_for(|v| *v).await;
-                })
-                .await
-            }));
-            None
-        }
-    };
-    let attach = recover.is_some();
-    let wait = Duration::from_secs(if attach { 10 } else { 30 });
-    let alive = async {
-        wait_alive(session, robot, "physics", wait).await?;
-        wait_alive(session, robot, "controller", wait).await
-    };
-    if let Err(e) = alive.await {
+    let (mut tasks, recover) = start_services(session, cfg, services, &stats, &stop_rx);
+    let wait = Duration::from_secs(if recover.is_some() { 10 } else { 30 });
+    if let Err(e) = wait_for_services(session, &cfg.robot, wait).await {
         // An in-process service that stopped says why better than its silence does.
         for task in tasks.iter_mut().filter(|t| t.is_finished()) {
             if let Ok(Err(why)) = task.await {
@@ -179,92 +194,23 @@ pub async fn run(session: &Session, cfg: &DemoConfig, services: Services) -> any
         }
         return Err(e);
     }
-    let z = crate::net::zenoh_error::<zenoh::Error>;
-    // Deep queues: they are drained once per trial, and a full FIFO would block the
-    // publisher (the physics service) until it is drained.
-    let fifo = || zenoh::handlers::FifoChannel::new(1 << 16);
-    let wire = Wire {
-        events: session
-            .declare_subscriber(keys::sim_events(robot))
-            .with(fifo())
-            .await
-            .map_err(z)?,
-        plans: session
-            .declare_subscriber(keys::catch_plan(robot))
-            .with(fifo())
-            .await
-            .map_err(z)?,
-        predictions: session
-            .declare_subscriber(keys::catch_prediction(robot))
-            .with(fifo())
-            .await
-            .map_err(z)?,
-        states: session
-            .declare_subscriber(keys::joint_state(robot))
-            .with(fifo())
-            .await
-            .map_err(z)?,
-        commands: session
-            .declare_subscriber(keys::joint_command(robot))
-            .with(fifo())
-            .await
-            .map_err(z)?,
-    };
+    let wire = Wire::declare(session, &cfg.robot).await?;
     let mut results: BTreeMap<String, Vec<TrialRecord>> = BTreeMap::new();
     let mut summaries = BTreeMap::new();
     // A trial that could not be run, even after waiting for the services (`--attach`):
     // the run stops there, and what was completed is still reported.
     let mut aborted: Option<anyhow::Error> = None;
     for scenario in &cfg.scenes {
-        let pb = crate::progress::show(indicatif::ProgressBar::new(cfg.trials as u64));
-        pb.set_style(
-            indicatif::ProgressStyle::with_template("{msg:>8} [{bar:30}] {pos}/{len} {elapsed_precise}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        pb.set_message(scenario.name.clone());
         let ticks_before = stats.lock().unwrap_or_else(|p| p.into_inner()).tick_us.len();
-        let mut rows = Vec::with_capacity(cfg.trials);
-        for i in 0..cfg.trials {
-            let seed = cfg.seed + i as u64;
-            let truth = judge.truth(scenario, seed)?;
-            let keep = cfg.keep_for_plots && i < plot::SHOWN;
-            let what = || format!("trial {} of `{}` (seed {seed})", i + 1, scenario.name);
-            let mut attempt = 0;
-            let ran = loop {
-                match run_trial(session, robot, &wire, scenario, seed, cfg.realtime, keep).await {
-                    Ok(x) => break Some(x),
-                    Err(e) => match recover {
-                        Some(recover) if attempt < 2 => {
-                            attempt += 1;
-                            // (Logs are drawn above the bar by progress::LogWriter.)
-                            tracing::warn!(
-                                "{}: {e:#}; waiting up to {} s for the physics and the controller, then running it again from its seed",
-                                what(),
-                                recover.as_secs_f64()
-                            );
-                            let back = async {
-                                wait_alive(session, robot, "physics", recover).await?;
-                                wait_alive(session, robot, "controller", recover).await
-                            };
-                            if let Err(why) = back.await {
-                                aborted = Some(e.context(what()).context(format!("{why:#}")));
-                                break None;
-                            }
-                        }
-                        _ => {
-                            aborted = Some(e.context(what()));
-                            break None;
-                        }
-                    },
-                }
-            };
-            let Some((seen, end)) = ran else { break };
-            let trial = trial_metrics(&scenario.name, seed, &truth, &seen, end);
-            rows.push((trial, truth, seen));
-            pb.inc(1);
-        }
-        pb.finish_and_clear();
-        let ticks: Vec<f64> = if attach {
+        let scene = Scene {
+            session,
+            cfg,
+            wire: &wire,
+            judge: &judge,
+            recover,
+        };
+        let rows = scene.run(scenario, &mut aborted).await?;
+        let ticks: Vec<f64> = if recover.is_some() {
             Vec::new()
         } else {
             stats.lock().unwrap_or_else(|p| p.into_inner()).tick_us[ticks_before..].to_vec()
@@ -293,6 +239,73 @@ pub async fn run(session: &Session, cfg: &DemoConfig, services: Services) -> any
         summaries,
         aborted,
     })
+}
+
+/// What the trials of one scene run with.
+struct Scene<'a> {
+    session: &'a Session,
+    cfg: &'a DemoConfig,
+    wire: &'a Wire,
+    judge: &'a Judge,
+    /// How long to wait for a lost service (attached services only).
+    recover: Option<Duration>,
+}
+
+impl Scene<'_> {
+    /// The trials of `scenario`, with a progress bar. A trial that fails is run again from
+    /// its seed once the services are back (attached services, twice at most); failing
+    /// that, `aborted` says why and the trials before it are returned.
+    async fn run(
+        &self,
+        scenario: &Scenario,
+        aborted: &mut Option<anyhow::Error>,
+    ) -> anyhow::Result<Vec<TrialRecord>> {
+        let (cfg, robot) = (self.cfg, &self.cfg.robot);
+        let pb = crate::progress::show(indicatif::ProgressBar::new(cfg.trials as u64));
+        pb.set_style(
+            indicatif::ProgressStyle::with_template("{msg:>8} [{bar:30}] {pos}/{len} {elapsed_precise}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        pb.set_message(scenario.name.clone());
+        let mut rows = Vec::with_capacity(cfg.trials);
+        for i in 0..cfg.trials {
+            let seed = cfg.seed + i as u64;
+            let truth = self.judge.truth(scenario, seed)?;
+            let keep = cfg.keep_for_plots && i < plot::SHOWN;
+            let what = || format!("trial {} of `{}` (seed {seed})", i + 1, scenario.name);
+            let mut attempt = 0;
+            let ran = loop {
+                match run_trial(self.session, robot, self.wire, scenario, seed, cfg.realtime, keep).await {
+                    Ok(x) => break Some(x),
+                    Err(e) => match self.recover {
+                        Some(recover) if attempt < 2 => {
+                            attempt += 1;
+                            // (Logs are drawn above the bar by progress::LogWriter.)
+                            tracing::warn!(
+                                "{}: {e:#}; waiting up to {} s for the physics and the controller, then running it again from its seed",
+                                what(),
+                                recover.as_secs_f64()
+                            );
+                            if let Err(why) = wait_for_services(self.session, robot, recover).await {
+                                *aborted = Some(e.context(what()).context(format!("{why:#}")));
+                                break None;
+                            }
+                        }
+                        _ => {
+                            *aborted = Some(e.context(what()));
+                            break None;
+                        }
+                    },
+                }
+            };
+            let Some((seen, end)) = ran else { break };
+            let trial = trial_metrics(&scenario.name, seed, &truth, &seen, end);
+            rows.push((trial, truth, seen));
+            pb.inc(1);
+        }
+        pb.finish_and_clear();
+        Ok(rows)
+    }
 }
 
 /// The Zenoh configuration of the in-process session: a peer with no listener, no

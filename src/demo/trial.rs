@@ -171,6 +171,28 @@ pub(crate) struct Wire {
     pub(crate) commands: Fifo,
 }
 
+impl Wire {
+    /// Subscribes to what a trial watches on `robot`'s keys. Deep queues: they are drained
+    /// once per trial, and a full FIFO would block the publisher (the physics service)
+    /// until it is drained.
+    pub(crate) async fn declare(session: &Session, robot: &RobotName) -> anyhow::Result<Self> {
+        let sub = |key: String| async move {
+            session
+                .declare_subscriber(key)
+                .with(zenoh::handlers::FifoChannel::new(1 << 16))
+                .await
+                .map_err(crate::net::zenoh_error)
+        };
+        Ok(Self {
+            events: sub(keys::sim_events(robot)).await?,
+            plans: sub(keys::catch_plan(robot)).await?,
+            predictions: sub(keys::catch_prediction(robot)).await?,
+            states: sub(keys::joint_state(robot)).await?,
+            commands: sub(keys::joint_command(robot)).await?,
+        })
+    }
+}
+
 /// Waits until `sub` delivers a command stamped at or after `stamp_s`; false on timeout.
 async fn command_seen(sub: &Fifo, stamp_s: f64, timeout: Duration) -> bool {
     let deadline = tokio::time::Instant::now() + timeout;
