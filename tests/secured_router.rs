@@ -9,20 +9,10 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Child, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
 use catchds_schemas::keys::{self, RobotName};
-
-/// The router process, killed when dropped.
-struct Router(Child);
-
-impl Drop for Router {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 /// A session from the shipped client configuration, as `user` with `password` (none: the
 /// configuration without its credentials).
@@ -54,21 +44,6 @@ async fn client(port: u16, login: Option<(&str, &str)>) -> zenoh::Result<zenoh::
     }
 }
 
-/// Whether a put of `payload` on `key` by `from` reaches a subscriber on `to`.
-async fn delivered(from: &zenoh::Session, to: &zenoh::Session, key: &str, payload: &[u8]) -> bool {
-    let sub = to.declare_subscriber(key).await.unwrap();
-    // Let the subscription reach the router before publishing.
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    from.put(key, payload.to_vec()).await.unwrap();
-    let deadline = tokio::time::Instant::now() + Duration::from_millis(1500);
-    while let Ok(Ok(sample)) = tokio::time::timeout_at(deadline, sub.recv_async()).await {
-        if sample.payload().to_bytes().as_ref() == payload {
-            return true;
-        }
-    }
-    false
-}
-
 #[test]
 fn the_secured_router_admits_listed_users_and_keeps_observers_from_driving_the_arm() {
     let work = common::scratch("secured");
@@ -81,7 +56,7 @@ fn the_secured_router_admits_listed_users_and_keeps_observers_from_driving_the_a
     let port = common::free_port();
     let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/secured/router.json5");
     let log = std::fs::File::create(work.join("router.log")).unwrap();
-    let _router = Router(
+    let _router = common::Killed(
         common::catchds()
             .current_dir(&work)
             .args(["router", "--zenoh-config"])
@@ -126,15 +101,15 @@ fn the_secured_router_admits_listed_users_and_keeps_observers_from_driving_the_a
         let command = keys::joint_command(&robot);
         let state = keys::joint_state(&robot);
         assert!(
-            delivered(&controller, &physics, &command, b"from the controller").await,
+            common::delivered(&controller, &physics, &command, b"from the controller").await,
             "the controller's command did not reach the physics"
         );
         assert!(
-            !delivered(&observer, &physics, &command, b"from the observer").await,
+            !common::delivered(&observer, &physics, &command, b"from the observer").await,
             "the observer commanded the arm"
         );
         assert!(
-            delivered(&physics, &observer, &state, b"joint state").await,
+            common::delivered(&physics, &observer, &state, b"joint state").await,
             "the observer cannot watch the arm's state"
         );
 

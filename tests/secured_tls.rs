@@ -10,22 +10,12 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use catchds_schemas::keys::{self, RobotName};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-/// The router process, killed when dropped.
-struct Router(Child);
-
-impl Drop for Router {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 /// Certificates made by the shipped script into `dir`.
 fn make_certs(dir: &Path) {
@@ -82,20 +72,6 @@ async fn client(login: &Login<'_>) -> zenoh::Result<zenoh::Session> {
     }
 }
 
-/// Whether a put of `payload` on `key` by `from` reaches a subscriber on `to`.
-async fn delivered(from: &zenoh::Session, to: &zenoh::Session, key: &str, payload: &[u8]) -> bool {
-    let sub = to.declare_subscriber(key).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    from.put(key, payload.to_vec()).await.unwrap();
-    let deadline = tokio::time::Instant::now() + Duration::from_millis(1500);
-    while let Ok(Ok(sample)) = tokio::time::timeout_at(deadline, sub.recv_async()).await {
-        if sample.payload().to_bytes().as_ref() == payload {
-            return true;
-        }
-    }
-    false
-}
-
 #[test]
 fn over_mutual_tls_only_a_certificate_of_the_deployment_and_its_login_get_a_session() {
     let work = common::scratch("secured-tls");
@@ -112,7 +88,7 @@ fn over_mutual_tls_only_a_certificate_of_the_deployment_and_its_login_get_a_sess
     let tls = format!("tls/127.0.0.1:{port}");
     let log_path = work.join("router.log");
     let pem = |dir: &PathBuf, f: &str| dir.join(f).display().to_string();
-    let _router = Router(
+    let _router = common::Killed(
         common::catchds()
             .current_dir(&work)
             .args(["router", "--zenoh-config"])
@@ -149,7 +125,7 @@ fn over_mutual_tls_only_a_certificate_of_the_deployment_and_its_login_get_a_sess
         let controller = client(&as_service("controller", "c-secret")).await.unwrap();
         let robot = RobotName::new("icubSim").unwrap();
         assert!(
-            delivered(&controller, &physics, &keys::joint_command(&robot), b"over tls").await,
+            common::delivered(&controller, &physics, &keys::joint_command(&robot), b"over tls").await,
             "the controller's command did not reach the physics over TLS"
         );
 
@@ -190,7 +166,7 @@ fn over_mutual_tls_only_a_certificate_of_the_deployment_and_its_login_get_a_sess
         }
         // The services' own session still works after the refusals.
         assert!(
-            delivered(&controller, &physics, &keys::joint_command(&robot), b"still").await,
+            common::delivered(&controller, &physics, &keys::joint_command(&robot), b"still").await,
             "the router stopped serving after refusing"
         );
         physics.close().await.unwrap();

@@ -45,6 +45,23 @@ pub struct ArmArgs {
     robot: Option<PathBuf>,
 }
 
+/// The arm an IK solver works on: `--version`/`--robot`, and `--free-torso`.
+#[derive(Debug, clap::Args)]
+pub struct SolverArmArgs {
+    /// Let IK move the three torso joints (blocked at 0 by default).
+    #[arg(long)]
+    free_torso: bool,
+    #[command(flatten)]
+    arm: ArmArgs,
+}
+
+impl SolverArmArgs {
+    /// The arm description, torso free or blocked.
+    fn load(&self) -> anyhow::Result<ArmDescription> {
+        load_arm(&self.arm, self.free_torso)
+    }
+}
+
 /// `catchds kin fk` arguments.
 #[derive(Debug, clap::Args)]
 pub struct FkArgs {
@@ -80,11 +97,8 @@ pub struct IkArgs {
     /// posture −30°, 30°, 0, 45°, 0, 0, 0).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     q0: Option<Vec<f64>>,
-    /// Let IK move the three torso joints (blocked at 0 by default).
-    #[arg(long)]
-    free_torso: bool,
     #[command(flatten)]
-    arm: ArmArgs,
+    solver_arm: SolverArmArgs,
     /// Print JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -99,11 +113,8 @@ pub struct BenchIkArgs {
     /// Seed of the targets and warm starts.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Let IK move the three torso joints (blocked at 0 by default).
-    #[arg(long)]
-    free_torso: bool,
     #[command(flatten)]
-    arm: ArmArgs,
+    solver_arm: SolverArmArgs,
     /// Print JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -202,7 +213,7 @@ struct IkOut {
 }
 
 fn ik(args: IkArgs) -> anyhow::Result<()> {
-    let arm = load_arm(&args.arm, args.free_torso)?;
+    let arm = args.solver_arm.load()?;
     let kin = ArmKinematics::new(&arm)?;
     let solver = IkSolver::new(kin.clone(), IkConfig::default())?;
     let target = IkTarget::from_slices(&args.position, &args.palm).map_err(|e| {
@@ -373,7 +384,7 @@ pub fn bench_ik(args: BenchIkArgs) -> anyhow::Result<()> {
     if args.targets == 0 {
         bail!("--targets must be at least 1");
     }
-    let arm = load_arm(&args.arm, args.free_torso)?;
+    let arm = args.solver_arm.load()?;
     let kin = ArmKinematics::new(&arm)?;
     let solver = IkSolver::new(kin.clone(), IkConfig::default())?;
     // Forked so that the targets never replay the reach model's own samples (seed 1).

@@ -3,7 +3,8 @@
 #![allow(dead_code)]
 
 use std::path::PathBuf;
-use std::process::Command;
+use std::process::{Child, Command};
+use std::time::Duration;
 
 /// The `catchds` binary, run from the workspace root with warnings-only logging.
 pub fn catchds() -> Command {
@@ -33,4 +34,29 @@ pub fn runtime() -> tokio::runtime::Runtime {
         .enable_all()
         .build()
         .expect("a tokio runtime")
+}
+
+/// A child process, killed and reaped when dropped.
+pub struct Killed(pub Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Whether a put of `payload` on `key` by `from` reaches a subscriber on `to` (given
+/// 300 ms for the subscription to reach the router, and 1.5 s for the sample).
+pub async fn delivered(from: &zenoh::Session, to: &zenoh::Session, key: &str, payload: &[u8]) -> bool {
+    let sub = to.declare_subscriber(key).await.expect("a subscriber");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    from.put(key, payload.to_vec()).await.expect("a put");
+    let deadline = tokio::time::Instant::now() + Duration::from_millis(1500);
+    while let Ok(Ok(sample)) = tokio::time::timeout_at(deadline, sub.recv_async()).await {
+        if sample.payload().to_bytes().as_ref() == payload {
+            return true;
+        }
+    }
+    false
 }
