@@ -356,24 +356,22 @@ pub const HAND_JOINT_NAMES: [&str; HAND_DOF] = [
 
 /// The 16 joints of the `right_arm` control board, in board order (7 arm + 9 hand). This is
 /// the order of `JointState::q` and `JointCommand` on the wire.
-pub const RIGHT_ARM_BOARD_ORDER: [&str; BOARD_DOF] = [
-    "r_shoulder_pitch",
-    "r_shoulder_roll",
-    "r_shoulder_yaw",
-    "r_elbow",
-    "r_wrist_prosup",
-    "r_wrist_pitch",
-    "r_wrist_yaw",
-    "r_hand_finger",
-    "r_thumb_oppose",
-    "r_thumb_proximal",
-    "r_thumb_distal",
-    "r_index_proximal",
-    "r_index_distal",
-    "r_middle_proximal",
-    "r_middle_distal",
-    "r_pinky",
-];
+pub const RIGHT_ARM_BOARD_ORDER: [&str; BOARD_DOF] = board_order();
+
+/// The arm's chain names after the torso's, then the hand's.
+const fn board_order() -> [&'static str; BOARD_DOF] {
+    let mut out = [""; BOARD_DOF];
+    let mut i = 0;
+    while i < ARM_DOF {
+        out[i] = CHAIN_JOINT_NAMES[TORSO_DOF + i];
+        i += 1;
+    }
+    while i < BOARD_DOF {
+        out[i] = HAND_JOINT_NAMES[i - ARM_DOF];
+        i += 1;
+    }
+    out
+}
 
 impl ArmDescription {
     /// iKin's right arm for `version`, with the control-board limits (for v3, which ICUB.md
