@@ -124,12 +124,14 @@ pub struct SimArgs {
 fn read_commands(path: &Path) -> anyhow::Result<Vec<(f64, [f64; BOARD_DOF])>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut rows = Vec::new();
-    for (n, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') || (n == 0 && line.starts_with('t')) {
+    for (k, row) in catchds_controller::learning::csv_rows(&text).enumerate() {
+        let (line, rec) = row.map_err(|(line, why)| anyhow::anyhow!("{}:{line}: {why}", path.display()))?;
+        let first = rec.get(0).unwrap_or_default();
+        if first.starts_with('#') || (k == 0 && line == 1 && first.starts_with('t')) {
             continue;
         }
-        let values: Vec<&str> = line.split(',').collect();
+        let n = line - 1;
+        let values: Vec<&str> = rec.iter().collect();
         if values.len() != 1 + BOARD_DOF {
             bail!(
                 "{}:{}: {} columns; a command row is t and 16 joint targets (17 columns)",

@@ -57,17 +57,22 @@ impl Table {
     /// Reads a CSV with a header row in which every column is a feature.
     pub fn read_csv(path: &Path) -> Result<Self, DataError> {
         let text = read_text(path)?;
-        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-        let (_, header) = lines.next().ok_or_else(|| DataError::Parse {
+        let perr = |line: usize, what: String| DataError::Parse {
             path: path.display().to_string(),
-            line: 1,
-            what: "the file is empty; expected a header row".into(),
-        })?;
-        let d = header.split(',').count();
+            line,
+            what,
+        };
+        let mut rows = csv_rows(&text);
+        let d = match rows.next() {
+            None => return Err(perr(1, "the file is empty; expected a header row".into())),
+            Some(Err((line, why))) => return Err(perr(line, why)),
+            Some(Ok((_, header))) => header.len(),
+        };
         let mut t = Table::new(d);
-        for (i, line) in lines {
-            let row = parse_row(path, i + 1, line, d)?;
-            t.push(&row);
+        for row in rows {
+            let (line, rec) = row.map_err(|(line, why)| perr(line, why))?;
+            let fields: Vec<&str> = rec.iter().collect();
+            t.push(&parse_row(path, line, &fields, d)?);
         }
         Ok(t)
     }
@@ -103,6 +108,50 @@ pub enum DataError {
     },
 }
 
+/// One row of a CSV file: its 1-based line number and its fields, trimmed.
+pub type CsvRow = (usize, csv::StringRecord);
+
+/// The rows of CSV `text` (the `csv` crate: quoted fields may hold commas and quotes),
+/// blank lines left out. A row the reader cannot split (an unclosed quote, say) is an error
+/// with its line number.
+pub fn csv_rows(text: &str) -> impl Iterator<Item = Result<CsvRow, (usize, String)>> + '_ {
+    // Line numbers from the byte offsets: the reader's own line count leaves out the blank
+    // lines it skips, and a row's offset is that of the blank lines before it. Counted on
+    // from the last row, so the whole file is scanned once.
+    let (mut at_byte, mut at_line) = (0usize, 1usize);
+    let mut line_of = move |byte: u64| {
+        let mut byte = (byte as usize).min(text.len());
+        while matches!(text.as_bytes().get(byte), Some(b'\n' | b'\r')) {
+            byte += 1;
+        }
+        if byte >= at_byte {
+            at_line += text.as_bytes()[at_byte..byte]
+                .iter()
+                .filter(|b| **b == b'\n')
+                .count();
+            at_byte = byte;
+        }
+        at_line
+    };
+    csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes())
+        .into_records()
+        .filter_map(move |r| match r {
+            Ok(rec) if rec.len() == 1 && rec[0].is_empty() => None,
+            Ok(rec) => {
+                let line = rec.position().map_or(0, |p| line_of(p.byte()));
+                Some(Ok((line, rec)))
+            }
+            Err(e) => {
+                let line = e.position().map_or(0, |p| line_of(p.byte()));
+                Some(Err((line, e.to_string())))
+            }
+        })
+}
+
 fn read_text(path: &Path) -> Result<String, DataError> {
     std::fs::read_to_string(path).map_err(|source| DataError::Io {
         path: path.display().to_string(),
@@ -110,8 +159,7 @@ fn read_text(path: &Path) -> Result<String, DataError> {
     })
 }
 
-fn parse_row(path: &Path, line_no: usize, line: &str, d: usize) -> Result<Vec<f64>, DataError> {
-    let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+fn parse_row(path: &Path, line_no: usize, fields: &[&str], d: usize) -> Result<Vec<f64>, DataError> {
     if fields.len() != d {
         return Err(DataError::Parse {
             path: path.display().to_string(),
@@ -237,11 +285,18 @@ impl Demos {
             line,
             what,
         };
-        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-        let (_, header) = lines
-            .next()
-            .ok_or_else(|| perr(1, "the file is empty; expected the header `demo,t,...`".into()))?;
-        let cols: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+        let mut rows = csv_rows(text);
+        let cols: Vec<String> = match rows.next() {
+            None => {
+                return Err(perr(
+                    1,
+                    "the file is empty; expected the header `demo,t,...`".into(),
+                ));
+            }
+            Some(Err((line, why))) => return Err(perr(line, why)),
+            Some(Ok((_, header))) => header.iter().map(str::to_string).collect(),
+        };
+        let header = cols.join(",");
         if cols.len() < 3 || cols[0] != "demo" || cols[1] != "t" {
             return Err(perr(
                 1,
@@ -291,11 +346,12 @@ impl Demos {
         let mut velocity_row = vec![0.0; d];
         let mut demos: Vec<Demo> = Vec::new();
         let mut ids: Vec<String> = Vec::new();
-        for (i, line) in lines {
-            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        for row in rows {
+            let (line, rec) = row.map_err(|(line, why)| perr(line, why))?;
+            let fields: Vec<&str> = rec.iter().collect();
             if fields.len() != all + 2 {
                 return Err(perr(
-                    i + 1,
+                    line,
                     format!("{} columns, the header has {}", fields.len(), all + 2),
                 ));
             }
@@ -304,13 +360,13 @@ impl Demos {
             for (j, f) in fields[1..].iter().enumerate() {
                 let v: f64 = f.parse().map_err(|_| {
                     perr(
-                        i + 1,
+                        line,
                         format!("column {} ({}) is {f:?}, not a number", j + 2, cols[j + 1]),
                     )
                 })?;
                 if !v.is_finite() {
                     return Err(perr(
-                        i + 1,
+                        line,
                         format!("column {} ({}) is not finite", j + 2, cols[j + 1]),
                     ));
                 }
@@ -319,7 +375,7 @@ impl Demos {
             if ids.last().map(String::as_str) != Some(id) {
                 if ids.iter().any(|s| s == id) {
                     return Err(perr(
-                        i + 1,
+                        line,
                         format!("rows of demo {id:?} are not contiguous; sort the file by demo, then t"),
                     ));
                 }
@@ -335,7 +391,7 @@ impl Demos {
                 && nums[0] <= prev
             {
                 return Err(perr(
-                    i + 1,
+                    line,
                     format!(
                         "t = {} does not increase (previous {prev}) in demo {id:?}",
                         nums[0]
@@ -443,6 +499,27 @@ impl Demos {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn csv_rows_number_lines_as_the_file_does_and_read_quoted_fields() {
+        let text = "a,b\n\n  \n1, 2\n\"x,y\",3\r\n\n4,5";
+        let rows: Vec<(usize, Vec<String>)> = csv_rows(text)
+            .map(|r| {
+                let (line, rec) = r.unwrap();
+                (line, rec.iter().map(str::to_string).collect())
+            })
+            .collect();
+        let want: Vec<(usize, Vec<String>)> = [
+            (1, ["a", "b"]),
+            (4, ["1", "2"]),
+            (5, ["x,y", "3"]),
+            (7, ["4", "5"]),
+        ]
+        .into_iter()
+        .map(|(l, f)| (l, f.map(String::from).to_vec()))
+        .collect();
+        assert_eq!(rows, want);
+    }
 
     #[test]
     fn velocities_are_exact_for_quadratics_on_uneven_grids() {

@@ -121,33 +121,38 @@ impl Throws {
             column,
             what,
         };
-        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-        let (h, header) = lines.next().ok_or_else(|| {
-            err(
-                1,
-                1,
-                "the file is empty; expected the header `throw,t,x,y,z`".into(),
-            )
-        })?;
-        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+        let mut rows = crate::learning::csv_rows(text);
+        let (header_line, header) = match rows.next() {
+            None => {
+                return Err(err(
+                    1,
+                    1,
+                    "the file is empty; expected the header `throw,t,x,y,z`".into(),
+                ));
+            }
+            Some(Err((line, why))) => return Err(err(line, 1, why)),
+            Some(Ok(row)) => row,
+        };
+        let cols: Vec<&str> = header.iter().collect();
+        let header = cols.join(",");
         if let Some(j) = (0..HEADER.len()).find(|&j| cols.get(j) != Some(&HEADER[j])) {
             return Err(err(
-                h + 1,
+                header_line,
                 j + 1,
                 format!("header {header:?}: expected exactly `throw,t,x,y,z`"),
             ));
         }
         if cols.len() != HEADER.len() {
             return Err(err(
-                h + 1,
+                header_line,
                 HEADER.len() + 1,
                 format!("header {header:?}: expected exactly `throw,t,x,y,z`"),
             ));
         }
         let mut throws: Vec<Throw> = Vec::new();
-        for (i, line) in lines {
-            let n = i + 1;
-            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        for row in rows {
+            let (n, rec) = row.map_err(|(line, why)| err(line, 1, why))?;
+            let fields: Vec<&str> = rec.iter().collect();
             if fields.len() != HEADER.len() {
                 return Err(err(
                     n,
@@ -202,7 +207,7 @@ impl Throws {
             th.position_m.push(Vector3::new(v[1], v[2], v[3]));
         }
         if throws.is_empty() {
-            return Err(err(h + 2, 1, "no observations after the header".into()));
+            return Err(err(header_line + 1, 1, "no observations after the header".into()));
         }
         Ok(Self { throws })
     }
