@@ -55,7 +55,9 @@ async fn client(login: &Login<'_>) -> zenoh::Result<zenoh::Session> {
         "transport/link/tls/root_ca_certificate",
         file(login.ca_dir, "ca.pem"),
     );
-    set("transport/link/tls/enable_mtls", "true".into());
+    // Without a certificate the client does not ask for mutual TLS (zenoh would refuse
+    // such a configuration before it connects): the router must refuse it.
+    set("transport/link/tls/enable_mtls", login.cert.is_some().to_string());
     if let Some((dir, name)) = login.cert {
         set(
             "transport/link/tls/connect_certificate",

@@ -89,7 +89,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
     if !args.attach && args.zenoh.is_set() {
         tracing::warn!(
-            "--connect, --listen, --zenoh-config (ZENOH_CONFIG) and --mode apply only with --attach; \
+            "--connect, --listen, --zenoh-config (ZENOH_CONFIG), --mode and --tls-* apply only with --attach; \
              this demo runs its own in-process session and ignores them"
         );
     }

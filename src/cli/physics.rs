@@ -123,11 +123,18 @@ pub struct SimArgs {
 
 fn read_commands(path: &Path) -> anyhow::Result<Vec<(f64, [f64; BOARD_DOF])>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    // `#` lines are comments, whatever they hold (a quote in one must not open a field):
+    // blanked before the rows are split, so the line numbers stay the file's.
+    let text: String = text
+        .lines()
+        .map(|l| if l.trim_start().starts_with('#') { "" } else { l })
+        .collect::<Vec<_>>()
+        .join("\n");
     let mut rows = Vec::new();
     for (k, row) in catchds_controller::learning::csv_rows(&text).enumerate() {
         let (line, rec) = row.map_err(|(line, why)| anyhow::anyhow!("{}:{line}: {why}", path.display()))?;
         let first = rec.get(0).unwrap_or_default();
-        if first.starts_with('#') || (k == 0 && line == 1 && first.starts_with('t')) {
+        if k == 0 && line == 1 && first.starts_with('t') {
             continue;
         }
         let n = line - 1;

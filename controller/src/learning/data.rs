@@ -112,8 +112,8 @@ pub enum DataError {
 pub type CsvRow = (usize, csv::StringRecord);
 
 /// The rows of CSV `text` (the `csv` crate: quoted fields may hold commas and quotes),
-/// blank lines left out. A row the reader cannot split (an unclosed quote, say) is an error
-/// with its line number.
+/// blank lines left out. An unclosed quote runs to the end of the text, as the csv crate
+/// reads it; a row the reader cannot split is an error with its line number.
 pub fn csv_rows(text: &str) -> impl Iterator<Item = Result<CsvRow, (usize, String)>> + '_ {
     // Line numbers from the byte offsets: the reader's own line count leaves out the blank
     // lines it skips, and a row's offset is that of the blank lines before it. Counted on
@@ -356,6 +356,9 @@ impl Demos {
                 ));
             }
             let id = fields[0];
+            if id.contains([',', '"']) {
+                return Err(perr(line, format!("demo label {id:?} holds a comma or a quote")));
+            }
             let mut nums = [0.0f64; 0].to_vec();
             for (j, f) in fields[1..].iter().enumerate() {
                 let v: f64 = f.parse().map_err(|_| {

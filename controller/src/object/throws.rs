@@ -164,6 +164,11 @@ impl Throws {
             if id.is_empty() {
                 return Err(err(n, 1, "empty throw label".into()));
             }
+            // Labels are written back unquoted (`to_csv`): one that needs quotes would not
+            // read back the same.
+            if id.contains([',', '"']) {
+                return Err(err(n, 1, format!("throw label {id:?} holds a comma or a quote")));
+            }
             let mut v = [0.0; 4];
             for j in 0..4 {
                 let f = fields[j + 1];
@@ -245,6 +250,7 @@ mod tests {
             ("throw,t,x,y,z\na,0,1,2,3\na,0,1,2,3\n", "f.csv:3:2"),
             ("throw,t,x,y,z\na,0,1,2,3\nb,0,1,2,3\na,1,1,2,3\n", "f.csv:4:1"),
             ("throw,t,x,y,z\n\n,0,1,2,3\n", "f.csv:3:1"),
+            ("throw,t,x,y,z\n\"a,b\",0,1,2,3\n", "f.csv:2:1"),
         ];
         for (text, want) in cases {
             let e = Throws::parse(text, "f.csv").unwrap_err().to_string();

@@ -193,7 +193,7 @@ impl Driver {
     fn command(&mut self, c: &JointCommand, at: Instant) {
         let measured = self.measured();
         let Some(b) = self.board.as_mut() else {
-            let n = self.stats.commands_refused.fetch_add(1, Ordering::Relaxed);
+            let n = self.stats.commands_refused.fetch_add(1, Ordering::Relaxed) + 1;
             if logged(n) {
                 tracing::warn!("a command refused: the board is not connected");
             }

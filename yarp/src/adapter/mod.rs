@@ -357,7 +357,7 @@ pub fn run(
                         stats.states_dropped.fetch_add(1, Ordering::Relaxed);
                     }
                     Err(e) => {
-                        let n = stats.states_dropped.fetch_add(1, Ordering::Relaxed);
+                        let n = stats.states_dropped.fetch_add(1, Ordering::Relaxed) + 1;
                         if logged(n) {
                             tracing::warn!(from = m.from.as_str(), "a board message refused: {e}");
                         }
@@ -394,7 +394,7 @@ pub fn run(
                             stats.balls_dropped.fetch_add(1, Ordering::Relaxed);
                         }
                         Err(e) => {
-                            let n = stats.balls_dropped.fetch_add(1, Ordering::Relaxed);
+                            let n = stats.balls_dropped.fetch_add(1, Ordering::Relaxed) + 1;
                             if logged(n) {
                                 tracing::warn!(from = m.from.as_str(), "a ball message refused: {e}");
                             }
@@ -453,7 +453,7 @@ pub fn run(
                         shared.wake.notify_one();
                     }
                     Err(e) => {
-                        let n = stats.commands_refused.fetch_add(1, Ordering::Relaxed);
+                        let n = stats.commands_refused.fetch_add(1, Ordering::Relaxed) + 1;
                         if logged(n) {
                             tracing::warn!("a command refused: {e}");
                         }
