@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 LASA   := target/lasa
 CARGO  ?= cargo
 
-.PHONY: test venv lasa openssl fmt-check clippy rust-test py-test release-check netns yarp yarp-test bench bench-peers bench-gym bench-yarp demo clean-venv
+.PHONY: test venv lasa openssl fmt-check clippy rust-test py-test release-check netns yarp yarp-test bench bench-peers bench-gym bench-yarp chaos demo clean-venv
 
 test: fmt-check clippy lasa rust-test py-test release-check netns yarp-test
 
@@ -92,6 +92,14 @@ BENCH_YARP_ARGS ?=
 bench-yarp: yarp
 	$(CARGO) build --release --locked
 	CATCHDS_YARP=$(YARP_DIR) $(YARP_NETNS) ./target/release/catchds bench yarp $(BENCH_YARP_ARGS)
+
+# The chaos run of the README (deploy/chaos.sh): 10 minutes of seeded SIGKILL/SIGSTOP faults
+# on router, physics, controller, gym server and RL client, checked by a monitor. `make test`
+# runs 60 s of it (tests/python/test_chaos.py).
+CHAOS_ARGS ?= --duration 600
+chaos: venv
+	$(CARGO) build --release --locked
+	deploy/chaos.sh --bin target/release/catchds $(CHAOS_ARGS)
 
 # Speed and accuracy figures (not part of the tests).
 bench: lasa

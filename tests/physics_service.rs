@@ -425,6 +425,67 @@ fn the_watchdog_holds_the_arm_when_commands_stop() {
     });
 }
 
+/// The arm follows a command for exactly `watchdog_s` (0.1 s, five periods) after it
+/// arrived, and holds from the first period that would run past it: a command sent at 0 s
+/// drives the periods starting at 0.00–0.08 s; the one starting at 0.10 s holds.
+#[test]
+fn the_watchdog_holds_from_the_first_period_past_100_ms() {
+    runtime().block_on(async {
+        for (periods, trips) in [(5, 0), (6, 1)] {
+            let h = start("throw", 3).await;
+            let publisher = h.commands().await;
+            let q = Sim::new(&Scenario::builtin("throw").unwrap(), 3)
+                .unwrap()
+                .hold_command();
+            publisher
+                .put(codec::encode(&JointCommand::new(0.0, 1, q)))
+                .await
+                .unwrap();
+            h.step(StepRequest::new(1).after_command(0.0)).await.unwrap();
+            h.step(StepRequest::new(periods - 1)).await.unwrap();
+            let stats = h.stop().await;
+            assert_eq!(
+                stats.watchdog_trips, trips,
+                "after {periods} periods of one command at 0 s"
+            );
+        }
+    });
+}
+
+/// On the realtime clock a command answering a state older than the watchdog (a
+/// controller working through the states queued while it was stopped) is refused; one
+/// answering the newest state is taken.
+#[test]
+fn a_realtime_service_refuses_a_command_answering_a_stale_state() {
+    runtime().block_on(async {
+        let h = start_with("throw", 3, |c| {
+            c.clock = Clock::Realtime;
+            c.auto_reset_s = None;
+        })
+        .await;
+        let publisher = h.commands().await;
+        let states = h.subscribe(keys::joint_state(&h.robot)).await;
+        tokio::time::sleep(Duration::from_millis(400)).await;
+        let newest = drain::<JointState>(&states).last().expect("states").clone();
+        assert!(newest.stamp_s > 0.2, "the clock is at {} s", newest.stamp_s);
+        let q: [f64; 16] = newest.q.clone().try_into().unwrap();
+        for (stamp, seq) in [(0.0, 1), (newest.stamp_s, 2)] {
+            publisher
+                .put(codec::encode(&JointCommand::new(stamp, seq, q)))
+                .await
+                .unwrap();
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let stats = h.stop().await;
+        assert_eq!(
+            (stats.commands_refused, stats.commands_accepted),
+            (1, 1),
+            "a command stamped 0 s at {} s, then one answering the newest state",
+            newest.stamp_s
+        );
+    });
+}
+
 #[test]
 fn lockstep_service_traces_match_the_in_process_sim_bit_for_bit() {
     runtime().block_on(async {

@@ -27,17 +27,22 @@
 //!   in-process [`Sim`], bit for bit.
 //!
 //! # The command watchdog
-//! Time is simulated time in both clocks. If no valid command has arrived for `watchdog_s`
-//! (100 ms), the arm holds the position it has at that moment (the command in force becomes
-//! the measured joint angles) until a command arrives again. Malformed, non-finite and
+//! Time is simulated time in both clocks. The arm never follows a command for more than
+//! `watchdog_s` (100 ms) after it arrived: a period that would end later than that starts
+//! with the arm holding the position it has at that moment (the command in force becomes the
+//! measured joint angles) until a command arrives again. On the realtime clock a period is
+//! simulated at its start, so a command arriving between two ticks counts from the start of
+//! the period just simulated: the arm holds at most `watchdog_s` after the controller's last
+//! command left, whenever in the period the controller stopped. Malformed, non-finite and
 //! wrong-length commands never reach the arm: they are counted ([`ServiceStats`]), logged
 //! (the first ten, then every hundredth) and refused; the last good command stays in force.
 //! So are commands whose stamp is not on the episode's clock. A command is stamped with the
 //! joint state it answers, so its stamp is at most the simulated time: one stamped later
 //! comes from before a reset (in flight while the episode ended, its stamp on the old
 //! episode's clock) or from a publisher on another clock, and one stamped before the
-//! newest accepted command arrived out of order. Neither moves the arm, and neither counts
-//! as the command a lockstep step waits for. Commands carry no episode number: an old
+//! newest accepted command arrived out of order. On the realtime clock, so is one answering
+//! a state more than `watchdog_s` old (a controller catching up after a stall). None of
+//! these moves the arm, and none counts as the command a lockstep step waits for. Commands carry no episode number: an old
 //! episode's command stamped at or before the new episode's time (a reset soon after
 //! another) passes these checks, so a client waits for the answer to an episode's last
 //! state before it resets (as `catchds demo` does).
@@ -209,6 +214,14 @@ enum CommandRefused {
     Future { stamp_s: f64, now_s: f64 },
     #[error("stamped {stamp_s} s, before the newest accepted command ({newest_s} s): out of order")]
     OutOfOrder { stamp_s: f64, newest_s: f64 },
+    #[error(
+        "stamped {stamp_s} s, more than the watchdog's {watchdog_s} s before the robot's clock ({now_s} s): it answers a stale state (a controller catching up after a stall)"
+    )]
+    Stale {
+        stamp_s: f64,
+        now_s: f64,
+        watchdog_s: f64,
+    },
 }
 
 /// A step query waiting for its command.
@@ -225,7 +238,8 @@ struct Node {
     episode: u64,
     /// The command in force (what the arm is driven to).
     command: [f64; BOARD_DOF],
-    /// Simulated time of the last valid command (or of the reset).
+    /// Simulated time at which the last valid command arrived (or of the reset); see
+    /// [`Node::arrival_s`].
     last_command_at_s: f64,
     /// Stamp of the newest valid command since the reset.
     last_command_stamp_s: Option<f64>,
@@ -314,7 +328,10 @@ impl Node {
     /// finiteness), and its stamp, the stamp of the joint state it answers, is on this
     /// episode's clock: not after the current time (a command from before a reset, or from
     /// a controller on another clock) and not before the newest accepted command (out of
-    /// order).
+    /// order). On the realtime clock it also answers a state at most `watchdog_s` old: a
+    /// controller that stalled (stopped, swapped out) and then works through the states
+    /// queued meanwhile must not drive the arm with answers to the past. (In lockstep the
+    /// client owns the clock, and a state is as fresh as the client makes it.)
     fn check_command(&self, bytes: &[u8]) -> Result<JointCommand, CommandRefused> {
         let cmd = codec::decode::<JointCommand>(bytes)?;
         let now_s = self.sim.time_s();
@@ -322,6 +339,14 @@ impl Node {
             return Err(CommandRefused::Future {
                 stamp_s: cmd.stamp_s,
                 now_s,
+            });
+        }
+        if self.cfg.clock == Clock::Realtime && cmd.stamp_s < now_s - self.cfg.watchdog_s - STAMP_TOLERANCE_S
+        {
+            return Err(CommandRefused::Stale {
+                stamp_s: cmd.stamp_s,
+                now_s,
+                watchdog_s: self.cfg.watchdog_s,
             });
         }
         if let Some(newest_s) = self.last_command_stamp_s
@@ -341,7 +366,7 @@ impl Node {
                 for (c, v) in self.command.iter_mut().zip(&cmd.q) {
                     *c = *v;
                 }
-                self.last_command_at_s = self.sim.time_s();
+                self.last_command_at_s = self.arrival_s();
                 self.last_command_stamp_s = Some(cmd.stamp_s);
                 if self.holding {
                     tracing::info!("command stream is back; watchdog released");
@@ -362,16 +387,33 @@ impl Node {
         }
     }
 
+    /// The simulated time a command arriving now arrived at. Lockstep: the world's clock
+    /// (nothing moves between steps). Realtime: the start of the period simulated last (it
+    /// was simulated at its start, so the world's clock is a period ahead of the wall's).
+    fn arrival_s(&self) -> f64 {
+        let now = self.sim.time_s();
+        match self.cfg.clock {
+            Clock::Lockstep => now,
+            Clock::Realtime => (now - crate::CONTROL_DT_S).max(0.0),
+        }
+    }
+
+    /// Whether the period about to be simulated would run the command in force past
+    /// `watchdog_s` after it arrived.
+    fn command_expires(&self) -> bool {
+        self.sim.time_s() + crate::CONTROL_DT_S - self.last_command_at_s > self.cfg.watchdog_s + 1e-9
+    }
+
     /// Simulates one control period with the watchdog applied.
     fn period(&mut self) -> Result<(), PhysicsError> {
-        if !self.holding && self.sim.time_s() - self.last_command_at_s > self.cfg.watchdog_s + 1e-9 {
+        if !self.holding && self.command_expires() {
             let q = self.sim.world().joint_state().q_rad;
             self.command = q;
             self.holding = true;
             self.stats.watchdog_trips += 1;
             tracing::warn!(
                 t = self.sim.time_s(),
-                "no valid command for {} s: the arm holds its position",
+                "no valid command within {} s: the arm holds its position",
                 self.cfg.watchdog_s
             );
         }

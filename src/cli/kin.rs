@@ -1,4 +1,4 @@
-//! `catchds kin fk`, `catchds kin ik` and `catchds bench ik`: the iCub right-arm
+//! `catchds kin fk`, `catchds kin ik`, `catchds kin limits` and `catchds bench ik`: the iCub right-arm
 //! palm kinematics and the damped-least-squares IK of `catchds_controller::{kinematics, ik}`
 //! from the command line. Joint values in radians, positions in metres, iCub root frame.
 //!
@@ -31,6 +31,19 @@ pub enum KinCommand {
     /// on an unreachable target it prints the closest pose found (JSON: "reachable": false)
     /// and exits with status 1.
     Ik(IkArgs),
+    /// The right arm's control-board joints (7 arm, 9 hand) and their limits: the range
+    /// every command to the arm is held in.
+    Limits(LimitsArgs),
+}
+
+/// `catchds kin limits` arguments.
+#[derive(Debug, clap::Args)]
+pub struct LimitsArgs {
+    /// One JSON object: `{"joints": [{"name", "min_rad", "max_rad"}, ...]}`, board order.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    arm: ArmArgs,
 }
 
 /// Which arm: a built-in table or a description file.
@@ -124,8 +137,8 @@ fn parse_version(s: &str) -> Result<ArmVersion, String> {
     s.parse().map_err(|e| format!("{e}"))
 }
 
-fn load_arm(args: &ArmArgs, free_torso: bool) -> anyhow::Result<ArmDescription> {
-    let mut arm = match &args.robot {
+fn load_robot(args: &ArmArgs) -> anyhow::Result<RobotDescription> {
+    match &args.robot {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading robot description {}", path.display()))?;
@@ -134,10 +147,14 @@ fn load_arm(args: &ArmArgs, free_torso: bool) -> anyhow::Result<ArmDescription> 
             robot
                 .validate()
                 .with_context(|| format!("robot description {}", path.display()))?;
-            robot.arm
+            Ok(robot)
         }
-        None => ArmDescription::icub(args.version),
-    };
+        None => Ok(RobotDescription::icub(args.version)),
+    }
+}
+
+fn load_arm(args: &ArmArgs, free_torso: bool) -> anyhow::Result<ArmDescription> {
+    let mut arm = load_robot(args)?.arm;
     if free_torso {
         arm.torso = TorsoLock::free();
     }
@@ -149,7 +166,44 @@ pub fn run(cmd: KinCommand) -> anyhow::Result<()> {
     match cmd {
         KinCommand::Fk(a) => fk(a),
         KinCommand::Ik(a) => ik(a),
+        KinCommand::Limits(a) => limits(a),
     }
+}
+
+#[derive(Debug, Serialize)]
+struct LimitOut<'a> {
+    name: &'a str,
+    min_rad: f64,
+    max_rad: f64,
+}
+
+fn limits(args: LimitsArgs) -> anyhow::Result<()> {
+    let robot = load_robot(&args.arm)?;
+    let names = robot.board_joint_names();
+    let joints: Vec<LimitOut> = names
+        .iter()
+        .zip(robot.board_limits())
+        .map(|(name, l)| LimitOut {
+            name,
+            min_rad: l.min_rad,
+            max_rad: l.max_rad,
+        })
+        .collect();
+    if args.json {
+        println!("{}", serde_json::json!({ "joints": joints }));
+    } else {
+        for (i, j) in joints.iter().enumerate() {
+            println!(
+                "{i:>2} {:<24} {:+9.4} … {:+9.4} rad  ({:+7.1}° … {:+7.1}°)",
+                j.name,
+                j.min_rad,
+                j.max_rad,
+                j.min_rad.to_degrees(),
+                j.max_rad.to_degrees()
+            );
+        }
+    }
+    Ok(())
 }
 
 #[derive(Debug, Serialize)]
