@@ -411,6 +411,521 @@ fn zerr(what: &str) -> impl FnOnce(zenoh::Error) -> StartError + '_ {
     }
 }
 
+type Inbox = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+type Queries = zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<Query>>;
+
+/// The robot's keys the env listens to (`right_arm/state`, `ball/observation`,
+/// `sim/events`).
+struct Inputs {
+    states: Inbox,
+    balls: Inbox,
+    events: Inbox,
+}
+
+/// Where the env's commands go: `right_arm/command`.
+struct Commands {
+    publisher: zenoh::pubsub::Publisher<'static>,
+    buf: Vec<u8>,
+}
+
+impl Commands {
+    async fn send(&mut self, stamp_s: f64, seq: u64, q: [f64; BOARD_DOF]) {
+        codec::encode_into(&JointCommand::new(stamp_s, seq, q), &mut self.buf);
+        if let Err(e) = self.publisher.put(self.buf.as_slice()).await {
+            tracing::warn!("publishing a command: {e}");
+        }
+    }
+}
+
+/// The gym keys of env 0 and its liveliness token.
+struct GymKeys {
+    resets: Queries,
+    steps: Queries,
+    specs: Queries,
+    batches: Queries,
+    _token: zenoh::liveliness::LivelinessToken,
+}
+
+async fn declare_robot_keys(session: &Session, robot: &RobotName) -> Result<(Inputs, Commands), StartError> {
+    let inputs = Inputs {
+        states: session
+            .declare_subscriber(keys::joint_state(robot))
+            .await
+            .map_err(zerr("subscriber right_arm/state"))?,
+        balls: session
+            .declare_subscriber(keys::ball_observation(robot))
+            .await
+            .map_err(zerr("subscriber ball/observation"))?,
+        events: session
+            .declare_subscriber(keys::sim_events(robot))
+            .await
+            .map_err(zerr("subscriber sim/events"))?,
+    };
+    let publisher = session
+        .declare_publisher(keys::joint_command(robot))
+        .encoding(ENCODING)
+        .await
+        .map_err(zerr("publisher right_arm/command"))?;
+    Ok((
+        inputs,
+        Commands {
+            publisher,
+            buf: Vec::with_capacity(256),
+        },
+    ))
+}
+
+async fn declare_gym_keys(session: &Session, robot: &RobotName) -> Result<GymKeys, StartError> {
+    let id = EnvId::index(0);
+    let queryable = |key: String, what: &'static str| async move {
+        session.declare_queryable(key).await.map_err(zerr(what))
+    };
+    let name = ServiceName::new("gym-0").map_err(|e| StartError::Config(e.to_string()))?;
+    Ok(GymKeys {
+        resets: queryable(keys::gym_reset(&id), "queryable gym reset").await?,
+        steps: queryable(keys::gym_step(&id), "queryable gym step").await?,
+        specs: queryable(keys::gym_spec(&id), "queryable gym spec").await?,
+        batches: queryable(keys::gym_batch_step(), "queryable gym batch").await?,
+        _token: session
+            .liveliness()
+            .declare_token(keys::alive(robot, &name))
+            .await
+            .map_err(zerr("liveliness token"))?,
+    })
+}
+
+/// The robot's first joint state, or `None` if `shutdown` comes first.
+async fn first_state(
+    states: &Inbox,
+    shutdown: &mut (impl Future<Output = ()> + Unpin),
+) -> Option<JointState> {
+    loop {
+        tokio::select! {
+            () = &mut *shutdown => return None,
+            s = states.recv_async() => {
+                let s = s.ok()?;
+                if let Ok(js) = codec::decode::<JointState>(&s.payload().to_bytes()) {
+                    return Some(js);
+                }
+            }
+        }
+    }
+}
+
+impl Pending {
+    fn deadline(&self) -> TokioInstant {
+        match self {
+            Pending::Step { deadline, .. }
+            | Pending::Reset { deadline, .. }
+            | Pending::Home { deadline, .. } => *deadline,
+        }
+    }
+}
+
+impl KeysEnv {
+    fn new(ctx: EnvContext, cfg: KeysConfig, first: JointState) -> Self {
+        let ctx = Arc::new(ctx);
+        Self {
+            mapper: ctx.mapper().clone(),
+            kin: ArmKinematics::icub(ArmVersion::V2),
+            expert: None,
+            claim: None,
+            last_used: Instant::now(),
+            episode: None,
+            episodes: 0,
+            next_seed: ctx.base_seed,
+            scenario: ctx.default_scenario.clone(),
+            state: Some(first),
+            ball: None,
+            balls: Vec::new(),
+            states: Vec::new(),
+            event: None,
+            seq: 0,
+            stats: ServerStats::default(),
+            env_us: 0.0,
+            cfg,
+            ctx,
+        }
+    }
+
+    /// Replies to `query` with the episode's first transition.
+    async fn reply_first(&mut self, query: &Query, started: Instant) {
+        if let Some(ep) = self.episode.take() {
+            let t = self.transition(&ep, self.info(&ep), 0.0, (false, false), started);
+            self.episode = Some(ep);
+            reply(query, Ok(codec::encode(&t)), &mut self.stats).await;
+        }
+    }
+
+    /// A ball observation (`None`: it did not decode); on hardware, any sample on the
+    /// ball's key is the ball a reset at rest waits for.
+    async fn on_ball(&mut self, b: Option<BallObservation>, pending: &mut Option<Pending>) {
+        if let Some(b) = b {
+            self.ball = Some(b.clone());
+            self.balls.push(b);
+        }
+        if let Some(Pending::Home { at_rest: true, .. }) = pending
+            && let Some(Pending::Home {
+                query,
+                started,
+                params,
+                ..
+            }) = pending.take()
+        {
+            let t0 = self.state.as_ref().map_or(0.0, |s| s.stamp_s);
+            let seed = params.seed.unwrap_or(self.next_seed);
+            self.start_episode(&params, None, seed, t0);
+            self.reply_first(&query, started).await;
+            self.clear_messages();
+        }
+    }
+
+    /// A joint state: it ends a step that waits for it, or a reset; on hardware it drives
+    /// the arm home.
+    async fn on_state(&mut self, js: JointState, pending: &mut Option<Pending>, out: &mut Commands) {
+        self.state = Some(js.clone());
+        self.states.push(js.clone());
+        match pending.take() {
+            Some(Pending::Step {
+                query,
+                target_s,
+                deadline,
+                started,
+                clipped,
+                effort,
+            }) => {
+                if js.stamp_s >= target_s - 1e-6 {
+                    let r = self
+                        .finish_step(started, clipped, effort)
+                        .map(|t| codec::encode(&t));
+                    reply(&query, r, &mut self.stats).await;
+                } else {
+                    *pending = Some(Pending::Step {
+                        query,
+                        target_s,
+                        deadline,
+                        started,
+                        clipped,
+                        effort,
+                    });
+                }
+            }
+            Some(Pending::Reset { query, started, .. }) => {
+                if let Some(ep) = self.episode.as_mut() {
+                    ep.t0_s = js.stamp_s.min(ep.t0_s);
+                    ep.last_step_stamp_s = js.stamp_s;
+                }
+                self.take_messages();
+                self.reply_first(&query, started).await;
+                self.clear_messages();
+            }
+            Some(Pending::Home {
+                query,
+                deadline,
+                started,
+                at_rest,
+                params,
+            }) => {
+                let rest = self.mapper.rest_command();
+                let near = js.q[..ARM_DOF]
+                    .iter()
+                    .zip(&rest)
+                    .all(|(q, r)| (q - r).abs() < 0.1);
+                self.seq += 1;
+                out.send(js.stamp_s, self.seq, rest).await;
+                let deadline = if near && !at_rest {
+                    TokioInstant::now() + Duration::from_secs_f64(self.cfg.ball_wait_s)
+                } else {
+                    deadline
+                };
+                self.balls.clear();
+                *pending = Some(Pending::Home {
+                    query,
+                    deadline,
+                    started,
+                    at_rest: at_rest || near,
+                    params,
+                });
+            }
+            None => {}
+        }
+    }
+
+    /// A step query: its action's command goes out, and the step waits for the state 20 ms
+    /// on (the returned pending step), or it is refused.
+    async fn on_step(&mut self, q: Query, out: &mut Commands, state_wait: Duration) -> Option<Pending> {
+        let started = Instant::now();
+        let req = match codec::decode::<GymStep>(&payload(&q)) {
+            Ok(r) => r,
+            Err(e) => {
+                reply(
+                    &q,
+                    Err(err(ErrorKind::BadRequest, e.to_string())),
+                    &mut self.stats,
+                )
+                .await;
+                return None;
+            }
+        };
+        // An env an idle client holds is not this client's episode either: refused, and
+        // left to the sweep.
+        if let Err(e) = self.admissible(req.client) {
+            reply(&q, Err(e), &mut self.stats).await;
+            return None;
+        }
+        if self.claim != Some(req.client) {
+            let e = err(
+                ErrorKind::WrongMode,
+                "env 0 has no episode of this client: send a reset first",
+            );
+            reply(&q, Err(e), &mut self.stats).await;
+            return None;
+        }
+        self.last_used = Instant::now();
+        let Some(ep) = self.episode.as_ref() else {
+            let e = err(ErrorKind::WrongMode, "env 0 has no episode: send a reset first");
+            reply(&q, Err(e), &mut self.stats).await;
+            return None;
+        };
+        if let Some(how) = &ep.ended {
+            let m = format!("env 0: the episode ended ({how}); send a reset");
+            reply(&q, Err(err(ErrorKind::WrongMode, m)), &mut self.stats).await;
+            return None;
+        }
+        let (mode, expert_on, last) = (ep.mode, ep.expert_on, ep.last_step_stamp_s);
+        let expert = expert_on.then(|| self.expert_command());
+        match self.mapper.command(mode, &req.action, expert.as_ref()) {
+            Ok((command, clipped)) => {
+                let stamp = self.state.as_ref().map_or(0.0, |s| s.stamp_s);
+                self.seq += 1;
+                out.send(stamp, self.seq, command).await;
+                let mut effort = 0.0;
+                if let Some(ep) = self.episode.as_mut() {
+                    let d2: f64 = command
+                        .iter()
+                        .zip(&ep.command)
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum();
+                    effort = -self.ctx.reward.effort_per_rad2 * d2;
+                    ep.command = command;
+                }
+                let target_s = last + catchds_physics::world::CONTROL_DT_S;
+                let deadline = TokioInstant::now() + state_wait;
+                Some(Pending::Step {
+                    query: q,
+                    target_s,
+                    deadline,
+                    started,
+                    clipped,
+                    effort,
+                })
+            }
+            Err(e) => {
+                let e = EnvError::from(e);
+                reply(&q, Err(err(e.kind(), e.to_string())), &mut self.stats).await;
+                None
+            }
+        }
+    }
+
+    /// A reset query: a release, a refusal, or a reset that waits for the physics' new
+    /// episode (simulation) or for the arm at rest and a ball (hardware).
+    async fn on_reset(
+        &mut self,
+        q: Query,
+        session: &Session,
+        robot: &RobotName,
+        inputs: &Inputs,
+        state_wait: Duration,
+    ) -> Result<Option<Pending>, StartError> {
+        let started = Instant::now();
+        let req = match codec::decode::<GymReset>(&payload(&q)) {
+            Ok(r) => r,
+            Err(e) => {
+                reply(
+                    &q,
+                    Err(err(ErrorKind::BadRequest, e.to_string())),
+                    &mut self.stats,
+                )
+                .await;
+                return Ok(None);
+            }
+        };
+        let reclaim = match self.admissible(req.client) {
+            Ok(r) => r,
+            Err(e) => {
+                reply(&q, Err(e), &mut self.stats).await;
+                return Ok(None);
+            }
+        };
+        if req.release {
+            if self.claim == Some(req.client) {
+                self.claim = None;
+                self.episode = None;
+            }
+            let r = Released {
+                version: PROTOCOL_VERSION,
+                env: "0".into(),
+                episodes: self.episodes,
+            };
+            reply(&q, Ok(codec::encode(&r)), &mut self.stats).await;
+            return Ok(None);
+        }
+        if let Err(e) = self.check_reset(&req.params) {
+            reply(&q, Err(e), &mut self.stats).await;
+            return Ok(None);
+        }
+        let seed = req.params.seed.unwrap_or(self.next_seed);
+        let scenario = req
+            .params
+            .scenario
+            .clone()
+            .unwrap_or_else(|| self.scenario.clone());
+        // Simulation (the physics service's token is alive): ask it for the episode.
+        let physics = ServiceName::new("physics").map_err(|e| StartError::Config(e.to_string()))?;
+        let sim = match session
+            .liveliness()
+            .get(keys::alive(robot, &physics))
+            .timeout(Duration::from_millis(300))
+            .await
+        {
+            Ok(r) => r.recv_async().await.is_ok(),
+            Err(_) => false,
+        };
+        let ask = session
+            .get(keys::sim_reset(robot))
+            .payload(codec::encode(&ResetRequest::new(scenario, seed)))
+            .timeout(state_wait)
+            .await;
+        let answer = match ask {
+            Ok(replies) if sim => replies.recv_async().await.ok(),
+            _ => None,
+        };
+        match answer.map(|r| r.into_result()) {
+            Some(Ok(sample)) => match codec::decode::<ResetReply>(&sample.payload().to_bytes()) {
+                Ok(r) => {
+                    // The physics has reset: the env is now this client's (an idle client's
+                    // is taken only by a reset that goes ahead).
+                    self.take_for(req.client, reclaim);
+                    // Everything received before the reply belongs to the old episode.
+                    while inputs.states.try_recv().ok().flatten().is_some() {}
+                    while inputs.balls.try_recv().ok().flatten().is_some() {}
+                    self.clear_messages();
+                    self.ball = None;
+                    self.start_episode(&req.params, Some(r.episode), seed, r.stamp_s);
+                    return Ok(Some(Pending::Reset {
+                        query: q,
+                        deadline: TokioInstant::now() + state_wait,
+                        started,
+                    }));
+                }
+                Err(e) => {
+                    let e = err(
+                        ErrorKind::Fault,
+                        format!("the physics service's reset reply: {e}"),
+                    );
+                    reply(&q, Err(e), &mut self.stats).await;
+                }
+            },
+            Some(Err(e)) => {
+                // The physics service's own error, kind and message, as it said it.
+                let se = codec::decode::<ServiceError>(&e.payload().to_bytes()).unwrap_or_else(|d| {
+                    err(
+                        ErrorKind::Fault,
+                        format!(
+                            "the physics service refused the reset, in a reply that does not decode: {d}"
+                        ),
+                    )
+                });
+                reply(&q, Err(se), &mut self.stats).await;
+            }
+            None if sim => {
+                let m = format!(
+                    "the physics service of {robot} did not answer sim/reset within {} s",
+                    self.cfg.state_timeout_s
+                );
+                reply(&q, Err(err(ErrorKind::Fault, m)), &mut self.stats).await;
+            }
+            None => {
+                // Hardware: move to rest, then wait for the next ball.
+                self.take_for(req.client, reclaim);
+                self.next_seed = seed;
+                let params = ResetParams {
+                    seed: Some(seed),
+                    ..req.params.clone()
+                };
+                let deadline = TokioInstant::now() + Duration::from_secs(5);
+                return Ok(Some(Pending::Home {
+                    query: q,
+                    deadline,
+                    started,
+                    at_rest: false,
+                    params,
+                }));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The env's spec and live status.
+    fn spec(&self, robot: &RobotName, envs: &[String]) -> catchds_schemas::gym::GymSpec {
+        let n = self.stats.steps.max(1) as f64;
+        let status = EnvStatus {
+            claimed: self.claim.is_some(),
+            idle_s: if self.claim.is_some() {
+                self.last_used.elapsed().as_secs_f64()
+            } else {
+                0.0
+            },
+            episodes: self.episodes,
+            steps: self.stats.steps,
+            reclaimed: self.stats.reclaimed,
+            refused: self.stats.refused,
+            step_us_mean: self.env_us / n,
+            physics_us_mean: 0.0,
+        };
+        let max = self
+            .ctx
+            .scenarios
+            .get(&self.scenario)
+            .map_or(0, EnvContext::max_steps);
+        let parts = SpecParts {
+            env: "0",
+            envs,
+            backend: "keys",
+            robot,
+            scenario: &self.scenario,
+            max_episode_steps: max,
+            idle_timeout_s: self.cfg.idle_timeout_s,
+        };
+        build_spec(&parts, &self.ctx, status)
+    }
+
+    /// A pending step or reset whose state, rest or ball did not come in time.
+    async fn on_deadline(&mut self, pending: Pending, robot: &RobotName) {
+        match pending {
+            Pending::Step { query, .. } | Pending::Reset { query, .. } => {
+                let m = format!(
+                    "no joint state from {robot} for {} s: is the physics service (realtime clock) or the robot running?",
+                    self.cfg.state_timeout_s
+                );
+                reply(&query, Err(err(ErrorKind::Fault, m)), &mut self.stats).await;
+            }
+            Pending::Home { query, at_rest, .. } => {
+                let m = if at_rest {
+                    format!(
+                        "the arm is at rest but no ball was seen within {} s",
+                        self.cfg.ball_wait_s
+                    )
+                } else {
+                    "the arm did not reach rest within 5 s".to_string()
+                };
+                reply(&query, Err(err(ErrorKind::Unavailable, m)), &mut self.stats).await;
+            }
+        }
+    }
+}
+
 /// Runs the keys backend on `session` until `shutdown` completes.
 pub async fn run(
     session: &Session,
@@ -420,340 +935,67 @@ pub async fn run(
 ) -> Result<ServerStats, StartError> {
     crate::server::check_idle_timeout(cfg.idle_timeout_s)?;
     let robot = cfg.robot.clone();
-    let id = EnvId::index(0);
     tokio::pin!(shutdown);
-    let states = session
-        .declare_subscriber(keys::joint_state(&robot))
-        .await
-        .map_err(zerr("subscriber right_arm/state"))?;
-    let balls = session
-        .declare_subscriber(keys::ball_observation(&robot))
-        .await
-        .map_err(zerr("subscriber ball/observation"))?;
-    let events = session
-        .declare_subscriber(keys::sim_events(&robot))
-        .await
-        .map_err(zerr("subscriber sim/events"))?;
-    let commands = session
-        .declare_publisher(keys::joint_command(&robot))
-        .encoding(ENCODING)
-        .await
-        .map_err(zerr("publisher right_arm/command"))?;
+    let (inputs, mut commands) = declare_robot_keys(session, &robot).await?;
     // Serve only once the robot is there: its first joint state.
     tracing::info!(
         robot = robot.as_str(),
         "waiting for {}",
         keys::joint_state(&robot)
     );
-    let first = loop {
-        tokio::select! {
-            () = &mut shutdown => return Ok(ServerStats::default()),
-            s = states.recv_async() => {
-                let Ok(s) = s else { return Ok(ServerStats::default()) };
-                if let Ok(js) = codec::decode::<JointState>(&s.payload().to_bytes()) {
-                    break js;
-                }
-            }
-        }
+    let Some(first) = first_state(&inputs.states, &mut shutdown).await else {
+        return Ok(ServerStats::default());
     };
-    let resets = session
-        .declare_queryable(keys::gym_reset(&id))
-        .await
-        .map_err(zerr("queryable gym reset"))?;
-    let steps = session
-        .declare_queryable(keys::gym_step(&id))
-        .await
-        .map_err(zerr("queryable gym step"))?;
-    let specs = session
-        .declare_queryable(keys::gym_spec(&id))
-        .await
-        .map_err(zerr("queryable gym spec"))?;
-    let batches = session
-        .declare_queryable(keys::gym_batch_step())
-        .await
-        .map_err(zerr("queryable gym batch"))?;
-    let name = ServiceName::new("gym-0").map_err(|e| StartError::Config(e.to_string()))?;
-    let _token = session
-        .liveliness()
-        .declare_token(keys::alive(&robot, &name))
-        .await
-        .map_err(zerr("liveliness token"))?;
-    let ctx = Arc::new(ctx);
-    let mut env = KeysEnv {
-        mapper: ctx.mapper().clone(),
-        kin: ArmKinematics::icub(ArmVersion::V2),
-        expert: None,
-        claim: None,
-        last_used: Instant::now(),
-        episode: None,
-        episodes: 0,
-        next_seed: ctx.base_seed,
-        scenario: ctx.default_scenario.clone(),
-        state: Some(first),
-        ball: None,
-        balls: Vec::new(),
-        states: Vec::new(),
-        event: None,
-        seq: 0,
-        stats: ServerStats::default(),
-        env_us: 0.0,
-        cfg,
-        ctx,
-    };
+    let gym = declare_gym_keys(session, &robot).await?;
+    let mut env = KeysEnv::new(ctx, cfg, first);
     tracing::info!(robot = robot.as_str(), "gym server up (keys backend, 1 env)");
     let mut pending: Option<Pending> = None;
     let far = || TokioInstant::now() + Duration::from_secs(3600);
-    let mut buf = Vec::with_capacity(256);
     let state_wait = Duration::from_secs_f64(env.cfg.state_timeout_s.max(0.05));
     let envs = vec!["0".to_string()];
     let mut sweep = tokio::time::interval(Duration::from_millis(500));
     loop {
-        let deadline = match &pending {
-            Some(
-                Pending::Step { deadline, .. }
-                | Pending::Reset { deadline, .. }
-                | Pending::Home { deadline, .. },
-            ) => *deadline,
-            None => far(),
-        };
+        let deadline = pending.as_ref().map_or_else(far, Pending::deadline);
         tokio::select! {
             biased;
             () = &mut shutdown => break,
-            s = balls.recv_async() => {
+            s = inputs.balls.recv_async() => {
                 let Ok(s) = s else { break };
-                if let Ok(b) = codec::decode::<BallObservation>(&s.payload().to_bytes()) {
-                    env.ball = Some(b.clone());
-                    env.balls.push(b);
-                }
-                if let Some(Pending::Home { at_rest: true, .. }) = &pending
-                    && let Some(Pending::Home { query, started, params, .. }) = pending.take()
-                {
-                    let t0 = env.state.as_ref().map_or(0.0, |s| s.stamp_s);
-                    let seed = params.seed.unwrap_or(env.next_seed);
-                    env.start_episode(&params, None, seed, t0);
-                    let ep = env.episode.take();
-                    if let Some(ep) = ep {
-                        let t = env.transition(&ep, env.info(&ep), 0.0, (false, false), started);
-                        env.episode = Some(ep);
-                        reply(&query, Ok(codec::encode(&t)), &mut env.stats).await;
-                    }
-                    env.clear_messages();
-                }
+                let b = codec::decode::<BallObservation>(&s.payload().to_bytes()).ok();
+                env.on_ball(b, &mut pending).await;
             },
-            s = events.recv_async() => {
+            s = inputs.events.recv_async() => {
                 let Ok(s) = s else { break };
                 if let Ok(e) = codec::decode::<EpisodeEvent>(&s.payload().to_bytes()) {
                     env.event = Some(e);
                 }
             },
-            s = states.recv_async() => {
+            s = inputs.states.recv_async() => {
                 let Ok(s) = s else { break };
                 let Ok(js) = codec::decode::<JointState>(&s.payload().to_bytes()) else { continue };
-                env.state = Some(js.clone());
-                env.states.push(js.clone());
-                match pending.take() {
-                    Some(Pending::Step { query, target_s, deadline, started, clipped, effort }) => {
-                        if js.stamp_s >= target_s - 1e-6 {
-                            let r = env.finish_step(started, clipped, effort).map(|t| codec::encode(&t));
-                            reply(&query, r, &mut env.stats).await;
-                        } else {
-                            pending = Some(Pending::Step { query, target_s, deadline, started, clipped, effort });
-                        }
-                    }
-                    Some(Pending::Reset { query, started, .. }) => {
-                        if let Some(ep) = env.episode.as_mut() {
-                            ep.t0_s = js.stamp_s.min(ep.t0_s);
-                            ep.last_step_stamp_s = js.stamp_s;
-                        }
-                        env.take_messages();
-                        if let Some(ep) = env.episode.take() {
-                            let t = env.transition(&ep, env.info(&ep), 0.0, (false, false), started);
-                            env.episode = Some(ep);
-                            reply(&query, Ok(codec::encode(&t)), &mut env.stats).await;
-                        }
-                        env.clear_messages();
-                    }
-                    Some(Pending::Home { query, deadline, started, at_rest, params }) => {
-                        let rest = env.mapper.rest_command();
-                        let near = js.q[..ARM_DOF].iter().zip(&rest).all(|(q, r)| (q - r).abs() < 0.1);
-                        env.seq += 1;
-                        codec::encode_into(&JointCommand::new(js.stamp_s, env.seq, rest), &mut buf);
-                        let _ = commands.put(buf.as_slice()).await;
-                        let deadline = if near && !at_rest {
-                            TokioInstant::now() + Duration::from_secs_f64(env.cfg.ball_wait_s)
-                        } else {
-                            deadline
-                        };
-                        env.balls.clear();
-                        pending = Some(Pending::Home { query, deadline, started, at_rest: at_rest || near, params });
-                    }
-                    None => {}
-                }
+                env.on_state(js, &mut pending, &mut commands).await;
             },
-            q = steps.recv_async(), if pending.is_none() => {
+            q = gym.steps.recv_async(), if pending.is_none() => {
                 let Ok(q) = q else { break };
-                let started = Instant::now();
-                let req = match codec::decode::<GymStep>(&payload(&q)) {
-                    Ok(r) => r,
-                    Err(e) => { reply(&q, Err(err(ErrorKind::BadRequest, e.to_string())), &mut env.stats).await; continue; }
-                };
-                // An env an idle client holds is not this client's episode either: refused,
-                // and left to the sweep.
-                if let Err(e) = env.admissible(req.client) { reply(&q, Err(e), &mut env.stats).await; continue; }
-                if env.claim != Some(req.client) {
-                    reply(&q, Err(err(ErrorKind::WrongMode, "env 0 has no episode of this client: send a reset first")), &mut env.stats).await;
-                    continue;
-                }
-                env.last_used = Instant::now();
-                let Some(ep) = env.episode.as_ref() else {
-                    reply(&q, Err(err(ErrorKind::WrongMode, "env 0 has no episode: send a reset first")), &mut env.stats).await;
-                    continue;
-                };
-                if let Some(how) = &ep.ended {
-                    let m = format!("env 0: the episode ended ({how}); send a reset");
-                    reply(&q, Err(err(ErrorKind::WrongMode, m)), &mut env.stats).await;
-                    continue;
-                }
-                let (mode, expert_on, last) = (ep.mode, ep.expert_on, ep.last_step_stamp_s);
-                let expert = expert_on.then(|| env.expert_command());
-                match env.mapper.command(mode, &req.action, expert.as_ref()) {
-                    Ok((command, clipped)) => {
-                        let stamp = env.state.as_ref().map_or(0.0, |s| s.stamp_s);
-                        env.seq += 1;
-                        codec::encode_into(&JointCommand::new(stamp, env.seq, command), &mut buf);
-                        if let Err(e) = commands.put(buf.as_slice()).await {
-                            tracing::warn!("publishing a command: {e}");
-                        }
-                        let mut effort = 0.0;
-                        if let Some(ep) = env.episode.as_mut() {
-                            let d2: f64 = command.iter().zip(&ep.command).map(|(a, b)| (a - b) * (a - b)).sum();
-                            effort = -env.ctx.reward.effort_per_rad2 * d2;
-                            ep.command = command;
-                        }
-                        let target_s = last + catchds_physics::world::CONTROL_DT_S;
-                        pending = Some(Pending::Step { query: q, target_s, deadline: TokioInstant::now() + state_wait, started, clipped, effort });
-                    }
-                    Err(e) => {
-                        let e = EnvError::from(e);
-                        reply(&q, Err(err(e.kind(), e.to_string())), &mut env.stats).await;
-                    }
-                }
+                pending = env.on_step(q, &mut commands, state_wait).await;
             },
-            q = resets.recv_async(), if pending.is_none() => {
+            q = gym.resets.recv_async(), if pending.is_none() => {
                 let Ok(q) = q else { break };
-                let started = Instant::now();
-                let req = match codec::decode::<GymReset>(&payload(&q)) {
-                    Ok(r) => r,
-                    Err(e) => { reply(&q, Err(err(ErrorKind::BadRequest, e.to_string())), &mut env.stats).await; continue; }
-                };
-                let reclaim = match env.admissible(req.client) {
-                    Ok(r) => r,
-                    Err(e) => { reply(&q, Err(e), &mut env.stats).await; continue; }
-                };
-                if req.release {
-                    if env.claim == Some(req.client) {
-                        env.claim = None;
-                        env.episode = None;
-                    }
-                    let r = Released { version: PROTOCOL_VERSION, env: "0".into(), episodes: env.episodes };
-                    reply(&q, Ok(codec::encode(&r)), &mut env.stats).await;
-                    continue;
-                }
-                if let Err(e) = env.check_reset(&req.params) { reply(&q, Err(e), &mut env.stats).await; continue; }
-                let seed = req.params.seed.unwrap_or(env.next_seed);
-                let scenario = req.params.scenario.clone().unwrap_or_else(|| env.scenario.clone());
-                // Simulation (the physics service's token is alive): ask it for the episode.
-                let physics = ServiceName::new("physics").map_err(|e| StartError::Config(e.to_string()))?;
-                let sim = match session.liveliness().get(keys::alive(&robot, &physics)).timeout(Duration::from_millis(300)).await {
-                    Ok(r) => r.recv_async().await.is_ok(),
-                    Err(_) => false,
-                };
-                let ask = session
-                    .get(keys::sim_reset(&robot))
-                    .payload(codec::encode(&ResetRequest::new(scenario, seed)))
-                    .timeout(state_wait)
-                    .await;
-                let answer = match ask {
-                    Ok(replies) if sim => replies.recv_async().await.ok(),
-                    _ => None,
-                };
-                match answer.map(|r| r.into_result()) {
-                    Some(Ok(sample)) => match codec::decode::<ResetReply>(&sample.payload().to_bytes()) {
-                        Ok(r) => {
-                            // The physics has reset: the env is now this client's (an idle
-                            // client's is taken only by a reset that goes ahead).
-                            env.take_for(req.client, reclaim);
-                            // Everything received before the reply belongs to the old episode.
-                            while states.try_recv().ok().flatten().is_some() {}
-                            while balls.try_recv().ok().flatten().is_some() {}
-                            env.clear_messages();
-                            env.ball = None;
-                            env.start_episode(&req.params, Some(r.episode), seed, r.stamp_s);
-                            pending = Some(Pending::Reset { query: q, deadline: TokioInstant::now() + state_wait, started });
-                        }
-                        Err(e) => reply(&q, Err(err(ErrorKind::Fault, format!("the physics service's reset reply: {e}"))), &mut env.stats).await,
-                    },
-                    Some(Err(e)) => {
-                        // The physics service's own error, kind and message, as it said it.
-                        let se = codec::decode::<ServiceError>(&e.payload().to_bytes()).unwrap_or_else(|d| {
-                            err(ErrorKind::Fault, format!("the physics service refused the reset, in a reply that does not decode: {d}"))
-                        });
-                        reply(&q, Err(se), &mut env.stats).await;
-                    }
-                    None if sim => {
-                        let m = format!("the physics service of {robot} did not answer sim/reset within {} s", env.cfg.state_timeout_s);
-                        reply(&q, Err(err(ErrorKind::Fault, m)), &mut env.stats).await;
-                    }
-                    None => {
-                        // Hardware: move to rest, then wait for the next ball.
-                        env.take_for(req.client, reclaim);
-                        env.next_seed = seed;
-                        let params = ResetParams { seed: Some(seed), ..req.params.clone() };
-                        pending = Some(Pending::Home { query: q, deadline: TokioInstant::now() + Duration::from_secs(5), started, at_rest: false, params });
-                    }
-                }
+                pending = env.on_reset(q, session, &robot, &inputs, state_wait).await?;
             },
-            q = specs.recv_async() => {
+            q = gym.specs.recv_async() => {
                 let Ok(q) = q else { break };
-                let n = env.stats.steps.max(1) as f64;
-                let status = EnvStatus {
-                    claimed: env.claim.is_some(),
-                    idle_s: if env.claim.is_some() { env.last_used.elapsed().as_secs_f64() } else { 0.0 },
-                    episodes: env.episodes,
-                    steps: env.stats.steps,
-                    reclaimed: env.stats.reclaimed,
-                    refused: env.stats.refused,
-                    step_us_mean: env.env_us / n,
-                    physics_us_mean: 0.0,
-                };
-                let max = env.ctx.scenarios.get(&env.scenario).map_or(0, EnvContext::max_steps);
-                let spec = build_spec(
-                    &SpecParts { env: "0", envs: &envs, backend: "keys", robot: &robot, scenario: &env.scenario, max_episode_steps: max, idle_timeout_s: env.cfg.idle_timeout_s },
-                    &env.ctx,
-                    status,
-                );
+                let spec = env.spec(&robot, &envs);
                 reply(&q, Ok(codec::encode(&spec)), &mut env.stats).await;
             },
-            q = batches.recv_async() => {
+            q = gym.batches.recv_async() => {
                 let Ok(q) = q else { break };
                 let e = err(ErrorKind::WrongMode, "the keys backend runs one env in real time: use catchds/gym/0/step, not the batch step");
                 reply(&q, Err(e), &mut env.stats).await;
             },
             () = tokio::time::sleep_until(deadline), if pending.is_some() => {
-                match pending.take() {
-                    Some(Pending::Step { query, .. } | Pending::Reset { query, .. }) => {
-                        let m = format!("no joint state from {robot} for {} s: is the physics service (realtime clock) or the robot running?", env.cfg.state_timeout_s);
-                        reply(&query, Err(err(ErrorKind::Fault, m)), &mut env.stats).await;
-                    }
-                    Some(Pending::Home { query, at_rest, .. }) => {
-                        let m = if at_rest {
-                            format!("the arm is at rest but no ball was seen within {} s", env.cfg.ball_wait_s)
-                        } else {
-                            "the arm did not reach rest within 5 s".to_string()
-                        };
-                        reply(&query, Err(err(ErrorKind::Unavailable, m)), &mut env.stats).await;
-                    }
-                    None => {}
+                if let Some(p) = pending.take() {
+                    env.on_deadline(p, &robot).await;
                 }
             },
             _ = sweep.tick() => {

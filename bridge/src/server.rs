@@ -56,7 +56,7 @@ use zenoh::query::Query;
 use crate::env::{CatchEnv, EnvContext, EnvError};
 use crate::spec::action_spec;
 use catchds_schemas::gym::{
-    ActionMode, BatchReply, BatchStep, EnvStatus, GymReset, GymSpec, GymStep, Released, Transition,
+    ActionMode, BatchItem, BatchReply, BatchStep, EnvStatus, GymReset, GymSpec, GymStep, Released, Transition,
 };
 
 /// What the server runs.
@@ -411,8 +411,35 @@ impl Shared {
 
     fn batch(&self, bytes: &[u8], started: Instant) -> Result<Vec<u8>, ServiceError> {
         let req = codec::decode::<BatchStep>(bytes).map_err(|e| self.refused(bad_request(e)))?;
-        let mut order = Vec::with_capacity(req.items.len());
-        for (k, item) in req.items.iter().enumerate() {
+        let order = self.batch_order(&req.items)?;
+        let mut guards: Vec<(usize, MutexGuard<'_, SlotState>)> =
+            order.iter().map(|&(i, k)| (k, self.slots[i].lock())).collect();
+        let now = Instant::now();
+        self.admit_batch(&req, &order, &mut guards, now)?;
+        // A helper thread pays for itself only with a few envs each: on a loaded machine a
+        // new thread can wait milliseconds for a core, which a 2-env batch would feel.
+        let threads = self
+            .cfg
+            .threads
+            .clamp(1, (guards.len() / MIN_ENVS_PER_THREAD).max(1));
+        let mut by_item = run_batch(&req.items, req.client, now, threads, &mut guards);
+        self.settle_batch(&req.items, &mut guards, &mut by_item, started);
+        drop(guards);
+        let out = self.batch_transitions(&req.items, by_item)?;
+        self.counters.batches.fetch_add(1, Ordering::Relaxed);
+        let server_us = started.elapsed().as_secs_f64() * 1e6;
+        Ok(codec::encode(&BatchReply::from_transitions(
+            out,
+            crate::spec::OBS_DIM,
+            server_us,
+            threads as u32,
+        )))
+    }
+
+    /// `(slot, item)` per item, in slot order (the order the locks are taken in).
+    fn batch_order(&self, items: &[BatchItem]) -> Result<Vec<(usize, usize)>, ServiceError> {
+        let mut order = Vec::with_capacity(items.len());
+        for (k, item) in items.iter().enumerate() {
             match self.index.get(&item.env) {
                 Some(&i) => order.push((i, k)),
                 None => {
@@ -426,11 +453,18 @@ impl Shared {
             }
         }
         order.sort_unstable();
-        let mut guards: Vec<(usize, MutexGuard<'_, SlotState>)> =
-            order.iter().map(|&(i, k)| (k, self.slots[i].lock())).collect();
-        let now = Instant::now();
-        // Checked without changing anything, so that a refused batch leaves every env as it
-        // was; the envs of idle clients that the batch resets are reclaimed after.
+        Ok(order)
+    }
+
+    /// Checks every item without changing anything, so that a refused batch leaves every
+    /// env as it was; then reclaims the envs of idle clients that the batch resets.
+    fn admit_batch(
+        &self,
+        req: &BatchStep,
+        order: &[(usize, usize)],
+        guards: &mut [(usize, MutexGuard<'_, SlotState>)],
+        now: Instant,
+    ) -> Result<(), ServiceError> {
         let mut reclaims = Vec::new();
         for (&(i, k), (_, st)) in order.iter().zip(guards.iter_mut()) {
             let slot = &self.slots[i];
@@ -461,67 +495,20 @@ impl Shared {
                 self.reclaim(&self.slots[i], st, "its client was idle past the timeout");
             }
         }
-        let n = guards.len();
-        // A helper thread pays for itself only with a few envs each: on a loaded machine a
-        // new thread can wait milliseconds for a core, which a 2-env batch would feel.
-        let threads = self.cfg.threads.clamp(1, (n / MIN_ENVS_PER_THREAD).max(1));
-        let items = &req.items;
-        let client = req.client;
-        // Work queue: resets (a new world, several ms) first, then steps; each worker takes
-        // the next item, so one long reset does not leave the other core idle.
-        let mut work: Vec<(usize, &mut SlotState)> = guards.iter_mut().map(|(k, g)| (*k, &mut **g)).collect();
-        work.sort_by_key(|(k, _)| items[*k].reset.is_none());
-        let work: Vec<Mutex<(usize, &mut SlotState)>> = work.into_iter().map(Mutex::new).collect();
-        let next = std::sync::atomic::AtomicUsize::new(0);
-        let run = || -> Vec<(usize, Result<Transition, EnvError>)> {
-            let mut out = Vec::new();
-            loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(cell) = work.get(i) else { break };
-                let mut guard = cell.lock().unwrap_or_else(|p| p.into_inner());
-                let (k, st) = &mut *guard;
-                let item = &items[*k];
-                let result = match (&item.action, &item.reset) {
-                    (Some(a), _) => st.env.step(a),
-                    (None, Some(p)) => st.env.reset(p),
-                    (None, None) => unreachable!("checked above"),
-                };
-                if result.is_ok() {
-                    st.last_used = now;
-                    if item.reset.is_some() {
-                        st.claim = Some(client);
-                    }
-                }
-                out.push((*k, result));
-            }
-            out
-        };
-        let mut results: Vec<(usize, Result<Transition, EnvError>)> = Vec::with_capacity(n);
-        if threads <= 1 {
-            results = run();
-        } else {
-            std::thread::scope(|s| {
-                let run = &run;
-                let handles: Vec<_> = (1..threads).map(|_| s.spawn(run)).collect();
-                results.extend(run());
-                for h in handles {
-                    match h.join() {
-                        Ok(r) => results.extend(r),
-                        Err(_) => tracing::error!("a batch worker panicked"),
-                    }
-                }
-            });
-        }
-        drop(work);
-        // Record per env while the locks are still held.
-        let mut by_item: Vec<Option<Result<Transition, EnvError>>> = (0..items.len()).map(|_| None).collect();
-        for (k, r) in results {
-            by_item[k] = Some(r);
-        }
+        Ok(())
+    }
+
+    /// Ends the episode of an env whose step the physics faulted on (its item comes back
+    /// truncated, so that the other items' transitions, whose envs moved on, are not lost
+    /// with a refused batch), and records every env's transition while the locks are held.
+    fn settle_batch(
+        &self,
+        items: &[BatchItem],
+        guards: &mut [(usize, MutexGuard<'_, SlotState>)],
+        by_item: &mut [Option<Result<Transition, EnvError>>],
+        started: Instant,
+    ) {
         for (k, st) in guards.iter_mut() {
-            // A step the physics faulted on ends its env's episode; the item comes back
-            // truncated so that the other items' transitions, whose envs moved on, are not
-            // lost with a refused batch.
             if items[*k].action.is_some()
                 && let Some(Err(e @ (EnvError::Physics(_) | EnvError::Internal { .. }))) = &by_item[*k]
                 && let Some(t) = st.env.fault_transition(started)
@@ -538,7 +525,14 @@ impl Shared {
                 self.record(st, t, step);
             }
         }
-        drop(guards);
+    }
+
+    /// The transitions in item order, or the first item's error.
+    fn batch_transitions(
+        &self,
+        items: &[BatchItem],
+        by_item: Vec<Option<Result<Transition, EnvError>>>,
+    ) -> Result<Vec<Transition>, ServiceError> {
         let mut out = Vec::with_capacity(items.len());
         for (k, r) in by_item.into_iter().enumerate() {
             match r {
@@ -563,14 +557,7 @@ impl Shared {
                 }
             }
         }
-        self.counters.batches.fetch_add(1, Ordering::Relaxed);
-        let server_us = started.elapsed().as_secs_f64() * 1e6;
-        Ok(codec::encode(&BatchReply::from_transitions(
-            out,
-            crate::spec::OBS_DIM,
-            server_us,
-            threads as u32,
-        )))
+        Ok(out)
     }
 
     fn sweep(&self) {
@@ -827,164 +814,67 @@ pub async fn run(
     result.map(|()| stats)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use catchds_physics::scenario::Scenario;
-    use catchds_schemas::gym::{BatchItem, GymStep, ResetParams};
-
-    fn shared(envs: usize) -> Shared {
-        shared_idle(envs, ServerConfig::default().idle_timeout_s)
-    }
-
-    /// `envs` envs on the throw scene, an idle client's reclaimed after `idle_timeout_s`.
-    fn shared_idle(envs: usize, idle_timeout_s: f64) -> Shared {
-        let ctx = EnvContext::new(Scenario::builtin("throw").unwrap(), vec![], None, 7).unwrap();
-        let cfg = ServerConfig {
-            envs,
-            idle_timeout_s,
-            ..ServerConfig::default()
-        };
-        Shared::new(Arc::new(ctx), cfg)
-    }
-
-    fn batch(s: &Shared, items: Vec<BatchItem>) -> Result<BatchReply, ServiceError> {
-        let req = BatchStep {
-            version: PROTOCOL_VERSION,
-            client: 1,
-            items,
-        };
-        s.batch(&codec::encode(&req), Instant::now())
-            .map(|bytes| codec::decode::<BatchReply>(&bytes).unwrap())
-    }
-
-    fn resets(n: usize) -> Vec<BatchItem> {
-        (0..n)
-            .map(|i| BatchItem {
-                env: i.to_string(),
-                action: None,
-                reset: Some(ResetParams {
-                    seed: Some(40 + i as u64),
-                    ..ResetParams::default()
-                }),
-            })
-            .collect()
-    }
-
-    fn steps(n: usize) -> Vec<BatchItem> {
-        (0..n)
-            .map(|i| BatchItem {
-                env: i.to_string(),
-                action: Some(vec![0.1; 16]),
-                reset: None,
-            })
-            .collect()
-    }
-
-    #[test]
-    fn a_panicking_step_ends_its_episode_with_a_fault_and_the_server_serves_on() {
-        let s = shared(2);
-        batch(&s, resets(2)).unwrap();
-        s.slots[0].lock().env.inject_panic();
-        let step = GymStep {
-            version: PROTOCOL_VERSION,
-            client: 1,
-            action: vec![0.1; 16],
-        };
-        let e = s.step(0, &codec::encode(&step), Instant::now()).unwrap_err();
-        assert_eq!(e.kind, ErrorKind::Fault, "{}", e.message);
-        assert!(
-            e.message
-                .contains("internal error while stepping: injected by a test"),
-            "{}",
-            e.message
-        );
-        let e = s.step(0, &codec::encode(&step), Instant::now()).unwrap_err();
-        assert_eq!(e.kind, ErrorKind::WrongMode, "{}", e.message);
-        // In a batch the panicking item is truncated and the other stepped.
-        batch(&s, resets(2)).unwrap();
-        s.slots[1].lock().env.inject_panic();
-        let r = batch(&s, steps(2)).unwrap();
-        let t = r.transition(1);
-        assert!(t.truncated, "the panicking item");
-        let reason = t.info.reason.unwrap_or_default();
-        assert!(
-            reason.starts_with("internal error: injected by a test"),
-            "{reason}"
-        );
-        assert_eq!(r.transition(0).info.steps, 1);
-        assert!(!r.transition(0).truncated);
-    }
-
-    #[test]
-    fn a_refused_request_reclaims_no_idle_clients_env_and_an_accepted_one_does() {
-        let s = shared_idle(2, 0.05);
-        batch(&s, resets(2)).unwrap();
-        std::thread::sleep(Duration::from_millis(120));
-        // Client 2 resets env 0 and steps env 1, both held by the idle client 1: env 1 has
-        // no episode of client 2's, so the batch is refused.
-        let mut items = resets(2);
-        items[1] = steps(2).remove(1);
-        let req = |items: Vec<BatchItem>| {
-            codec::encode(&BatchStep {
-                version: PROTOCOL_VERSION,
-                client: 2,
-                items,
-            })
-        };
-        let e = s.batch(&req(items), Instant::now()).unwrap_err();
-        assert_eq!(e.kind, ErrorKind::WrongMode, "{}", e.message);
-        assert_eq!(s.slots[0].lock().claim, Some(1), "the refused batch took env 0");
-        assert!(s.slots[0].lock().env.has_episode());
-        // So does a single reset that names a scenario the server does not know.
-        let unknown = GymReset::new(
-            2,
-            ResetParams {
-                scenario: Some("trampoline".into()),
-                ..ResetParams::default()
-            },
-        );
-        let e = s.reset(0, &codec::encode(&unknown), Instant::now()).unwrap_err();
-        assert_eq!(e.kind, ErrorKind::UnknownScenario, "{}", e.message);
-        assert_eq!(s.slots[0].lock().claim, Some(1), "the refused reset took env 0");
-        assert_eq!(s.stats().reclaimed, 0);
-        // Resetting both is accepted: both are reclaimed and now client 2's.
-        s.batch(&req(resets(2)), Instant::now()).unwrap();
-        assert_eq!(s.stats().reclaimed, 2);
-        assert!(s.slots.iter().all(|sl| sl.lock().claim == Some(2)));
-    }
-
-    #[test]
-    fn a_physics_fault_in_one_batch_item_truncates_that_env_and_keeps_the_others_results() {
-        let s = shared(3);
-        batch(&s, resets(3)).unwrap();
-        batch(&s, steps(3)).unwrap();
-        s.slots[1].lock().env.inject_fault();
-        let r = batch(&s, steps(3)).unwrap();
-        assert_eq!(r.len(), 3);
-        for k in [0, 2] {
-            let t = r.transition(k);
-            assert!(!t.truncated && !t.terminated, "item {k}");
-            assert_eq!(t.info.steps, 2, "item {k} stepped");
-            assert_eq!(t.info.reason, None);
+/// Runs the admitted items on `threads` threads; each env's result at its item's index.
+///
+/// A work queue: resets (a new world, several ms) first, then steps; each worker takes the
+/// next item, so one long reset does not leave the other core idle.
+fn run_batch(
+    items: &[BatchItem],
+    client: u64,
+    now: Instant,
+    threads: usize,
+    guards: &mut [(usize, MutexGuard<'_, SlotState>)],
+) -> Vec<Option<Result<Transition, EnvError>>> {
+    let mut work: Vec<(usize, &mut SlotState)> = guards.iter_mut().map(|(k, g)| (*k, &mut **g)).collect();
+    work.sort_by_key(|(k, _)| items[*k].reset.is_none());
+    let work: Vec<Mutex<(usize, &mut SlotState)>> = work.into_iter().map(Mutex::new).collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let run = || -> Vec<(usize, Result<Transition, EnvError>)> {
+        let mut out = Vec::new();
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(cell) = work.get(i) else { break };
+            let mut guard = cell.lock().unwrap_or_else(|p| p.into_inner());
+            let (k, st) = &mut *guard;
+            let item = &items[*k];
+            let result = match (&item.action, &item.reset) {
+                (Some(a), _) => st.env.step(a),
+                (None, Some(p)) => st.env.reset(p),
+                (None, None) => unreachable!("checked by admit_batch"),
+            };
+            if result.is_ok() {
+                st.last_used = now;
+                if item.reset.is_some() {
+                    st.claim = Some(client);
+                }
+            }
+            out.push((*k, result));
         }
-        let t = r.transition(1);
-        assert!(t.truncated && !t.terminated);
-        assert_eq!(t.reward, 0.0);
-        let reason = t.info.reason.unwrap_or_default();
-        assert!(reason.starts_with(crate::env::FAULT_PREFIX), "{reason}");
-        assert!(reason.contains("injected by a test"), "{reason}");
-        assert!(t.obs.iter().all(|v| v.is_finite()));
-        assert_eq!(s.stats().faults, 1);
-        // The faulted env's episode is over; a reset rebuilds its world and it steps again.
-        let e = batch(&s, steps(3)).unwrap_err();
-        assert_eq!(e.kind, ErrorKind::WrongMode, "{}", e.message);
-        assert!(e.message.contains("env 1"), "{}", e.message);
-        let mut items = steps(3);
-        items[1] = resets(3).remove(1);
-        batch(&s, items).unwrap();
-        let r = batch(&s, steps(3)).unwrap();
-        assert_eq!(r.transition(1).info.steps, 1);
-        assert_eq!(r.transition(0).info.steps, 4);
+        out
+    };
+    let mut results: Vec<(usize, Result<Transition, EnvError>)> = Vec::with_capacity(work.len());
+    if threads <= 1 {
+        results = run();
+    } else {
+        std::thread::scope(|s| {
+            let run = &run;
+            let handles: Vec<_> = (1..threads).map(|_| s.spawn(run)).collect();
+            results.extend(run());
+            for h in handles {
+                match h.join() {
+                    Ok(r) => results.extend(r),
+                    Err(_) => tracing::error!("a batch worker panicked"),
+                }
+            }
+        });
     }
+    drop(work);
+    let mut by_item: Vec<Option<Result<Transition, EnvError>>> = (0..items.len()).map(|_| None).collect();
+    for (k, r) in results {
+        by_item[k] = Some(r);
+    }
+    by_item
 }
+
+#[cfg(test)]
+mod tests;

@@ -39,7 +39,7 @@ use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use crate::learning::GmrError;
 use crate::learning::{Demos, Table};
 use crate::learning::{Ds, Method, StabilityError};
-use crate::learning::{GmmError, GmmParams, select_k_bic};
+use crate::learning::{Gmm, GmmError, GmmParams, select_k_bic};
 
 /// Why learning failed.
 #[derive(Debug, thiserror::Error)]
@@ -168,36 +168,9 @@ pub fn fit(demos: &Demos, params: &SedsParams) -> Result<(Ds, TrainReport), Seds
         });
     }
     let attractor = demos.mean_end();
-    // Joint samples [x; ẋ] (absolute positions: the mixture lives in the data frame).
-    let full = demos.state_velocity_table();
-    let mut joint = Table::new(2 * d);
-    let mut start_row = 0;
-    for demo in &demos.demos {
-        for i in (0..demo.len()).step_by(params.subsample) {
-            joint.push(full.row(start_row + i));
-        }
-        start_row += demo.len();
-    }
-    let var_scale = {
-        let n = joint.n() as f64;
-        let mut s = 0.0;
-        for j in 0..2 * d {
-            let m: f64 = joint.rows().map(|r| r[j]).sum::<f64>() / n;
-            s += joint.rows().map(|r| (r[j] - m).powi(2)).sum::<f64>() / n;
-        }
-        s / (2 * d) as f64
-    };
-    let em = GmmParams::new(1)
-        .seed(params.seed)
-        .reg_covar(params.reg_covar * var_scale.max(f64::MIN_POSITIVE));
-    let gmm = match params.components {
-        Components::Fixed(k) => {
-            let mut p = em;
-            p.k = k;
-            p.fit(&joint)?
-        }
-        Components::Auto { max } => select_k_bic(&em, &joint, max)?,
-    };
+    let joint = joint_samples(demos, params.subsample);
+    let var_scale = mean_variance(&joint);
+    let gmm = fit_mixture(params, &joint, var_scale)?;
     let k = gmm.k();
     if params.method == Method::Gmr {
         let ds = Ds::new(Method::Gmr, gmm, attractor, demos.columns.clone())?;
@@ -215,6 +188,88 @@ pub fn fit(demos: &Demos, params: &SedsParams) -> Result<(Ds, TrainReport), Seds
         ));
     }
 
+    let eps = contraction_rate(demos, params)?;
+    let n = joint.n();
+    let (e, xdot) = errors_and_velocities(&joint, &attractor);
+    let problem = Problem {
+        n,
+        d,
+        k,
+        e: &e,
+        xdot: &xdot,
+        eps,
+        max_rate: params.max_rate,
+    };
+    // Gating from the ξ-marginal of the joint mixture, in coordinates scaled per axis.
+    let mut gating = Gating::from_gmm(&gmm, &attractor, &e, n)?;
+    let (a, iterations, cost) = alternate(&problem, &mut gating, params);
+
+    // Back to a joint mixture whose GMR is f (see the module docs).
+    let sigma2 = (cost * n as f64 / (n * d) as f64).max(1e-12 * var_scale.max(1e-300));
+    let gmm_out = joint_mixture(&gmm, &gating, &a, &attractor, sigma2);
+    let ds = Ds::new(Method::Seds, gmm_out, attractor, demos.columns.clone())?;
+    // The projection guarantees max eig ≤ −ε up to rounding; certify with half the margin.
+    ds.stability_certificate(0.5 * eps)?;
+    let vrmse = velocity_rmse(&ds, &joint);
+    Ok((
+        ds,
+        TrainReport {
+            k,
+            samples: n,
+            vrmse,
+            iterations,
+            min_rate: eps,
+            fit_s: start.elapsed().as_secs_f64(),
+        },
+    ))
+}
+
+/// Joint samples [x; ẋ], every `subsample`-th of each demonstration (absolute positions:
+/// the mixture lives in the data frame).
+fn joint_samples(demos: &Demos, subsample: usize) -> Table {
+    let d = demos.dim();
+    let full = demos.state_velocity_table();
+    let mut joint = Table::new(2 * d);
+    let mut start_row = 0;
+    for demo in &demos.demos {
+        for i in (0..demo.len()).step_by(subsample) {
+            joint.push(full.row(start_row + i));
+        }
+        start_row += demo.len();
+    }
+    joint
+}
+
+/// The mean over the columns of their variance: the scale of the covariance floor.
+fn mean_variance(joint: &Table) -> f64 {
+    let n = joint.n() as f64;
+    let cols = joint.d;
+    let mut s = 0.0;
+    for j in 0..cols {
+        let m: f64 = joint.rows().map(|r| r[j]).sum::<f64>() / n;
+        s += joint.rows().map(|r| (r[j] - m).powi(2)).sum::<f64>() / n;
+    }
+    s / cols as f64
+}
+
+/// The joint mixture by EM: `K` fixed, or chosen by BIC.
+fn fit_mixture(params: &SedsParams, joint: &Table, var_scale: f64) -> Result<Gmm, SedsError> {
+    let em = GmmParams::new(1)
+        .seed(params.seed)
+        .reg_covar(params.reg_covar * var_scale.max(f64::MIN_POSITIVE));
+    Ok(match params.components {
+        Components::Fixed(k) => {
+            let mut p = em;
+            p.k = k;
+            p.fit(joint)?
+        }
+        Components::Auto { max } => select_k_bic(&em, joint, max)?,
+    })
+}
+
+/// The contraction margin ε: `min_rate`, or half the inverse mean demonstration duration;
+/// checks `max_rate` against it.
+fn contraction_rate(demos: &Demos, params: &SedsParams) -> Result<f64, SedsError> {
     let mean_duration = demos.demos.iter().map(|m| m.duration()).sum::<f64>() / demos.demos.len() as f64;
     let eps = match params.min_rate {
         Some(r) if r > 0.0 && r.is_finite() => r,
@@ -234,7 +289,12 @@ pub fn fit(demos: &Demos, params: &SedsParams) -> Result<(Ds, TrainReport), Seds
             reason: format!("{r} must be finite and above the slowest rate ε = {eps}"),
         });
     }
+    Ok(eps)
+}
 
+/// eᵢ = ξᵢ − ξ* and ξ̇ᵢ of the joint samples, row-major `n × d`.
+fn errors_and_velocities(joint: &Table, attractor: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let d = attractor.len();
     let n = joint.n();
     let mut e = vec![0.0; n * d];
     let mut xdot = vec![0.0; n * d];
@@ -244,24 +304,19 @@ pub fn fit(demos: &Demos, params: &SedsParams) -> Result<(Ds, TrainReport), Seds
             xdot[i * d + j] = row[d + j];
         }
     }
-    let problem = Problem {
-        n,
-        d,
-        k,
-        e: &e,
-        xdot: &xdot,
-        eps,
-        max_rate: params.max_rate,
-    };
-    // Gating from the ξ-marginal of the joint mixture, in coordinates scaled per axis.
-    let mut gating = Gating::from_gmm(&gmm, &attractor, &e, n)?;
-    let mut h = vec![0.0; n * k];
+    (e, xdot)
+}
+
+/// Alternates the A-subproblem and the gating descent until the cost stalls (or
+/// `refine_iters` rounds); returns the A's, the optimiser's iterations and the cost.
+fn alternate(problem: &Problem<'_>, gating: &mut Gating, params: &SedsParams) -> (DMatrix<f64>, usize, f64) {
+    let mut h = vec![0.0; problem.n * problem.k];
     gating.weights(&mut h);
     let (mut a, mut iterations) = problem.solve_a(&h, None, params.max_iter, params.tol);
     let mut cost = problem.cost(&h, &a);
     for round in 0..params.refine_iters {
         let before = cost;
-        gating.descend(&problem, &a, 10);
+        gating.descend(problem, &a, 10);
         gating.weights(&mut h);
         // Inner solves are warm-started and looser; the last one is run to `tol`.
         let last = round + 1 == params.refine_iters;
@@ -283,17 +338,21 @@ pub fn fit(demos: &Demos, params: &SedsParams) -> Result<(Ds, TrainReport), Seds
             break;
         }
     }
+    (a, iterations, cost)
+}
 
-    // Back to a joint mixture whose GMR is f (see the module docs).
-    let sigma2 = (cost * n as f64 / (n * d) as f64).max(1e-12 * var_scale.max(1e-300));
+/// The joint mixture over [ξ; ξ̇] whose GMR is f(ξ) = Σ hₖ(ξ) Aₖ (ξ − ξ*): the gating's
+/// ξ-marginal, ξ̇ = Aₖ e + noise of variance `sigma2`.
+fn joint_mixture(gmm: &Gmm, gating: &Gating, a: &DMatrix<f64>, attractor: &[f64], sigma2: f64) -> Gmm {
+    let d = attractor.len();
     let mut gmm_out = gmm.clone();
-    let (priors, means_x, covs_x) = gating.to_mixture(&attractor);
+    let (priors, means_x, covs_x) = gating.to_mixture(attractor);
     gmm_out.weights = priors;
-    for kk in 0..k {
+    for kk in 0..gmm.k() {
         let a_k = a.columns(kk * d, d).into_owned();
         let sx = covs_x[kk].clone();
         let mx = means_x[kk].clone();
-        let ex = &mx - DVector::from_column_slice(&attractor);
+        let ex = &mx - DVector::from_column_slice(attractor);
         let mv = &a_k * ex;
         let sxv = &sx * a_k.transpose();
         let svv = &a_k * &sx * a_k.transpose() + DMatrix::identity(d, d) * sigma2;
@@ -308,21 +367,7 @@ pub fn fit(demos: &Demos, params: &SedsParams) -> Result<(Ds, TrainReport), Seds
         gmm_out.means[kk] = mean;
         gmm_out.covariances[kk] = cov;
     }
-    let ds = Ds::new(Method::Seds, gmm_out, attractor, demos.columns.clone())?;
-    // The projection guarantees max eig ≤ −ε up to rounding; certify with half the margin.
-    ds.stability_certificate(0.5 * eps)?;
-    let vrmse = velocity_rmse(&ds, &joint);
-    Ok((
-        ds,
-        TrainReport {
-            k,
-            samples: n,
-            vrmse,
-            iterations,
-            min_rate: eps,
-            fit_s: start.elapsed().as_secs_f64(),
-        },
-    ))
+    gmm_out
 }
 
 /// The data of the A-subproblem: target-relative states eᵢ = ξᵢ − ξ*, velocities ξ̇ᵢ.
@@ -763,95 +808,4 @@ pub fn velocity_rmse(ds: &Ds, joint: &Table) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::learning::Demo;
-    use crate::learning::rollout;
-
-    /// Demos of a curved 2-D motion into the origin: x(t) = R(ωt) x0 e^(−t).
-    fn spiral_demos() -> Demos {
-        let mut demos = Vec::new();
-        for (k, x0) in [[4.0, 1.0], [3.5, 2.0], [4.5, 0.0]].iter().enumerate() {
-            let mut t = Vec::new();
-            let mut x = Table::new(2);
-            for i in 0..300 {
-                let ti = i as f64 * 0.02;
-                let (s, c) = (1.5 * ti).sin_cos();
-                let decay = (-0.8 * ti).exp() * (1.0 - ti / 6.0);
-                t.push(ti);
-                x.push(&[decay * (c * x0[0] - s * x0[1]), decay * (s * x0[0] + c * x0[1])]);
-            }
-            let _ = k;
-            demos.push(Demo { t, x, v: None });
-        }
-        Demos {
-            columns: vec!["x".into(), "y".into()],
-            demos,
-        }
-    }
-
-    #[test]
-    fn learned_ds_is_certified_and_converges_from_anywhere() {
-        let demos = spiral_demos();
-        let (ds, rep) = fit(&demos, &SedsParams::default()).unwrap();
-        let cert = ds.stability_certificate(0.0).unwrap();
-        assert!(cert.max_sym_eigenvalue.iter().all(|&e| e < 0.0));
-        assert!(rep.vrmse < 0.5, "vrmse {}", rep.vrmse);
-        for x0 in [[20.0, -30.0], [-5.0, 5.0], [0.1, 0.0], [100.0, 100.0]] {
-            let path = rollout(&ds, &x0, 0.02, 3000);
-            let end = path.row(path.n() - 1);
-            assert!(end[0].hypot(end[1]) < 1e-3, "from {x0:?} ended at {end:?}");
-        }
-    }
-
-    #[test]
-    fn unconstrained_gmr_is_not_certified_on_divergent_data() {
-        // Demos that move *away* from their end point first: the unconstrained fit has a
-        // component with a positive eigenvalue; the stable fit cannot.
-        let mut demos = spiral_demos();
-        for demo in &mut demos.demos {
-            for v in demo.x.values.iter_mut() {
-                *v = -*v;
-            }
-        }
-        let mut demos_out = demos.clone();
-        for demo in &mut demos_out.demos {
-            let n = demo.len();
-            let mut x = Table::new(2);
-            for i in 0..n {
-                let r = demo.x.row(n - 1 - i).to_vec();
-                x.push(&r);
-            }
-            demo.x = x;
-        }
-        let p = SedsParams {
-            method: Method::Gmr,
-            components: Components::Fixed(3),
-            ..SedsParams::default()
-        };
-        let (gmr, _) = fit(&demos_out, &p).unwrap();
-        assert!(gmr.stability_certificate(0.0).is_err());
-        let (seds, _) = fit(&demos_out, &SedsParams::default()).unwrap();
-        assert!(seds.stability_certificate(0.0).is_ok());
-    }
-
-    #[test]
-    fn auto_k_and_bad_parameters() {
-        let demos = spiral_demos();
-        let p = SedsParams {
-            components: "auto".parse().unwrap(),
-            ..SedsParams::default()
-        };
-        let (ds, _) = fit(&demos, &p).unwrap();
-        assert!(ds.k() >= 2);
-        assert!("0".parse::<Components>().is_err());
-        let p = SedsParams {
-            min_rate: Some(-1.0),
-            ..SedsParams::default()
-        };
-        assert!(matches!(
-            fit(&demos, &p),
-            Err(SedsError::InvalidParam { name: "min_rate", .. })
-        ));
-    }
-}
+mod tests;
