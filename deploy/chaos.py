@@ -19,9 +19,10 @@ What is checked:
 - **Commands.** The monitor subscribes to ``right_arm/command`` and ``right_arm/state``:
   every command must have 16 finite values within the board limits (``catchds kin limits``).
 - **Hold.** For each fault that cuts the controller off the physics (controller or router
-  killed or stopped): the delay from the signal to the physics holding the arm, from the
-  physics log's ``the arm holds its position`` line (0 if it already held). It must be
-  ≤ 100 ms.
+  killed or stopped): the delay from the signal to the physics holding the arm (0 if it
+  already held). A hold starts at the physics log's ``the arm holds its position`` line or
+  at an episode's start (a reset stands the arm at its initial pose, that pose commanded),
+  and ends at the first command seen after it. It must be ≤ 100 ms.
 - **Recovery.** Every fault must be recovered from within ``--recover-timeout`` seconds.
 - **Episodes.** The agent appends ``start``, ``done`` and ``interrupted`` records. Every
   ``start`` must end in ``done`` or ``interrupted``, except one per agent kill (the episode it
@@ -61,6 +62,7 @@ TOKENS = {
 SERVICES = ("router", "physics", "controller", "gym", "agent")
 KINDS = ("kill", "stop")
 HOLD_LIMIT_MS = 100.0
+REPLAY_ENVS = 2
 LIMIT_TOL_RAD = 1e-9
 
 
@@ -189,6 +191,7 @@ class Monitor:
         self.bad: list[dict[str, Any]] = []
         self.bad_count = 0
         self.last_command_wall = 0.0
+        self.command_times: list[float] = []
         # Commands answering a state more than 100 ms older than the newest one seen (a
         # controller catching up after a stop; the physics refuses them).
         self.stale = 0
@@ -219,6 +222,7 @@ class Monitor:
         with self.lock:
             self.commands += 1
             self.last_command_wall = now
+            self.command_times.append(now)
             if isinstance(stamp, float) and 0.1 < self.newest_state_s - stamp < 5.0:
                 self.stale += 1
             if why is not None:
@@ -246,25 +250,35 @@ def parse_ts(line: str) -> float | None:
         return None
 
 
-def hold_intervals(physics_log: Path) -> list[tuple[float, float]]:
-    """The intervals in which the physics held the arm, from its log: from `holds its
-    position` to the next release, reset, restart or the end."""
-    out: list[tuple[float, float]] = []
-    start: float | None = None
+def hold_intervals(physics_log: Path, command_times: list[float]) -> list[tuple[float, float]]:
+    """The intervals in which the physics held the arm, from its log and the commands seen.
+
+    A hold starts at a `holds its position` line (the watchdog), or at a reset (`next
+    episode`, `reset`: the new episode's arm stands at its initial pose with that pose
+    commanded). It ends at the physics' `watchdog released` line, at its restart, or at the
+    first command the monitor saw after the start, whichever is first (a command seen may
+    still be refused, so this end is never late)."""
+    import bisect
+
+    events: list[tuple[float, str]] = []
     for line in physics_log.read_text(errors="replace").splitlines():
         ts = parse_ts(line)
         if ts is None or "catchds_physics" not in line:
             continue
-        if "the arm holds its position" in line:
-            if start is None:
-                start = ts
-        elif start is not None and ("watchdog released" in line or "next episode" in line
-                                    or "service: reset" in line or "physics service up" in line):
-            out.append((start, ts))
-            start = None
-    if start is not None:
-        out.append((start, math.inf))
-    return out
+        if "the arm holds its position" in line or "next episode" in line or "service: reset " in line:
+            events.append((ts, "start"))
+        elif "watchdog released" in line or "physics service up" in line:
+            events.append((ts, "end"))
+    cmds = sorted(command_times)
+    out: list[list[float]] = []
+    for ts, kind in sorted(events):
+        held = bool(out) and out[-1][0] <= ts < out[-1][1]
+        if kind == "start" and not held:
+            i = bisect.bisect_right(cmds, ts)
+            out.append([ts, cmds[i] if i < len(cmds) else math.inf])
+        elif kind == "end" and held:
+            out[-1][1] = ts
+    return [(a, b) for a, b in out]
 
 
 def hold_delay_ms(intervals: list[tuple[float, float]], t: float) -> float | None:
@@ -315,7 +329,8 @@ class Chaos:
                                self.out / "physics.log"),
             "controller": Service("controller", b + ["controller", *net, *models, "--log", "info"],
                                   self.out / "controller.log"),
-            "gym": Service("gym", b + ["gym", *net, *models, "--envs", "1", "--no-expert", "--log", "info"],
+            # Env 0 is the agent's; 1 and 2 replay its episodes after the run.
+            "gym": Service("gym", b + ["gym", *net, *models, "--envs", str(1 + REPLAY_ENVS), "--no-expert", "--log", "info"],
                            self.out / "gym.log"),
             "agent": Service("agent", [sys.executable, str(Path(__file__).resolve()), "agent", "--connect", self.endpoint,
                                        "--zenoh-config", str(self.client_cfg), "--out", str(self.agent_log),
@@ -446,7 +461,9 @@ class Chaos:
     # -- the figures -----------------------------------------------------------------------
 
     def report(self) -> dict[str, Any]:
-        intervals = hold_intervals(self.out / "physics.log")
+        with self.monitor.lock:
+            command_times = list(self.monitor.command_times)
+        intervals = hold_intervals(self.out / "physics.log", command_times)
         holds = []
         for f in self.faults:
             if f["service"] in ("controller", "router"):
@@ -508,15 +525,27 @@ class Chaos:
             self.failures.append("an episode was completed twice")
         if not done:
             self.failures.append("the agent completed no episode")
+        # The replay needs only the router and the gym server: the rest stops, so the two
+        # replaying envs have the cores.
+        for name in ("physics", "controller"):
+            self.services[name].stop()
         mismatched = []
-        # As the agent: the env may still be claimed by its client id (the agent was stopped).
-        env = catchds.CatchEnv(connect=self.endpoint, zenoh_config=self.client_cfg, timeout=30,
-                               client_id=1000 + self.args.seed)
-        for r in done:
-            again = run_episode(env, r["seed"], env.server_spec["max_episode_steps"])
-            if (again["steps"], again["return"], again["outcome"]) != (r["steps"], r["return"], r["outcome"]):
-                mismatched.append({"seed": r["seed"], "kept": r, "replayed": again})
-        env.close()
+
+        def replay(part: int) -> None:
+            env = catchds.CatchEnv(connect=self.endpoint, zenoh_config=self.client_cfg, env_id=str(1 + part),
+                                   timeout=30, client_id=2000 + part)
+            for r in done[part::REPLAY_ENVS]:
+                again = run_episode(env, r["seed"], env.server_spec["max_episode_steps"])
+                if (again["steps"], again["return"], again["outcome"]) != (r["steps"], r["return"], r["outcome"]):
+                    mismatched.append({"seed": r["seed"], "kept": r, "replayed": again})
+            env.close()
+
+        t_replay = time.monotonic()
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(REPLAY_ENVS) as pool:
+            list(pool.map(replay, range(REPLAY_ENVS)))
+        log(f"replayed {len(done)} episodes in {time.monotonic() - t_replay:.0f} s")
         if mismatched:
             self.failures.append(f"{len(mismatched)} completed episodes replay differently, e.g. {mismatched[0]}")
         return {"started": started, "completed": len(done), "interrupted": interrupted,

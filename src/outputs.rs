@@ -38,6 +38,12 @@ pub fn file(flag: &str, path: &Path) -> anyhow::Result<()> {
     }
 }
 
+/// A report as JSON with its keys sorted at every level (the order catchds' reports have
+/// always been printed in): reports are `Serialize` structs, printed through this.
+pub fn json<T: serde::Serialize>(report: &T) -> serde_json::Result<serde_json::Value> {
+    serde_json::to_value(report)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -151,7 +151,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         eprintln!("wrote {}", dir.display());
     }
     if args.json {
-        println!("{}", serde_json::json!({ "scenarios": run.summaries }));
+        println!(
+            "{}",
+            catchds::outputs::json(&demo::SummaryReport::new(&run.summaries))?
+        );
     }
     if let Some(e) = run.aborted {
         let done: usize = run.results.values().map(Vec::len).sum();

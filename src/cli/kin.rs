@@ -190,7 +190,11 @@ fn limits(args: LimitsArgs) -> anyhow::Result<()> {
         })
         .collect();
     if args.json {
-        println!("{}", serde_json::json!({ "joints": joints }));
+        #[derive(Serialize)]
+        struct LimitsReport<'a> {
+            joints: &'a [LimitOut<'a>],
+        }
+        println!("{}", catchds::outputs::json(&LimitsReport { joints: &joints })?);
     } else {
         for (i, j) in joints.iter().enumerate() {
             println!(

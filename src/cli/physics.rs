@@ -248,14 +248,35 @@ pub struct BenchPhysicsArgs {
     json: bool,
 }
 
-fn report_json(r: &catchds_physics::BenchReport) -> serde_json::Value {
-    serde_json::json!({
-        "realtime_factor": r.realtime_factor,
-        "step_us_median": r.step_us_median,
-        "step_us_p99": r.step_us_p99,
-        "bodies": r.bodies,
-        "contacts_max": r.contacts_max,
-    })
+/// One row of `bench physics --json`.
+#[derive(serde::Serialize)]
+struct BenchRow {
+    realtime_factor: f64,
+    step_us_median: f64,
+    step_us_p99: f64,
+    bodies: usize,
+    contacts_max: usize,
+}
+
+impl From<&catchds_physics::BenchReport> for BenchRow {
+    fn from(r: &catchds_physics::BenchReport) -> Self {
+        Self {
+            realtime_factor: r.realtime_factor,
+            step_us_median: r.step_us_median,
+            step_us_p99: r.step_us_p99,
+            bodies: r.bodies,
+            contacts_max: r.contacts_max,
+        }
+    }
+}
+
+/// `bench physics --json`: the scene's row, and with `--breakdown` one per part.
+#[derive(serde::Serialize)]
+struct BenchPhysicsReport {
+    #[serde(flatten)]
+    scene: BenchRow,
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    breakdown: std::collections::BTreeMap<String, BenchRow>,
 }
 
 /// Runs `catchds bench physics`.
@@ -274,15 +295,14 @@ pub fn bench_physics(args: BenchPhysicsArgs) -> anyhow::Result<()> {
         Vec::new()
     };
     if args.json {
-        let mut v = report_json(&report);
-        if !parts.is_empty() {
-            v["breakdown"] = parts
+        let out = BenchPhysicsReport {
+            scene: BenchRow::from(&report),
+            breakdown: parts
                 .iter()
-                .map(|(name, r)| (name.clone(), report_json(r)))
-                .collect::<serde_json::Map<_, _>>()
-                .into();
-        }
-        println!("{v}");
+                .map(|(name, r)| (name.clone(), BenchRow::from(r)))
+                .collect(),
+        };
+        println!("{}", catchds::outputs::json(&out)?);
     } else {
         println!(
             "{}: {:.1} µs median, {:.1} µs p99 per 1 ms step → {:.1}× real time; {} bodies, ≤ {} contact pairs",

@@ -397,6 +397,35 @@ pub fn fig3(models: &Models) -> anyhow::Result<(Fig3, [Run; 4], [Wish; 3])> {
     Ok((fig, [ds_t, dmp_t, ds_n, dmp_n], wishes))
 }
 
+/// `fig3.json` and `repro fig3 --json`.
+#[derive(Serialize)]
+struct Fig3Report<'a> {
+    ds: &'a Row,
+    dmp: &'a Row,
+    ds_no_timing: &'a Row,
+    dmp_no_timing: &'a Row,
+    wanted_s: [f64; 3],
+    /// Target jump times \[s\].
+    jumps_s: [f64; 2],
+    natural_arrival_s: PerModel,
+    path_hausdorff_m: PerModel,
+    kp: f64,
+    kd: f64,
+}
+
+/// One figure for the DS and for the DMP.
+#[derive(Serialize)]
+struct PerModel {
+    ds: f64,
+    dmp: f64,
+}
+
+impl PerModel {
+    fn of([ds, dmp]: [f64; 2]) -> Self {
+        Self { ds, dmp }
+    }
+}
+
 /// Runs `catchds repro fig3`.
 pub fn run_fig3(args: Fig3Args) -> anyhow::Result<()> {
     catchds::outputs::dir("--out", &args.out)?;
@@ -407,18 +436,19 @@ pub fn run_fig3(args: Fig3Args) -> anyhow::Result<()> {
     let png = args.out.join("fig3.png");
     std::fs::write(&svg, figure.to_svg()).with_context(|| format!("writing {}", svg.display()))?;
     std::fs::write(&png, figure.to_png()?).with_context(|| format!("writing {}", png.display()))?;
-    let json = serde_json::json!({
-        "ds": fig.ds,
-        "dmp": fig.dmp,
-        "ds_no_timing": fig.ds_no_timing,
-        "dmp_no_timing": fig.dmp_no_timing,
-        "wanted_s": fig.wanted_s,
-        "jumps_s": [0.2, 0.5],
-        "natural_arrival_s": {"ds": fig.natural_arrival_s[0], "dmp": fig.natural_arrival_s[1]},
-        "path_hausdorff_m": {"ds": fig.path_hausdorff_m[0], "dmp": fig.path_hausdorff_m[1]},
-        "kp": TimingParams::default().kp,
-        "kd": TimingParams::default().kd,
-    });
+    let timing = TimingParams::default();
+    let json = catchds::outputs::json(&Fig3Report {
+        ds: &fig.ds,
+        dmp: &fig.dmp,
+        ds_no_timing: &fig.ds_no_timing,
+        dmp_no_timing: &fig.dmp_no_timing,
+        wanted_s: fig.wanted_s,
+        jumps_s: [0.2, 0.5],
+        natural_arrival_s: PerModel::of(fig.natural_arrival_s),
+        path_hausdorff_m: PerModel::of(fig.path_hausdorff_m),
+        kp: timing.kp,
+        kd: timing.kd,
+    })?;
     std::fs::write(args.out.join("fig3.json"), serde_json::to_string_pretty(&json)?)?;
     if args.json {
         println!("{json}");
@@ -480,7 +510,30 @@ pub struct Distribution {
     p50_s: f64,
     p95_s: f64,
     max_s: f64,
-    per_wanted: Vec<serde_json::Value>,
+    per_wanted: Vec<WantedRow>,
+}
+
+/// The arrival errors of one wanted duration.
+#[derive(Debug, Clone, Serialize)]
+struct WantedRow {
+    wanted_s: f64,
+    within_20ms: f64,
+    p95_s: f64,
+}
+
+/// `repro timing-grid --json`: per law (`paper`, `scaled`) the DS's and the DMP's errors.
+#[derive(Serialize)]
+struct TimingGridReport {
+    wanted_s: [f64; 2],
+    runs_per_wanted: usize,
+    #[serde(flatten)]
+    laws: std::collections::BTreeMap<&'static str, LawReport>,
+}
+
+#[derive(Serialize)]
+struct LawReport {
+    ds: Distribution,
+    dmp: Distribution,
 }
 
 fn distribution(errors: &[(f64, f64)]) -> Distribution {
@@ -492,11 +545,11 @@ fn distribution(errors: &[(f64, f64)]) -> Distribution {
     for w in wanted {
         let mut e: Vec<f64> = errors.iter().filter(|x| x.0 == w).map(|x| x.1).collect();
         e.sort_by(f64::total_cmp);
-        per.push(serde_json::json!({
-            "wanted_s": w,
-            "within_20ms": e.iter().filter(|&&x| x <= 0.02 + 1e-9).count() as f64 / e.len() as f64,
-            "p95_s": quantile(&e, 0.95),
-        }));
+        per.push(WantedRow {
+            wanted_s: w,
+            within_20ms: e.iter().filter(|&&x| x <= 0.02 + 1e-9).count() as f64 / e.len() as f64,
+            p95_s: quantile(&e, 0.95),
+        });
     }
     Distribution {
         runs: all.len(),
@@ -536,10 +589,11 @@ pub fn run_timing_grid(args: TimingGridArgs) -> anyhow::Result<()> {
     } else {
         catchds::progress::show(indicatif::ProgressBar::new((2 * 13 * args.runs) as u64))
     };
-    let mut out = serde_json::json!({
-        "wanted_s": [0.3, 1.5],
-        "runs_per_wanted": args.runs,
-    });
+    let mut out = TimingGridReport {
+        wanted_s: [0.3, 1.5],
+        runs_per_wanted: args.runs,
+        laws: std::collections::BTreeMap::new(),
+    };
     let mut lines = Vec::new();
     for (law, params) in laws {
         // The same random scenarios for both laws.
@@ -587,11 +641,11 @@ pub fn run_timing_grid(args: TimingGridArgs) -> anyhow::Result<()> {
                 d.max_s
             ));
         }
-        out[law] = serde_json::json!({ "ds": ds, "dmp": dmp });
+        out.laws.insert(law, LawReport { ds, dmp });
     }
     pb.finish_and_clear();
     if args.json {
-        println!("{out}");
+        println!("{}", catchds::outputs::json(&out)?);
     } else {
         for l in lines {
             println!("{l}");
@@ -612,6 +666,18 @@ pub struct BenchTimingArgs {
     /// Print JSON on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// `bench timing --json`.
+#[derive(Serialize)]
+struct BenchTimingReport {
+    tick_us_median: f64,
+    tick_us_p99: f64,
+    /// The longest horizon T̂ integrated \[s\].
+    horizon_s: f64,
+    horizon_s_median: f64,
+    evaluations_mean: f64,
+    sub_dt_s: f64,
 }
 
 /// Runs `catchds bench timing`: one controller step — T̂ by forward integration of the 7-D
@@ -641,16 +707,16 @@ pub fn run_bench_timing(args: BenchTimingArgs) -> anyhow::Result<()> {
     }
     times.sort_by(f64::total_cmp);
     horizons.sort_by(f64::total_cmp);
-    let out = serde_json::json!({
-        "tick_us_median": quantile(&times, 0.5),
-        "tick_us_p99": quantile(&times, 0.99),
-        "horizon_s": quantile(&horizons, 1.0),
-        "horizon_s_median": quantile(&horizons, 0.5),
-        "evaluations_mean": evals.iter().sum::<f64>() / evals.len().max(1) as f64,
-        "sub_dt_s": params.sub_dt(),
-    });
+    let out = BenchTimingReport {
+        tick_us_median: quantile(&times, 0.5),
+        tick_us_p99: quantile(&times, 0.99),
+        horizon_s: quantile(&horizons, 1.0),
+        horizon_s_median: quantile(&horizons, 0.5),
+        evaluations_mean: evals.iter().sum::<f64>() / evals.len().max(1) as f64,
+        sub_dt_s: params.sub_dt(),
+    };
     if args.json {
-        println!("{out}");
+        println!("{}", catchds::outputs::json(&out)?);
     } else {
         println!(
             "timing tick: median {:.1} µs, p99 {:.1} µs, horizons up to {:.2} s (Δt' = {} ms)",

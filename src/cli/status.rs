@@ -49,7 +49,12 @@ pub fn status(args: StatusArgs) -> anyhow::Result<()> {
         }
         alive.sort();
         if args.json {
-            println!("{}", serde_json::json!({ "alive": alive }));
+            #[derive(serde::Serialize)]
+            struct StatusReport<'a> {
+                /// The liveliness tokens seen, sorted.
+                alive: &'a [String],
+            }
+            println!("{}", catchds::outputs::json(&StatusReport { alive: &alive })?);
         } else if alive.is_empty() {
             println!("no catchds service answered within {} s", args.timeout);
         } else {

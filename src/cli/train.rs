@@ -68,20 +68,25 @@ pub fn train_ds(args: TrainDsArgs) -> anyhow::Result<()> {
     let certified = ds.stability_certificate(0.0).is_ok();
     save_ds(&ds, Some(report.clone()), &args.out)?;
     if args.json {
-        let out = serde_json::json!({
-            "method": ds.method,
-            "k": report.k,
-            "dim": ds.dim(),
-            "samples": report.samples,
-            "vrmse": report.vrmse,
-            "iterations": report.iterations,
-            "min_rate": report.min_rate,
-            "fit_s": report.fit_s,
-            "certified_stable": certified,
-            "max_sym_eigenvalue": cert.max_sym_eigenvalue,
-            "out": args.out,
-        });
-        println!("{out}");
+        #[derive(serde::Serialize)]
+        struct TrainOut<'a> {
+            method: catchds_controller::learning::Method,
+            dim: usize,
+            #[serde(flatten)]
+            report: &'a catchds_controller::learning::TrainReport,
+            certified_stable: bool,
+            max_sym_eigenvalue: &'a [f64],
+            out: &'a std::path::Path,
+        }
+        let out = TrainOut {
+            method: ds.method,
+            dim: ds.dim(),
+            report: &report,
+            certified_stable: certified,
+            max_sym_eigenvalue: &cert.max_sym_eigenvalue,
+            out: &args.out,
+        };
+        println!("{}", catchds::outputs::json(&out)?);
     } else {
         println!(
             "{} DS, K = {}, {}-D, {} samples: velocity RMSE {:.4} (data units/s), fit {:.2} s, {}",

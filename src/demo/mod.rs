@@ -37,7 +37,7 @@ mod summary;
 mod trial;
 
 pub use judge::{Judge, Truth};
-pub use output::{TrialView, views, write};
+pub use output::{SummaryReport, TrialView, views, write};
 pub use summary::{Misses, SceneSummary, Trial, percentiles, summarise, table};
 pub use trial::Seen;
 

@@ -9,6 +9,20 @@ use catchds_schemas::messages::{BallPrediction, JointState};
 
 use super::{DemoRun, Seen, Trial, Truth};
 
+/// `summary.json` and `demo --json`: every scene's summary, by name.
+#[derive(Debug, serde::Serialize)]
+pub struct SummaryReport<'a> {
+    /// The scenes run.
+    pub scenarios: &'a std::collections::BTreeMap<String, super::SceneSummary>,
+}
+
+impl<'a> SummaryReport<'a> {
+    /// The report of these summaries.
+    pub fn new(scenarios: &'a std::collections::BTreeMap<String, super::SceneSummary>) -> Self {
+        Self { scenarios }
+    }
+}
+
 /// Writes `trials.csv`, `summary.json` and the plots of `run` into `dir`.
 pub fn write(dir: &Path, run: &DemoRun) -> anyhow::Result<()> {
     let (results, summaries) = (&run.results, &run.summaries);
@@ -39,7 +53,7 @@ pub fn write(dir: &Path, run: &DemoRun) -> anyhow::Result<()> {
     std::fs::write(dir.join("trials.csv"), csv)?;
     std::fs::write(
         dir.join("summary.json"),
-        serde_json::to_string_pretty(&serde_json::json!({ "scenarios": summaries }))?,
+        serde_json::to_string_pretty(&crate::outputs::json(&SummaryReport::new(summaries))?)?,
     )?;
     super::plot::write(
         dir,

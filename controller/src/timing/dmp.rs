@@ -571,14 +571,14 @@ impl<const D: usize> Dmp<D> {
         }
     }
 
-    /// Writes the model to `path` as JSON.
+    /// Writes the model to `path` as JSON (through the model directory's writer: a reader
+    /// sees the old file or the whole new one).
     pub fn save(&self, path: &Path) -> Result<(), DmpError> {
-        let p = path.display().to_string();
         let text = serde_json::to_string_pretty(&self.to_file()).map_err(|e| ModelError::Json {
-            path: p.clone(),
+            path: path.display().to_string(),
             reason: e.to_string(),
         })?;
-        std::fs::write(path, text).map_err(|source| ModelError::Io { path: p, source }.into())
+        Ok(crate::model::write_text(path, &text)?)
     }
 
     /// Reads and checks a model written by [`Dmp::save`].

@@ -120,29 +120,21 @@ pub fn bench_ball(args: BenchBallArgs) -> anyhow::Result<()> {
     };
     let eval = evaluate(&train, &test, Some(&truth), &eval_cfg)?;
     let b = scenario.world.ball;
-    let errs = |p: &catchds_controller::object::PredictorEval| {
-        let mut m = serde_json::Map::new();
-        for h in &p.horizons {
-            m.insert(format!("err_m_{}", h.horizon_s), serde_json::json!(h.mean_m));
-            m.insert(format!("p95_m_{}", h.horizon_s), serde_json::json!(h.p95_m));
-        }
-        serde_json::Value::Object(m)
-    };
-    let v = serde_json::json!({
-        "object": {
-            "radius_m": b.radius_m,
-            "mass_kg": b.mass_kg,
-            "drag_coefficient": b.drag_coefficient,
-            "drag_per_mass_per_m": b.drag_per_mass(),
+    let v = BenchBallReport {
+        object: ObjectRow {
+            radius_m: b.radius_m,
+            mass_kg: b.mass_kg,
+            drag_coefficient: b.drag_coefficient,
+            drag_per_mass_per_m: b.drag_per_mass(),
         },
-        "learned": errs(&eval.learned),
-        "parabola": errs(&eval.parabola),
-        "model_k": eval.model_k,
-        "train_throws": train.len(),
-        "test_throws": eval.test_throws,
-    });
+        learned: horizon_errors(&eval.learned),
+        parabola: horizon_errors(&eval.parabola),
+        model_k: eval.model_k,
+        train_throws: train.len(),
+        test_throws: eval.test_throws,
+    };
     if args.json {
-        println!("{v}");
+        println!("{}", catchds::outputs::json(&v)?);
     } else {
         println!(
             "object r = {} m, m = {} kg, C_d = {} (k = {:.4} /m); K = {}, {} training / {} held-out throws",
@@ -210,4 +202,34 @@ mod tests {
             assert!(err.contains(why), "{spec:?}: {err}");
         }
     }
+}
+
+/// `bench ball --json`.
+#[derive(serde::Serialize)]
+struct BenchBallReport {
+    object: ObjectRow,
+    /// `err_m_{horizon}` (mean) and `p95_m_{horizon}` per prediction horizon \[m\].
+    learned: std::collections::BTreeMap<String, f64>,
+    parabola: std::collections::BTreeMap<String, f64>,
+    model_k: usize,
+    train_throws: usize,
+    test_throws: usize,
+}
+
+/// The scene's ball.
+#[derive(serde::Serialize)]
+struct ObjectRow {
+    radius_m: f64,
+    mass_kg: f64,
+    drag_coefficient: f64,
+    drag_per_mass_per_m: f64,
+}
+
+fn horizon_errors(p: &catchds_controller::object::PredictorEval) -> std::collections::BTreeMap<String, f64> {
+    let mut m = std::collections::BTreeMap::new();
+    for h in &p.horizons {
+        m.insert(format!("err_m_{}", h.horizon_s), h.mean_m);
+        m.insert(format!("p95_m_{}", h.horizon_s), h.p95_m);
+    }
+    m
 }

@@ -145,22 +145,29 @@ pub fn lasa(args: LasaArgs) -> anyhow::Result<()> {
         pb.inc(1);
     }
     pb.finish_and_clear();
-    let mean = serde_json::json!({
-        "vrmse": mean_of(&results, |r| r.vrmse),
-        "demo_converged": mean_of(&results, |r| r.demo_converged),
-        "grid_converged": mean_of(&results, |r| r.grid_converged),
-        "dtwd": mean_of(&results, |r| r.dtwd),
-        "sea": mean_of(&results, |r| r.sea),
-        "fit_s": mean_of(&results, |r| r.fit_s),
-    });
+    let mean = MeanRow {
+        vrmse: mean_of(&results, |r| r.vrmse),
+        demo_converged: mean_of(&results, |r| r.demo_converged),
+        grid_converged: mean_of(&results, |r| r.grid_converged),
+        dtwd: mean_of(&results, |r| r.dtwd),
+        sea: mean_of(&results, |r| r.sea),
+        fit_s: mean_of(&results, |r| r.fit_s),
+    };
     if args.json {
-        let out = serde_json::json!({
-            "method": args.method,
-            "k": args.k,
-            "shapes": results,
-            "mean": mean,
-        });
-        println!("{out}");
+        #[derive(Serialize)]
+        struct LasaReport<'a, M: Serialize, R: Serialize> {
+            method: M,
+            k: usize,
+            shapes: &'a [R],
+            mean: &'a MeanRow,
+        }
+        let out = LasaReport {
+            method: &args.method,
+            k: args.k,
+            shapes: &results,
+            mean: &mean,
+        };
+        println!("{}", catchds::outputs::json(&out)?);
     } else {
         println!(
             "{:<18} {:>9} {:>6} {:>6} {:>8} {:>10} {:>6}",
@@ -175,12 +182,12 @@ pub fn lasa(args: LasaArgs) -> anyhow::Result<()> {
         println!(
             "{:<18} {:>9.3} {:>6.3} {:>6.3} {:>8.3} {:>10.1} {:>6.2}",
             "mean",
-            mean["vrmse"].as_f64().unwrap_or(f64::NAN),
-            mean["demo_converged"].as_f64().unwrap_or(f64::NAN),
-            mean["grid_converged"].as_f64().unwrap_or(f64::NAN),
-            mean["dtwd"].as_f64().unwrap_or(f64::NAN),
-            mean["sea"].as_f64().unwrap_or(f64::NAN),
-            mean["fit_s"].as_f64().unwrap_or(f64::NAN),
+            mean.vrmse,
+            mean.demo_converged,
+            mean.grid_converged,
+            mean.dtwd,
+            mean.sea,
+            mean.fit_s,
         );
         println!(
             "method {}, K = {}; vrmse mm/s, dtwd mm, sea mm²",
@@ -230,17 +237,27 @@ pub fn gmm(args: GmmArgs) -> anyhow::Result<()> {
     }
     let em_s = t0.elapsed().as_secs_f64();
     let g = em.into_gmm(&data);
-    let out = serde_json::json!({
-        "n": data.n(),
-        "d": data.d,
-        "k": args.k,
-        "iters": args.iters,
-        "threads": args.threads,
-        "em_iter_us": em_s / args.iters as f64 * 1e6,
-        "loglik_per_sample": g.report.loglik_per_sample,
-    });
+    #[derive(Serialize)]
+    struct EmReport {
+        n: usize,
+        d: usize,
+        k: usize,
+        iters: usize,
+        threads: usize,
+        em_iter_us: f64,
+        loglik_per_sample: f64,
+    }
+    let out = EmReport {
+        n: data.n(),
+        d: data.d,
+        k: args.k,
+        iters: args.iters,
+        threads: args.threads,
+        em_iter_us: em_s / args.iters as f64 * 1e6,
+        loglik_per_sample: g.report.loglik_per_sample,
+    };
     if args.json {
-        println!("{out}");
+        println!("{}", catchds::outputs::json(&out)?);
     } else {
         println!(
             "EM on {} × {} samples, K = {}: {:.1} µs per iteration over {} iterations, log-likelihood per sample {:.6}",
@@ -253,4 +270,15 @@ pub fn gmm(args: GmmArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The mean of each figure over the shapes of `bench lasa`.
+#[derive(Serialize)]
+struct MeanRow {
+    vrmse: f64,
+    demo_converged: f64,
+    grid_converged: f64,
+    dtwd: f64,
+    sea: f64,
+    fit_s: f64,
 }
