@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 use catchds_robot::kinematics::ArmKinematics;
 use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF};
 use catchds_schemas::PROTOCOL_VERSION;
-use catchds_schemas::codec::{self, ENCODING};
+use catchds_schemas::codec::{self, ENCODING, Message};
 use catchds_schemas::keys::{self, EnvId, RobotName, ServiceName};
 use catchds_schemas::messages::{
     BallObservation, EpisodeEvent, ErrorKind, JointCommand, JointState, Outcome, ResetReply, ResetRequest,
@@ -651,22 +651,22 @@ impl KeysEnv {
         }
     }
 
+    /// The request `q` carries, or `None` once it is refused as a bad request.
+    async fn request<M: Message>(&mut self, q: &Query) -> Option<M> {
+        match codec::decode::<M>(&payload(q)) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                reply(q, Err(err(ErrorKind::BadRequest, e.to_string())), &mut self.stats).await;
+                None
+            }
+        }
+    }
+
     /// A step query: its action's command goes out, and the step waits for the state 20 ms
     /// on (the returned pending step), or it is refused.
     async fn on_step(&mut self, q: Query, out: &mut Commands, state_wait: Duration) -> Option<Pending> {
         let started = Instant::now();
-        let req = match codec::decode::<GymStep>(&payload(&q)) {
-            Ok(r) => r,
-            Err(e) => {
-                reply(
-                    &q,
-                    Err(err(ErrorKind::BadRequest, e.to_string())),
-                    &mut self.stats,
-                )
-                .await;
-                return None;
-            }
-        };
+        let req = self.request::<GymStep>(&q).await?;
         // An env an idle client holds is not this client's episode either: refused, and
         // left to the sweep.
         if let Err(e) = self.admissible(req.client) {
@@ -739,17 +739,8 @@ impl KeysEnv {
         state_wait: Duration,
     ) -> Result<Option<Pending>, StartError> {
         let started = Instant::now();
-        let req = match codec::decode::<GymReset>(&payload(&q)) {
-            Ok(r) => r,
-            Err(e) => {
-                reply(
-                    &q,
-                    Err(err(ErrorKind::BadRequest, e.to_string())),
-                    &mut self.stats,
-                )
-                .await;
-                return Ok(None);
-            }
+        let Some(req) = self.request::<GymReset>(&q).await else {
+            return Ok(None);
         };
         let reclaim = match self.admissible(req.client) {
             Ok(r) => r,

@@ -7,7 +7,7 @@ use tiny_skia::{FillRule, LineCap, LineJoin, Mask, Paint, PathBuilder, Pixmap, S
 
 use super::Color;
 use super::layout::{Anchor, Canvas, Rect, Stroke, TextStyle};
-use super::text::{font, font_px, font_unit_px, text_width};
+use super::text::{font, font_px, font_unit_px, glyphs, text_width};
 
 /// An RGBA pixmap (opaque: the figure starts white) and the clip masks made so far.
 pub(super) struct Pixels {
@@ -97,36 +97,27 @@ impl Canvas for Pixels {
         // Glyph outlines in font units (y up) along a baseline 0.35 em below the anchor, as
         // the SVG places its text; rotated −90° about the anchor when vertical.
         let mut pb = PathBuilder::new();
-        let mut pen = 0.0f32;
-        let mut prev = None;
-        for ch in text.chars() {
-            let id = f.glyph_id(ch);
-            if let Some(p) = prev {
-                pen += f.kern_unscaled(p, id);
-            }
-            if let Some(outline) = f.outline(id) {
-                let mut at = None;
-                for curve in &outline.curves {
-                    let (first, last) = match curve {
-                        OutlineCurve::Line(a, b) => (a, b),
-                        OutlineCurve::Quad(a, _, b) => (a, b),
-                        OutlineCurve::Cubic(a, _, _, b) => (a, b),
-                    };
-                    if at != Some((first.x, first.y)) {
-                        pb.move_to(pen + first.x, first.y);
-                    }
-                    match curve {
-                        OutlineCurve::Line(_, b) => pb.line_to(pen + b.x, b.y),
-                        OutlineCurve::Quad(_, c, b) => pb.quad_to(pen + c.x, c.y, pen + b.x, b.y),
-                        OutlineCurve::Cubic(_, c1, c2, b) => {
-                            pb.cubic_to(pen + c1.x, c1.y, pen + c2.x, c2.y, pen + b.x, b.y);
-                        }
-                    }
-                    at = Some((last.x, last.y));
+        for (id, pen) in glyphs(f, text).0 {
+            let Some(outline) = f.outline(id) else { continue };
+            let mut at = None;
+            for curve in &outline.curves {
+                let (first, last) = match curve {
+                    OutlineCurve::Line(a, b) => (a, b),
+                    OutlineCurve::Quad(a, _, b) => (a, b),
+                    OutlineCurve::Cubic(a, _, _, b) => (a, b),
+                };
+                if at != Some((first.x, first.y)) {
+                    pb.move_to(pen + first.x, first.y);
                 }
+                match curve {
+                    OutlineCurve::Line(_, b) => pb.line_to(pen + b.x, b.y),
+                    OutlineCurve::Quad(_, c, b) => pb.quad_to(pen + c.x, c.y, pen + b.x, b.y),
+                    OutlineCurve::Cubic(_, c1, c2, b) => {
+                        pb.cubic_to(pen + c1.x, c1.y, pen + c2.x, c2.y, pen + b.x, b.y);
+                    }
+                }
+                at = Some((last.x, last.y));
             }
-            pen += f.h_advance_unscaled(id);
-            prev = Some(id);
         }
         let Some(path) = pb.finish() else { return };
         let size = font_px(style.scale);

@@ -1,6 +1,6 @@
 //! Text: the bundled font, its size at a text scale, and the width the layout gives a string.
 
-use ab_glyph::{Font as _, FontRef};
+use ab_glyph::{Font as _, FontRef, GlyphId};
 
 /// DejaVu Sans (Bitstream Vera licence, `assets/fonts/LICENSE_DEJAVU`), the font of
 /// both back ends: the PNG draws its outlines, the SVG names it, the layout measures it.
@@ -30,19 +30,27 @@ pub(super) fn font_px(scale: u32) -> f64 {
     11.0 * f64::from(scale)
 }
 
-/// Width in pixels of `text` at `scale`: the bundled font's advances and kerning
-/// (combining marks take no room).
-pub(super) fn text_width(text: &str, scale: u32) -> f64 {
-    let f = font();
-    let mut units = 0.0f32;
+/// The glyphs of `text` and their pen positions along the baseline \[font units\], with
+/// the advance of the whole string: the font's advances and kerning (combining marks take
+/// no room).
+pub(super) fn glyphs(f: &FontRef<'_>, text: &str) -> (Vec<(GlyphId, f32)>, f32) {
+    let mut out = Vec::with_capacity(text.len());
+    let mut pen = 0.0f32;
     let mut prev = None;
     for ch in text.chars() {
         let id = f.glyph_id(ch);
         if let Some(p) = prev {
-            units += f.kern_unscaled(p, id);
+            pen += f.kern_unscaled(p, id);
         }
-        units += f.h_advance_unscaled(id);
+        out.push((id, pen));
+        pen += f.h_advance_unscaled(id);
         prev = Some(id);
     }
-    f64::from(units) * font_unit_px(f, scale)
+    (out, pen)
+}
+
+/// Width in pixels of `text` at `scale`.
+pub(super) fn text_width(text: &str, scale: u32) -> f64 {
+    let f = font();
+    f64::from(glyphs(f, text).1) * font_unit_px(f, scale)
 }

@@ -49,6 +49,13 @@ pub struct LasaArgs {
 #[derive(Debug, Clone, Serialize)]
 pub struct ShapeResult {
     shape: String,
+    #[serde(flatten)]
+    figures: Figures,
+}
+
+/// The figures of one shape, or their means over the shapes.
+#[derive(Debug, Clone, Serialize)]
+struct Figures {
     vrmse: f64,
     demo_converged: f64,
     grid_converged: f64,
@@ -135,23 +142,25 @@ pub fn lasa(args: LasaArgs) -> anyhow::Result<()> {
         let sc = lasa_scores(&ds, &demos);
         results.push(ShapeResult {
             shape: shape.clone(),
-            vrmse: sc.vrmse,
-            demo_converged: sc.demo_converged,
-            grid_converged: sc.grid_converged,
-            dtwd: sc.dtwd,
-            sea: sc.sea,
-            fit_s,
+            figures: Figures {
+                vrmse: sc.vrmse,
+                demo_converged: sc.demo_converged,
+                grid_converged: sc.grid_converged,
+                dtwd: sc.dtwd,
+                sea: sc.sea,
+                fit_s,
+            },
         });
         pb.inc(1);
     }
     pb.finish_and_clear();
-    let mean = MeanRow {
-        vrmse: mean_of(&results, |r| r.vrmse),
-        demo_converged: mean_of(&results, |r| r.demo_converged),
-        grid_converged: mean_of(&results, |r| r.grid_converged),
-        dtwd: mean_of(&results, |r| r.dtwd),
-        sea: mean_of(&results, |r| r.sea),
-        fit_s: mean_of(&results, |r| r.fit_s),
+    let mean = Figures {
+        vrmse: mean_of(&results, |r| r.figures.vrmse),
+        demo_converged: mean_of(&results, |r| r.figures.demo_converged),
+        grid_converged: mean_of(&results, |r| r.figures.grid_converged),
+        dtwd: mean_of(&results, |r| r.figures.dtwd),
+        sea: mean_of(&results, |r| r.figures.sea),
+        fit_s: mean_of(&results, |r| r.figures.fit_s),
     };
     if args.json {
         #[derive(Serialize)]
@@ -159,7 +168,7 @@ pub fn lasa(args: LasaArgs) -> anyhow::Result<()> {
             method: M,
             k: usize,
             shapes: &'a [R],
-            mean: &'a MeanRow,
+            mean: &'a Figures,
         }
         let out = LasaReport {
             method: &args.method,
@@ -176,18 +185,18 @@ pub fn lasa(args: LasaArgs) -> anyhow::Result<()> {
         for r in &results {
             println!(
                 "{:<18} {:>9.3} {:>6.2} {:>6.2} {:>8.3} {:>10.1} {:>6.2}",
-                r.shape, r.vrmse, r.demo_converged, r.grid_converged, r.dtwd, r.sea, r.fit_s
+                r.shape,
+                r.figures.vrmse,
+                r.figures.demo_converged,
+                r.figures.grid_converged,
+                r.figures.dtwd,
+                r.figures.sea,
+                r.figures.fit_s
             );
         }
         println!(
             "{:<18} {:>9.3} {:>6.3} {:>6.3} {:>8.3} {:>10.1} {:>6.2}",
-            "mean",
-            mean.vrmse,
-            mean.demo_converged,
-            mean.grid_converged,
-            mean.dtwd,
-            mean.sea,
-            mean.fit_s,
+            "mean", mean.vrmse, mean.demo_converged, mean.grid_converged, mean.dtwd, mean.sea, mean.fit_s,
         );
         println!(
             "method {}, K = {}; vrmse mm/s, dtwd mm, sea mm²",
@@ -270,15 +279,4 @@ pub fn gmm(args: GmmArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// The mean of each figure over the shapes of `bench lasa`.
-#[derive(Serialize)]
-struct MeanRow {
-    vrmse: f64,
-    demo_converged: f64,
-    grid_converged: f64,
-    dtwd: f64,
-    sea: f64,
-    fit_s: f64,
 }
