@@ -1,4 +1,4 @@
-"""The chaos run (issue 33): the whole stack on loopback while a seeded schedule kills and
+"""The chaos run: the whole stack on loopback while a seeded schedule kills and
 stops its services, and a monitor checks what the arm is told and what the agent keeps.
 
 Started by ``deploy/chaos.sh`` (which picks the venv's Python and the binary). The stack:

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The chaos run of issue 33 (deploy/chaos.py has the details): router, physics, controller,
+# The chaos run (deploy/chaos.py has the details): router, physics, controller,
 # gym server and an RL client on loopback while a seeded schedule SIGKILLs and
 # SIGSTOP/SIGCONTs them, one at a time; a monitor checks every arm command (finite, within
 # the limits), the hold after each controller or router fault (<= 100 ms), that every

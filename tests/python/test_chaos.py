@@ -1,4 +1,4 @@
-"""The short chaos run of CI (issue 33): `deploy/chaos.sh` for 60 s with seed 1. The first
+"""The short chaos run of CI: `deploy/chaos.sh` for 60 s with seed 1. The first
 ten faults of its schedule are every service (router, physics, controller, gym server, RL
 client) killed and stopped once, so this run covers each. It must pass every check:
 no command non-finite or outside the limits, the arm held within 100 ms of each controller
