@@ -82,29 +82,21 @@ impl KeysEnv {
         self.state = Some(js.clone());
         self.states.push(js.clone());
         match pending.take() {
+            // Not yet the state 20 ms on: the step waits on.
+            Some(step @ Pending::Step { target_s, .. }) if js.stamp_s < target_s - 1e-6 => {
+                *pending = Some(step);
+            }
             Some(Pending::Step {
                 query,
-                target_s,
-                deadline,
                 started,
                 clipped,
                 effort,
+                ..
             }) => {
-                if js.stamp_s >= target_s - 1e-6 {
-                    let r = self
-                        .finish_step(started, clipped, effort)
-                        .map(|t| codec::encode(&t));
-                    reply(&query, r, &mut self.stats).await;
-                } else {
-                    *pending = Some(Pending::Step {
-                        query,
-                        target_s,
-                        deadline,
-                        started,
-                        clipped,
-                        effort,
-                    });
-                }
+                let r = self
+                    .finish_step(started, clipped, effort)
+                    .map(|t| codec::encode(&t));
+                reply(&query, r, &mut self.stats).await;
             }
             Some(Pending::Reset { query, started, .. }) => {
                 if let Some(ep) = self.episode.as_mut() {
