@@ -95,7 +95,7 @@ bench-yarp: yarp
 
 # The chaos run of the README (deploy/chaos.sh): 10 minutes of seeded SIGKILL/SIGSTOP faults
 # on router, physics, controller, gym server and RL client, checked by a monitor. `make test`
-# runs 60 s of it (tests/python/test_chaos.py).
+# runs 75 s of it (tests/python/test_chaos.py).
 CHAOS_ARGS ?= --duration 600
 chaos: venv
 	$(CARGO) build --release --locked

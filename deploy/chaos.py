@@ -113,9 +113,11 @@ def agent(args: argparse.Namespace) -> int:
     import catchds
 
     out = Path(args.out)
-    done = {json.loads(line)["episode"] for line in out.read_text().splitlines() if '"done"' in line} if out.exists() else set()
+    done = {r["episode"] for r in agent_records(out) if r.get("event") == "done"}
     episode = max(done) + 1 if done else 0
     f = out.open("a", buffering=1)
+    if out.stat().st_size and not out.read_bytes().endswith(b"\n"):
+        f.write("\n")  # a line a kill cut short stays apart from the next record
 
     def record(**r: Any) -> None:
         f.write(json.dumps({**r, "t": time.time()}) + "\n")
@@ -124,10 +126,14 @@ def agent(args: argparse.Namespace) -> int:
     env = None
     while True:
         seed = args.seed * 1_000_000 + episode
-        try:
-            if env is None:
+        if env is None:
+            try:
                 env = catchds.CatchEnv(connect=args.connect, zenoh_config=args.zenoh_config, timeout=args.timeout,
                                        client_id=args.client_id)
+            except catchds.CatchdsError:
+                time.sleep(0.2)  # no server yet: no episode started
+                continue
+        try:
             record(event="start", episode=episode, seed=seed)
             r = run_episode(env, seed, env.server_spec["max_episode_steps"])
             record(event="done", episode=episode, seed=seed, **r)
@@ -191,6 +197,7 @@ class Monitor:
         self.bad: list[dict[str, Any]] = []
         self.bad_count = 0
         self.last_command_wall = 0.0
+        self.last_fresh_command_wall = 0.0
         self.command_times: list[float] = []
         # Commands answering a state more than 100 ms older than the newest one seen (a
         # controller catching up after a stop; the physics refuses them).
@@ -213,6 +220,7 @@ class Monitor:
         import msgpack
 
         now = time.time()
+        m = None
         try:
             m = msgpack.unpackb(sample.payload.to_bytes(), raw=False)
             why = self.check(m.get("q") if isinstance(m, dict) else None)
@@ -225,6 +233,9 @@ class Monitor:
             self.command_times.append(now)
             if isinstance(stamp, float) and 0.1 < self.newest_state_s - stamp < 5.0:
                 self.stale += 1
+            elif isinstance(stamp, float) and abs(self.newest_state_s - stamp) <= 0.1:
+                # An answer to a current state: one the physics takes.
+                self.last_fresh_command_wall = now
             if why is not None:
                 self.bad_count += 1
                 if len(self.bad) < 20:
@@ -245,7 +256,7 @@ class Monitor:
 
 def parse_ts(line: str) -> float | None:
     try:
-        return datetime.fromisoformat(line.split(" ", 1)[0]).timestamp()
+        return datetime.fromisoformat(line.split(" ", 1)[0].replace("Z", "+00:00")).timestamp()
     except ValueError:
         return None
 
@@ -375,15 +386,16 @@ class Chaos:
         return out
 
     def wait_back(self, since: float, timeout: float) -> float | None:
-        """Seconds until every token is visible, a command has arrived after `since` and the
-        agent has completed an episode started after `since`; None on timeout."""
+        """Seconds until every token is visible, a command answering a current state has
+        arrived after `since` and the agent has completed an episode started after `since`;
+        None on timeout."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             for s in self.services.values():
                 if not s.running():
                     self.failures.append(f"{s.name} exited by itself (status {s.proc.returncode if s.proc else None})")
                     s.start()
-            ok = (set(TOKENS.values()) <= self.tokens() and self.monitor.last_command_wall > since
+            ok = (set(TOKENS.values()) <= self.tokens() and self.monitor.last_fresh_command_wall > since
                   and self.done_after(since))
             if ok:
                 return time.time() - since
@@ -437,7 +449,7 @@ class Chaos:
             s.signal(signal.SIGSTOP)
             time.sleep(pause)
             s.signal(signal.SIGCONT)
-        return {"t": t, "service": service, "kind": kind, "pause_s": round(pause, 3)}
+        return {"t": t, "resumed": time.time(), "service": service, "kind": kind, "pause_s": round(pause, 3)}
 
     def run(self) -> dict[str, Any]:
         rng = random.Random(self.args.seed)
@@ -447,7 +459,10 @@ class Chaos:
             if time.monotonic() >= t_end:
                 break
             f = self.fault(service, kind, rng)
-            back = self.wait_back(f["t"], self.args.recover_timeout)
+            # Back: what happens after the restart or SIGCONT (a command in flight at the
+            # signal, or a woken controller's stale answers, does not count).
+            back = self.wait_back(f["resumed"], self.args.recover_timeout)
+            back = None if back is None else back + (f["resumed"] - f["t"])
             f["recovered_s"] = None if back is None else round(back, 3)
             if back is None:
                 self.failures.append(f"{service} {kind} at {f['t']:.3f}: not back within {self.args.recover_timeout} s")
@@ -535,8 +550,12 @@ class Chaos:
             env = catchds.CatchEnv(connect=self.endpoint, zenoh_config=self.client_cfg, env_id=str(1 + part),
                                    timeout=30, client_id=2000 + part)
             for r in done[part::REPLAY_ENVS]:
-                again = run_episode(env, r["seed"], env.server_spec["max_episode_steps"])
-                if (again["steps"], again["return"], again["outcome"]) != (r["steps"], r["return"], r["outcome"]):
+                try:
+                    again = run_episode(env, r["seed"], env.server_spec["max_episode_steps"])
+                except catchds.CatchdsError as e:
+                    again = {"error": f"{type(e).__name__}: {e}"}
+                if "error" in again or (again["steps"], again["return"], again["outcome"]) != (
+                        r["steps"], r["return"], r["outcome"]):
                     mismatched.append({"seed": r["seed"], "kept": r, "replayed": again})
             env.close()
 

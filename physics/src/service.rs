@@ -112,7 +112,7 @@ pub struct ServiceConfig {
 pub const MAX_WAIT_S: f64 = 1e6;
 
 impl ServiceConfig {
-    /// Checks the durations: [`ServiceConfig::watchdog_s`] positive, the others at least 0,
+    /// Checks the durations: [`ServiceConfig::watchdog_s`] at least two control periods, the others at least 0,
     /// all finite and at most [`MAX_WAIT_S`].
     pub fn check(&self) -> Result<(), StartError> {
         let within = |s: f64| s.is_finite() && s <= MAX_WAIT_S;
@@ -121,8 +121,14 @@ impl ServiceConfig {
                 "{name} {s}: give a finite number of seconds, {low} and at most {MAX_WAIT_S:e}"
             )))
         };
-        if !(within(self.watchdog_s) && self.watchdog_s > 0.0) {
-            return bad("watchdog_s", self.watchdog_s, "above 0");
+        // A command counts from the start of the period it arrived in (realtime), so a
+        // watchdog under two periods would hold the arm before any command drives it.
+        if !(within(self.watchdog_s) && self.watchdog_s >= 2.0 * crate::CONTROL_DT_S - 1e-12) {
+            return bad(
+                "watchdog_s",
+                self.watchdog_s,
+                "at least two control periods (0.04)",
+            );
         }
         if !(within(self.command_wait_s) && self.command_wait_s >= 0.0) {
             return bad("command_wait_s", self.command_wait_s, "0 or more");
@@ -158,7 +164,8 @@ pub struct ServiceStats {
     /// Commands accepted.
     pub commands_accepted: u64,
     /// Commands refused (malformed, non-finite, wrong length, stamped after the robot's
-    /// clock or before the newest accepted command).
+    /// clock, before the newest accepted command, or, on the realtime clock, answering a
+    /// state older than the watchdog).
     pub commands_refused: u64,
     /// Episodes started (resets, including the first and automatic ones).
     pub episodes: u64,
@@ -394,7 +401,9 @@ impl Node {
         let now = self.sim.time_s();
         match self.cfg.clock {
             Clock::Lockstep => now,
-            Clock::Realtime => (now - crate::CONTROL_DT_S).max(0.0),
+            // Right after a reset the period from 0 is not simulated yet: −DT is the same
+            // lower bound (the command arrived before that period started).
+            Clock::Realtime => now - crate::CONTROL_DT_S,
         }
     }
 

@@ -55,8 +55,9 @@ pub struct JointCommand {
     pub version: u16,
     /// The stamp of the joint state the command answers, on the robot's clock \[s\]. The
     /// physics service refuses a command stamped after its simulated time (sent before a
-    /// reset, or on another clock, such as the wall clock) or before the newest command it
-    /// accepted (out of order).
+    /// reset, or on another clock, such as the wall clock), before the newest command it
+    /// accepted (out of order) or, on its realtime clock, more than its watchdog (0.1 s)
+    /// before its simulated time (an answer to a stale state).
     pub stamp_s: f64,
     /// Sequence number, increasing by one per command from one publisher.
     pub seq: u64,

@@ -1,5 +1,5 @@
 //! Line plots for the CLI (`catchds repro fig3`, demo plots): one [`Figure`] of panels laid
-//! out once and drawn by two back ends, SVG 1.1 text ([`Figure::to_svg`]) and an RGB PNG
+//! out once and drawn by two back ends, SVG 1.1 text ([`Figure::to_svg`]) and an RGBA PNG
 //! ([`Figure::to_png`]), so both files show the same thing. Fig. 3 of Kim, Gribovskaya &
 //! Billard (Humanoids 2010) is one panel per dimension of ξ = [x, y, z, ox, oy, oz, ρ] over
 //! time, demonstrations as light lines, target jumps as vertical lines.
@@ -318,8 +318,8 @@ pub struct Figure {
     pub width_px: u32,
     /// Height in pixels, clamped to [64, 16384] (default: `1200`).
     pub height_px: u32,
-    /// Text scale: 8×8 glyphs are drawn `text_scale` pixels per dot, titles twice that,
-    /// clamped to [1, 8] (default: `1`).
+    /// Text scale: the font is `11 × text_scale` px and a line of text `8 × text_scale` px
+    /// tall, titles twice that; clamped to [1, 8] (default: `1`).
     pub text_scale: u32,
 }
 

@@ -1,4 +1,4 @@
-"""The short chaos run of CI: `deploy/chaos.sh` for 60 s with seed 1. The first
+"""The short chaos run of CI: `deploy/chaos.sh` for 75 s with seed 1. The first
 ten faults of its schedule are every service (router, physics, controller, gym server, RL
 client) killed and stopped once, so this run covers each. It must pass every check:
 no command non-finite or outside the limits, the arm held within 100 ms of each controller
@@ -19,7 +19,7 @@ ROOT = repo_root()
 def test_a_short_chaos_run_keeps_the_arm_safe_and_the_episodes(tmp_path: Path) -> None:
     out = tmp_path / "chaos"
     run = subprocess.run(
-        [str(ROOT / "deploy" / "chaos.sh"), "--duration", "60", "--seed", "1", "--bin", str(find_binary()),
+        [str(ROOT / "deploy" / "chaos.sh"), "--duration", "75", "--seed", "1", "--bin", str(find_binary()),
          "--out", str(out)],
         cwd=ROOT, capture_output=True, text=True, timeout=900,
     )
