@@ -385,13 +385,16 @@ class Chaos:
                 out.append({**r, "start_t": starts.get(r["episode"], 0.0)})
         return out
 
-    def wait_back(self, since: float, timeout: float) -> float | None:
+    def wait_back(self, since: float, timeout: float, starting: bool = False) -> float | None:
         """Seconds until every token is visible, a command answering a current state has
         arrived after `since` and the agent has completed an episode started after `since`;
         None on timeout."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             for s in self.services.values():
+                if not s.running() and starting:
+                    tail = s.log_path.read_text(errors="replace")[-1500:]
+                    raise RuntimeError(f"{s.name} exited with status {s.proc.returncode if s.proc else None}: {tail}")
                 if not s.running():
                     self.failures.append(f"{s.name} exited by itself (status {s.proc.returncode if s.proc else None})")
                     s.start()
@@ -418,7 +421,7 @@ class Chaos:
         for name in ("physics", "controller", "gym", "agent"):
             self.services[name].start()
         t0 = time.time()
-        if self.wait_back(t0, self.args.start_timeout) is None:
+        if self.wait_back(t0, self.args.start_timeout, starting=True) is None:
             raise RuntimeError(f"the stack did not come up within {self.args.start_timeout} s "
                                f"(tokens {sorted(self.tokens())}, commands {self.monitor.commands}); logs in {self.out}")
         log(f"stack up in {time.time() - t0:.1f} s on {self.endpoint}")
