@@ -515,7 +515,9 @@ fn a_demo_that_loses_the_physics_runs_the_trial_again_or_keeps_what_it_completed
     assert!(!status.success(), "{log}");
     assert!(log.contains("the demo stopped after"), "{log}");
     let r = rows(&out);
-    assert!(r.len() >= 3, "the completed trials are kept: {r:?}\n{log}");
+    // The physics died after ending its third episode; the demo may still have been
+    // finishing that trial (its last step's reply lost with the physics), so two are sure.
+    assert!(r.len() >= 2, "the completed trials are kept: {r:?}\n{log}");
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["scenarios"]["throw"]["trials"], r.len(), "{summary}");
