@@ -4,6 +4,11 @@ PY     := $(VENV)/bin/python
 LASA   := target/lasa
 CARGO  ?= cargo
 
+# A CI run builds once from a clean checkout: incremental caches would only take disk.
+ifdef CI
+export CARGO_INCREMENTAL := 0
+endif
+
 .PHONY: test venv lasa openssl fmt-check clippy rust-test py-test release-check netns yarp yarp-test bench bench-peers bench-gym bench-yarp chaos demo clean-venv
 
 test: fmt-check clippy lasa rust-test py-test release-check netns yarp-test

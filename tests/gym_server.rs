@@ -6,6 +6,10 @@
 // Test helpers outside `#[test]` functions: a panic is how they report a failure.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::peer_config as config;
+use common::{ask, free_port, open, wait_token};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -19,69 +23,13 @@ use catchds_schemas::keys::{self, EnvId, RobotName, ServiceName};
 use catchds_schemas::messages::{ErrorKind, ServiceError};
 use zenoh::Session;
 
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    l.local_addr().unwrap().port()
-}
-
-fn config(listen: Option<u16>, connect: Option<u16>) -> zenoh::Config {
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"peer\"").unwrap();
-    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
-    c.insert_json5("scouting/gossip/enabled", "false").unwrap();
-    let listen = listen.map_or_else(|| "[]".to_string(), |p| format!("[\"tcp/127.0.0.1:{p}\"]"));
-    c.insert_json5("listen/endpoints", &listen).unwrap();
-    if let Some(p) = connect {
-        c.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{p}\"]"))
-            .unwrap();
-    }
-    c
-}
-
-async fn open(c: zenoh::Config) -> Session {
-    tokio::time::timeout(Duration::from_secs(10), zenoh::open(c))
-        .await
-        .unwrap()
-        .unwrap()
-}
-
-async fn ask<M: Message>(session: &Session, key: &str, payload: Vec<u8>) -> Result<M, ServiceError> {
-    let replies = session
-        .get(key)
-        .payload(payload)
-        .timeout(Duration::from_secs(10))
-        .await
-        .unwrap();
-    let reply = tokio::time::timeout(Duration::from_secs(10), replies.recv_async())
-        .await
-        .unwrap()
-        .expect("no reply");
-    match reply.result() {
-        Ok(sample) => Ok(codec::decode(&sample.payload().to_bytes()).unwrap()),
-        Err(err) => Err(codec::decode::<ServiceError>(&err.payload().to_bytes()).unwrap()),
-    }
-}
-
 async fn wait_alive(session: &Session, env: usize) {
     let name = ServiceName::new(&format!("gym-{env}")).unwrap();
-    let key = keys::alive(&RobotName::sim(), &name);
-    for _ in 0..200 {
-        let replies = session
-            .liveliness()
-            .get(&key)
-            .timeout(Duration::from_millis(200))
-            .await
-            .unwrap();
-        if replies.recv_async().await.is_ok() {
-            return;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    panic!("the gym server never declared {key}");
+    wait_token(session, &keys::alive(&RobotName::sim(), &name)).await;
 }
 
 fn ctx() -> EnvContext {
-    EnvContext::new(Scenario::builtin("throw").unwrap(), vec![], None, 0).unwrap()
+    EnvContext::new(&catchds_robot::Robot::default(), Scenario::builtin("throw").unwrap(), vec![], None, 0).unwrap()
 }
 
 fn reset(client: u64, seed: u64) -> Vec<u8> {
