@@ -17,10 +17,10 @@ use catchds_bridge::env::{CatchEnv, EnvContext};
 use catchds_bridge::server::{self, ServerConfig};
 use catchds_physics::scenario::Scenario;
 use catchds_schemas::PROTOCOL_VERSION;
-use catchds_schemas::codec::{self, Message};
+use catchds_schemas::codec;
 use catchds_schemas::gym::*;
 use catchds_schemas::keys::{self, EnvId, RobotName, ServiceName};
-use catchds_schemas::messages::{ErrorKind, ServiceError};
+use catchds_schemas::messages::ErrorKind;
 use zenoh::Session;
 
 async fn wait_alive(session: &Session, env: usize) {
@@ -29,7 +29,14 @@ async fn wait_alive(session: &Session, env: usize) {
 }
 
 fn ctx() -> EnvContext {
-    EnvContext::new(&catchds_robot::Robot::default(), Scenario::builtin("throw").unwrap(), vec![], None, 0).unwrap()
+    EnvContext::new(
+        &catchds_robot::Robot::default(),
+        Scenario::builtin("throw").unwrap(),
+        vec![],
+        None,
+        0,
+    )
+    .unwrap()
 }
 
 fn reset(client: u64, seed: u64) -> Vec<u8> {

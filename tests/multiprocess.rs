@@ -111,14 +111,19 @@ impl Proc {
                 self.name,
                 self.log()
             );
-            assert!(
-                Instant::now() < deadline,
-                "{} never {what}:\n{}",
-                self.name,
-                self.log()
-            );
-            std::thread::sleep(Duration::from_millis(20));
+            self.pause_before(deadline, &format!("never {what}"));
         }
+    }
+
+    /// Fails the test, with the log, once `deadline` has passed; else waits 20 ms.
+    fn pause_before(&self, deadline: Instant, failure: &str) {
+        assert!(
+            Instant::now() < deadline,
+            "{} {failure}:\n{}",
+            self.name,
+            self.log()
+        );
+        std::thread::sleep(Duration::from_millis(20));
     }
 
     /// Waits (up to `timeout`) for the process to exit by itself; returns the status and
@@ -129,13 +134,7 @@ impl Proc {
             if let Some(status) = self.child.try_wait().unwrap() {
                 return (status, self.log());
             }
-            assert!(
-                Instant::now() < deadline,
-                "{} did not finish:\n{}",
-                self.name,
-                self.log()
-            );
-            std::thread::sleep(Duration::from_millis(20));
+            self.pause_before(deadline, "did not finish");
         }
     }
 

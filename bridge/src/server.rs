@@ -299,15 +299,11 @@ impl Shared {
     fn reset(&self, i: usize, bytes: &[u8], started: Instant) -> Result<Vec<u8>, ServiceError> {
         let slot = &self.slots[i];
         let mut st = slot.lock();
-        let req = match codec::decode::<GymReset>(bytes) {
-            Ok(r) => r,
-            Err(e) => return Err(self.refuse(&mut st, bad_request(e))),
-        };
+        let req = codec::decode::<GymReset>(bytes).map_err(|e| self.refuse(&mut st, bad_request(e)))?;
         let now = Instant::now();
-        let reclaim = match self.admissible(slot, &st, req.client, now) {
-            Ok(r) => r,
-            Err(e) => return Err(self.refuse(&mut st, e)),
-        };
+        let reclaim = self
+            .admissible(slot, &st, req.client, now)
+            .map_err(|e| self.refuse(&mut st, e))?;
         if req.release {
             if st.claim == Some(req.client) {
                 st.claim = None;
@@ -336,20 +332,14 @@ impl Shared {
                 t.timing.server_us = started.elapsed().as_secs_f64() * 1e6;
                 Ok(codec::encode(&t))
             }
-            Err(e) => {
-                let e = env_error(e);
-                Err(self.refuse(&mut st, e))
-            }
+            Err(e) => Err(self.refuse(&mut st, env_error(e))),
         }
     }
 
     fn step(&self, i: usize, bytes: &[u8], started: Instant) -> Result<Vec<u8>, ServiceError> {
         let slot = &self.slots[i];
         let mut st = slot.lock();
-        let req = match codec::decode::<GymStep>(bytes) {
-            Ok(r) => r,
-            Err(e) => return Err(self.refuse(&mut st, bad_request(e))),
-        };
+        let req = codec::decode::<GymStep>(bytes).map_err(|e| self.refuse(&mut st, bad_request(e)))?;
         let now = Instant::now();
         // An env an idle client holds is not this client's episode either: refused, and
         // left to the sweep.
@@ -367,10 +357,7 @@ impl Shared {
                 t.timing.server_us = started.elapsed().as_secs_f64() * 1e6;
                 Ok(codec::encode(&t))
             }
-            Err(e) => {
-                let e = env_error(e);
-                Err(self.refuse(&mut st, e))
-            }
+            Err(e) => Err(self.refuse(&mut st, env_error(e))),
         }
     }
 

@@ -176,18 +176,22 @@ fn set(entries: &mut Vec<(rmpv::Value, rmpv::Value)>, key: &str, value: rmpv::Va
     entries.push((key.into(), value));
 }
 
+/// Decodes `bytes` as a `JointCommand`, expecting the refusal of protocol version `got`.
+fn refused_as_version(bytes: &[u8], got: u16) -> CodecError {
+    let err = codec::decode::<JointCommand>(bytes).unwrap_err();
+    let want = CodecError::Version {
+        message: "JointCommand",
+        expected: 1,
+        got,
+    };
+    assert_eq!(err, want);
+    err
+}
+
 #[test]
 fn wrong_version_is_refused_with_both_versions() {
     let bytes = edited(&joint_command(), |e| set(e, "version", 9.into()));
-    let err = codec::decode::<JointCommand>(&bytes).unwrap_err();
-    assert_eq!(
-        err,
-        CodecError::Version {
-            message: "JointCommand",
-            expected: 1,
-            got: 9
-        }
-    );
+    let err = refused_as_version(&bytes, 9);
     assert!(err.to_string().contains("same catchds release"), "{err}");
 }
 
@@ -200,15 +204,7 @@ fn another_version_with_other_fields_is_refused_as_another_version() {
         set(e, "stiffness", rmpv::Value::Array(vec![1.0.into(); 16]));
         e.retain(|(k, _)| k.as_str() != Some("seq"));
     });
-    let err = codec::decode::<JointCommand>(&bytes).unwrap_err();
-    assert_eq!(
-        err,
-        CodecError::Version {
-            message: "JointCommand",
-            expected: 1,
-            got: 2
-        }
-    );
+    refused_as_version(&bytes, 2);
     // This version with the same unknown field is still malformed, and says which field.
     let bytes = edited(&joint_command(), |e| {
         set(e, "stiffness", rmpv::Value::Array(vec![1.0.into(); 16]))

@@ -199,8 +199,8 @@ pub(super) fn layout(fig: &Figure) -> (Metrics, f64, Vec<PanelLayout>) {
             let cell = Rect::new((i % cols) as f64 * cw, title_h + (i / cols) as f64 * ch, cw, ch);
             let xs = p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0));
             let ys = p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1));
-            let x = resolve_range(p.x_range, xs.chain(p.vlines.iter().map(|l| l.x)));
-            let y = resolve_range(p.y_range, ys.chain(p.hlines.iter().map(|l| l.y)));
+            let x = resolve_range(p.x_range, xs.chain(p.vlines.iter().map(|l| l.at)));
+            let y = resolve_range(p.y_range, ys.chain(p.hlines.iter().map(|l| l.at)));
             let plot_h = (ch - top(p) - bottom(p)).round().max(1.0);
             let target = (plot_h / (3.0 * m.line_h)).clamp(2.0, 8.0) as usize;
             let plot = Rect::new(0.0, (cell.y + top(p)).round(), 1.0, plot_h);
@@ -292,16 +292,16 @@ pub(super) fn draw_panel(c: &mut dyn Canvas, m: &Metrics, p: &Panel, l: &PanelLa
             c.polyline(&[(x0, y), (x1, y)], &grid, Some(r));
         }
     }
-    for v in p.vlines.iter().filter(|v| v.x.is_finite()) {
-        let x = l.px((v.x, 0.0)).0;
+    for v in p.vlines.iter().filter(|v| v.at.is_finite()) {
+        let x = l.px((v.at, 0.0)).0;
         c.polyline(
             &[(x, y0), (x, y1)],
             &Stroke::new(v.color, 1.5, 1.0, v.dashed),
             Some(r),
         );
     }
-    for hl in p.hlines.iter().filter(|hl| hl.y.is_finite()) {
-        let y = l.px((0.0, hl.y)).1;
+    for hl in p.hlines.iter().filter(|hl| hl.at.is_finite()) {
+        let y = l.px((0.0, hl.at)).1;
         c.polyline(
             &[(x0, y), (x1, y)],
             &Stroke::new(hl.color, 1.5, 1.0, hl.dashed),
@@ -357,15 +357,12 @@ pub(super) fn draw_legend(c: &mut dyn Canvas, m: &Metrics, p: &Panel, r: Rect) {
         .series
         .iter()
         .map(|s| (&s.label, Stroke::new(s.color, s.width, 1.0, s.dashed)));
-    let vl = p
+    let refs = p
         .vlines
         .iter()
+        .chain(&p.hlines)
         .map(|v| (&v.label, Stroke::new(v.color, 1.5, 1.0, v.dashed)));
-    let hl = p
-        .hlines
-        .iter()
-        .map(|v| (&v.label, Stroke::new(v.color, 1.5, 1.0, v.dashed)));
-    for (label, stroke) in lines.chain(vl).chain(hl) {
+    for (label, stroke) in lines.chain(refs) {
         if let Some(label) = label.as_deref().filter(|l| !entries.iter().any(|e| e.0 == *l)) {
             entries.push((label, stroke));
         }

@@ -144,11 +144,12 @@ impl Series {
     }
 }
 
-/// A vertical reference line across a panel at `x`, e.g. the time of a target jump.
+/// A reference line across a panel: vertical at x = `at` (e.g. the time of a target jump,
+/// [`Panel::vline`]) or horizontal at y = `at` (e.g. a target value, [`Panel::hline`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct VLine {
+pub struct RefLine {
     /// Position in data coordinates.
-    pub x: f64,
+    pub at: f64,
     /// Line colour.
     pub color: Color,
     /// Legend entry (lines sharing a label share one entry) (default: `None`).
@@ -157,42 +158,11 @@ pub struct VLine {
     pub dashed: bool,
 }
 
-impl VLine {
-    /// A dashed, unlabelled vertical line.
-    pub fn new(x: f64, color: Color) -> Self {
+impl RefLine {
+    /// A dashed, unlabelled line at `at`.
+    pub fn new(at: f64, color: Color) -> Self {
         Self {
-            x,
-            color,
-            label: None,
-            dashed: true,
-        }
-    }
-    /// Sets the legend label.
-    #[must_use]
-    pub fn label(mut self, label: impl Into<String>) -> Self {
-        self.label = Some(label.into());
-        self
-    }
-}
-
-/// A horizontal reference line across a panel at `y`, e.g. a target value.
-#[derive(Debug, Clone, PartialEq)]
-pub struct HLine {
-    /// Position in data coordinates.
-    pub y: f64,
-    /// Line colour.
-    pub color: Color,
-    /// Legend entry (default: `None`).
-    pub label: Option<String>,
-    /// Dashed (default: `true`).
-    pub dashed: bool,
-}
-
-impl HLine {
-    /// A dashed, unlabelled horizontal line.
-    pub fn new(y: f64, color: Color) -> Self {
-        Self {
-            y,
+            at,
             color,
             label: None,
             dashed: true,
@@ -234,9 +204,9 @@ pub struct Panel {
     /// Lines, drawn in order (later on top).
     pub series: Vec<Series>,
     /// Vertical reference lines, drawn under the series.
-    pub vlines: Vec<VLine>,
+    pub vlines: Vec<RefLine>,
     /// Horizontal reference lines, drawn under the series.
-    pub hlines: Vec<HLine>,
+    pub hlines: Vec<RefLine>,
     /// Fixed x range; `None` (or an empty/non-finite one) fits the data with 5 % padding.
     pub x_range: Option<(f64, f64)>,
     /// Fixed y range; as `x_range`.
@@ -275,13 +245,13 @@ impl Panel {
     }
     /// Adds a vertical reference line.
     #[must_use]
-    pub fn vline(mut self, line: VLine) -> Self {
+    pub fn vline(mut self, line: RefLine) -> Self {
         self.vlines.push(line);
         self
     }
     /// Adds a horizontal reference line.
     #[must_use]
-    pub fn hline(mut self, line: HLine) -> Self {
+    pub fn hline(mut self, line: RefLine) -> Self {
         self.hlines.push(line);
         self
     }

@@ -104,7 +104,7 @@ fn svg_has_the_polylines_ticks_and_labels() {
                         .alpha(0.3),
                 )
                 .series(Series::new(vec![(0.0, 1.0), (1.0, 1.0)], palette(1)).dashed())
-                .vline(VLine::new(0.5, Color::GREY).label("jump"))
+                .vline(RefLine::new(0.5, Color::GREY).label("jump"))
                 .y_range(0.0, 2.0),
         )
         .to_svg();
@@ -189,7 +189,7 @@ fn non_finite_and_empty_data_do_not_panic() {
         )
         .panel(
             Panel::new("")
-                .vline(VLine::new(f64::NAN, Color::BLACK))
+                .vline(RefLine::new(f64::NAN, Color::BLACK))
                 .y_range(f64::NAN, 0.0),
         )
         .size(0, 100_000);

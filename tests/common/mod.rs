@@ -60,3 +60,70 @@ pub async fn delivered(from: &zenoh::Session, to: &zenoh::Session, key: &str, pa
     }
     false
 }
+
+/// A Zenoh peer on loopback with scouting off, listening on `listen` and connecting to
+/// `connect` (ports of 127.0.0.1).
+pub fn peer_config(listen: Option<u16>, connect: Option<u16>) -> zenoh::Config {
+    let mut c = zenoh::Config::default();
+    let set = |c: &mut zenoh::Config, key: &str, value: &str| {
+        c.insert_json5(key, value)
+            .unwrap_or_else(|e| panic!("{key} = {value}: {e}"))
+    };
+    set(&mut c, "mode", "\"peer\"");
+    set(&mut c, "scouting/multicast/enabled", "false");
+    set(&mut c, "scouting/gossip/enabled", "false");
+    let listen = listen.map_or_else(|| "[]".to_string(), |p| format!("[\"tcp/127.0.0.1:{p}\"]"));
+    set(&mut c, "listen/endpoints", &listen);
+    if let Some(p) = connect {
+        set(&mut c, "connect/endpoints", &format!("[\"tcp/127.0.0.1:{p}\"]"));
+    }
+    c
+}
+
+/// Opens a session, failing the test after 10 s.
+pub async fn open(c: zenoh::Config) -> zenoh::Session {
+    tokio::time::timeout(Duration::from_secs(10), zenoh::open(c))
+        .await
+        .expect("a Zenoh session within 10 s")
+        .expect("a Zenoh session")
+}
+
+/// Sends a query and returns the first reply: Ok(its message) or Err(its ServiceError).
+pub async fn ask<M: catchds_schemas::codec::Message>(
+    session: &zenoh::Session,
+    key: &str,
+    payload: Vec<u8>,
+) -> Result<M, catchds_schemas::messages::ServiceError> {
+    use catchds_schemas::codec;
+    let replies = session
+        .get(key)
+        .payload(payload)
+        .timeout(Duration::from_secs(10))
+        .await
+        .expect("a query");
+    let reply = tokio::time::timeout(Duration::from_secs(10), replies.recv_async())
+        .await
+        .expect("a reply within 10 s")
+        .expect("no reply");
+    match reply.result() {
+        Ok(sample) => Ok(codec::decode(&sample.payload().to_bytes()).expect("a reply of the asked type")),
+        Err(err) => Err(codec::decode(&err.payload().to_bytes()).expect("a ServiceError")),
+    }
+}
+
+/// Waits until the liveliness token `key` is visible (up to about 40 s), else fails.
+pub async fn wait_token(session: &zenoh::Session, key: &str) {
+    for _ in 0..200 {
+        let replies = session
+            .liveliness()
+            .get(key)
+            .timeout(Duration::from_millis(200))
+            .await
+            .expect("a liveliness query");
+        if replies.recv_async().await.is_ok() {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    panic!("no one declared {key}");
+}
