@@ -32,7 +32,7 @@ use std::time::Instant;
 
 use catchds_controller::catching::{Catcher, CatcherConfig, CatcherError, CatcherModels};
 use catchds_controller::object::PathPoint;
-use catchds_robot::BOARD_DOF;
+use catchds_robot::{BOARD_DOF, Robot};
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{
@@ -50,6 +50,8 @@ pub const MAX_BALL_LEAD_S: f64 = 0.1;
 pub struct ControllerConfig {
     /// The `{robot}` key segment.
     pub robot: RobotName,
+    /// The arm and hand it drives.
+    pub arm: Robot,
     /// Its models.
     pub models: CatcherModels,
     /// Catcher settings.
@@ -158,7 +160,7 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<()> {
     let robot = cfg.robot.clone();
-    let mut catcher = crate::models::catcher(cfg.models, cfg.catcher, cfg.uncertified)?;
+    let mut catcher = crate::models::catcher(&cfg.arm, cfg.models, cfg.catcher, cfg.uncertified)?;
     let z = crate::net::zenoh_error::<zenoh::Error>;
     let commands = session
         .declare_publisher(keys::joint_command(&robot))

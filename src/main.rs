@@ -15,6 +15,12 @@ struct Cli {
     /// whose table and files say what happened, info for the rest].
     #[arg(long, global = true, env = "RUST_LOG")]
     log: Option<String>,
+    /// The robot: a description file (JSON, `catchds_robot::RobotDescription`; missing
+    /// fields take the iCub v2 defaults) [default: the built-in iCub v2, or the table of
+    /// `--version` where a command has one]. Physics, controller and gym of one deployment
+    /// must be given the same.
+    #[arg(long, global = true, value_name = "FILE")]
+    robot_description: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -89,7 +95,7 @@ enum BenchCommand {
     /// Damped-least-squares IK on random reachable targets.
     Ik(cli::kin::BenchIkArgs),
     /// One timing-controller step on the 7-D SEDS DS (prediction + λ update).
-    Timing(cli::repro::BenchTimingArgs),
+    Timing(cli::bench::timing::BenchTimingArgs),
     /// One DMP integration step (Eq. 7–9): µs per step.
     Dmp(cli::bench::dmp::BenchDmpArgs),
     /// The physics world's 1 ms step on a scene: real-time factor, µs per step.
@@ -134,31 +140,70 @@ fn main() -> std::process::ExitCode {
     if let Some(e) = bad_filter {
         tracing::warn!("--log {log:?} is not a log filter ({e}); logging at {default_log}");
     }
+    // The one robot of this run, built once and passed to every command that needs it.
+    let version = match &cli.command {
+        Command::Kin(c) => c.version(),
+        Command::Bench(BenchCommand::Ik(a)) => a.version(),
+        Command::Record(RecordCommand::Demos(a)) => a.version,
+        _ => catchds_robot::ArmVersion::V2,
+    };
+    let uses_robot = matches!(
+        &cli.command,
+        Command::Demo(_)
+            | Command::Controller(_)
+            | Command::Kin(_)
+            | Command::Physics(_)
+            | Command::Sim(_)
+            | Command::Gym(_)
+            | Command::Yarp(_)
+            | Command::Record(_)
+            | Command::Bench(
+                BenchCommand::Ik(_)
+                    | BenchCommand::Physics(_)
+                    | BenchCommand::Ball(_)
+                    | BenchCommand::Yarp(_)
+            )
+    );
+    let robot = if uses_robot {
+        match cli::robot(cli.robot_description.as_deref(), version) {
+            Ok(robot) => robot,
+            Err(e) => {
+                eprintln!("error: {}", report(&e));
+                return std::process::ExitCode::FAILURE;
+            }
+        }
+    } else {
+        if cli.robot_description.is_some() {
+            tracing::warn!("--robot-description is not used by this command");
+        }
+        catchds_robot::Robot::default()
+    };
+    let robot = &robot;
     let result = match cli.command {
         Command::Train(TrainCommand::Ds(a)) => cli::train::train_ds(a),
         Command::Bench(BenchCommand::Lasa(a)) => cli::bench::learning::lasa(a),
         Command::Bench(BenchCommand::Gmm(a)) => cli::bench::learning::gmm(a),
-        Command::Bench(BenchCommand::Ik(a)) => cli::kin::bench_ik(a),
-        Command::Bench(BenchCommand::Timing(a)) => cli::repro::run_bench_timing(a),
+        Command::Bench(BenchCommand::Ik(a)) => cli::kin::bench_ik(a, robot),
+        Command::Bench(BenchCommand::Timing(a)) => cli::bench::timing::run_bench_timing(a),
         Command::Bench(BenchCommand::Dmp(a)) => cli::bench::dmp::bench_dmp(a),
-        Command::Kin(c) => cli::kin::run(c),
-        Command::Record(RecordCommand::Demos(a)) => cli::record::record_demos(a),
+        Command::Kin(c) => cli::kin::run(c, robot),
+        Command::Record(RecordCommand::Demos(a)) => cli::record::record_demos(a, robot),
         Command::Repro(ReproCommand::Fig3(a)) => cli::repro::run_fig3(a),
         Command::Repro(ReproCommand::TimingGrid(a)) => cli::repro::run_timing_grid(a),
-        Command::Bench(BenchCommand::Physics(a)) => cli::physics::bench_physics(a),
-        Command::Physics(a) => cli::physics::physics(a),
-        Command::Demo(a) => cli::demo::run(a),
-        Command::Controller(a) => cli::controller::run(a),
+        Command::Bench(BenchCommand::Physics(a)) => cli::physics::bench_physics(a, robot),
+        Command::Physics(a) => cli::physics::physics(a, robot),
+        Command::Demo(a) => cli::demo::run(a, robot),
+        Command::Controller(a) => cli::controller::run(a, robot),
         Command::Train(TrainCommand::Ball(a)) => cli::train::train_ball(a),
         Command::Train(TrainCommand::Surfaces(a)) => cli::train::train_surfaces(a),
-        Command::Record(RecordCommand::Throws(a)) => cli::record::record_throws(a),
-        Command::Bench(BenchCommand::Ball(a)) => cli::bench::ball::bench_ball(a),
-        Command::Bench(BenchCommand::Yarp(a)) => cli::bench::yarp::bench_yarp(a),
-        Command::Sim(a) => cli::physics::sim(a),
+        Command::Record(RecordCommand::Throws(a)) => cli::record::record_throws(a, robot),
+        Command::Bench(BenchCommand::Ball(a)) => cli::bench::ball::bench_ball(a, robot),
+        Command::Bench(BenchCommand::Yarp(a)) => cli::bench::yarp::bench_yarp(a, robot),
+        Command::Sim(a) => cli::physics::sim(a, robot),
         Command::Router(a) => cli::router::router(a),
         Command::Status(a) => cli::status::status(a),
-        Command::Gym(a) => cli::gym::gym(a),
-        Command::Yarp(a) => cli::yarp::yarp(a),
+        Command::Gym(a) => cli::gym::gym(a, robot),
+        Command::Yarp(a) => cli::yarp::yarp(a, robot),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -15,6 +15,7 @@ use catchds_controller::learning::{Components, SedsParams, fit};
 use catchds_controller::model::{load_ds, save_ds};
 use catchds_controller::object::{BallModel, BallModelConfig, SurfaceConfig, Surfaces, Throws};
 use catchds_controller::timing::TimedDs;
+use catchds_robot::Robot;
 
 /// Default model directory.
 pub const DEFAULT_DIR: &str = "target/models";
@@ -186,10 +187,15 @@ pub enum Uncertified {
 
 /// The catcher for `models`: [`Catcher::new`], which refuses an uncertified DS, unless the
 /// user allowed one.
-pub fn catcher(models: CatcherModels, cfg: CatcherConfig, allow: Uncertified) -> anyhow::Result<Catcher> {
+pub fn catcher(
+    robot: &Robot,
+    models: CatcherModels,
+    cfg: CatcherConfig,
+    allow: Uncertified,
+) -> anyhow::Result<Catcher> {
     Ok(match allow {
-        Uncertified::Refused => Catcher::new(models, cfg)?,
-        Uncertified::Allowed => Catcher::new_uncertified(models, cfg)?,
+        Uncertified::Refused => Catcher::new(robot, models, cfg)?,
+        Uncertified::Allowed => Catcher::new_uncertified(robot, models, cfg)?,
     })
 }
 

@@ -12,9 +12,9 @@
 
 use anyhow::bail;
 use catchds_controller::learning::{Demo, Demos, Table};
-use catchds_robot::hand::{ClosedPreset, Hand};
+use catchds_robot::hand::Hand;
 use catchds_robot::kinematics::{ArmKinematics, JointVector, with_arm};
-use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, HAND_DOF};
+use catchds_robot::{ARM_DOF, BOARD_DOF, HAND_DOF, Robot};
 use catchds_schemas::messages::JointState;
 
 /// How `--from-keys` splits the stream into demonstrations.
@@ -46,11 +46,11 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// A recorder with the iCub's kinematics of `version`.
-    pub fn new(version: ArmVersion, split: Split, move_speed: f64, rest_s: f64) -> Self {
+    /// A recorder with `robot`'s kinematics and hand.
+    pub fn new(robot: &Robot, split: Split, move_speed: f64, rest_s: f64) -> Self {
         Self {
-            kin: ArmKinematics::icub(version),
-            hand: Hand::icub(ClosedPreset::Real),
+            kin: robot.kinematics().clone(),
+            hand: robot.hand().clone(),
             base: JointVector::zeros(),
             split,
             move_speed,
@@ -194,7 +194,7 @@ mod tests {
 
     #[test]
     fn a_motion_between_two_rests_is_one_demonstration_ending_where_the_arm_stopped() {
-        let mut rec = Recorder::new(ArmVersion::V2, Split::Rest, 0.05, 0.3);
+        let mut rec = Recorder::new(&Robot::default(), Split::Rest, 0.05, 0.3);
         let done: Vec<bool> = states().iter().map(|js| rec.push(js).unwrap()).collect();
         assert_eq!(done.iter().filter(|d| **d).count(), 1, "one demonstration ends");
         let d = &rec.demos[0];
@@ -209,7 +209,7 @@ mod tests {
 
     #[test]
     fn a_clock_that_goes_back_drops_the_demonstration_in_progress() {
-        let mut rec = Recorder::new(ArmVersion::V2, Split::Rest, 0.05, 0.3);
+        let mut rec = Recorder::new(&Robot::default(), Split::Rest, 0.05, 0.3);
         for js in states().iter().take(75) {
             rec.push(js).unwrap();
         }
@@ -226,7 +226,7 @@ mod tests {
 
     #[test]
     fn with_split_key_a_demonstration_is_what_lies_between_two_presses() {
-        let mut rec = Recorder::new(ArmVersion::V2, Split::Key, 0.05, 0.3);
+        let mut rec = Recorder::new(&Robot::default(), Split::Key, 0.05, 0.3);
         let all = states();
         for js in &all[..10] {
             rec.push(js).unwrap();

@@ -6,6 +6,7 @@ use anyhow::bail;
 use catchds_controller::object::{PathPoint, Throw, Throws};
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
+use catchds_robot::Robot;
 use catchds_schemas::messages::BallObservation;
 use nalgebra::Vector3;
 
@@ -28,8 +29,8 @@ pub const ARM_SPAN_M: f64 = 0.5;
 /// are the motion a per-scene model learns), until the ball first touches the robot or the
 /// ground, or the episode ends. A touch shows as a velocity the flight law cannot explain,
 /// near the resting arm (and not while the ball hangs on the wire) or near the ground.
-pub fn record_throw(scenario: &Scenario, seed: u64, id: &str) -> anyhow::Result<Recorded> {
-    let mut sim = Sim::new(scenario, seed)?;
+pub fn record_throw(robot: &Robot, scenario: &Scenario, seed: u64, id: &str) -> anyhow::Result<Recorded> {
+    let mut sim = Sim::new(robot, scenario, seed)?;
     let hold = sim.hold_command();
     let mut obs: Vec<BallObservation> = Vec::new();
     let mut observed = Throw {
@@ -102,7 +103,12 @@ pub fn record_throw(scenario: &Scenario, seed: u64, id: &str) -> anyhow::Result<
 }
 
 /// Records `count` throws that were observed at least 0.3 s (out-of-reach throws included).
-pub fn record_many(scenario: &Scenario, count: usize, seed: u64) -> anyhow::Result<(Throws, Throws)> {
+pub fn record_many(
+    robot: &Robot,
+    scenario: &Scenario,
+    count: usize,
+    seed: u64,
+) -> anyhow::Result<(Throws, Throws)> {
     let mut observed = Vec::new();
     let mut truth = Vec::new();
     let mut s = seed;
@@ -116,7 +122,7 @@ pub fn record_many(scenario: &Scenario, count: usize, seed: u64) -> anyhow::Resu
                 scenario.name
             );
         }
-        let r = record_throw(scenario, s, &format!("{}", observed.len() + 1))?;
+        let r = record_throw(robot, scenario, s, &format!("{}", observed.len() + 1))?;
         s += 1;
         let span = match (r.observed.t_s.first(), r.observed.t_s.last()) {
             (Some(a), Some(b)) => b - a,

@@ -6,6 +6,7 @@
 //! out-of-limit value. The models are trained once from the shipped data
 //! (data/catch_demos.csv, data/throws.csv), as `catchds controller` does.
 
+use catchds_robot::Robot;
 use std::sync::OnceLock;
 
 use catchds_controller::catching::{Catcher, CatcherConfig, CatcherError, CatcherModels, TickOutput};
@@ -66,9 +67,9 @@ fn run_with(scene: &str, seed: u64, cfg: CatcherConfig) -> Episode {
 
 fn run_models(scene: &str, seed: u64, cfg: CatcherConfig, models: CatcherModels) -> Episode {
     let limits = RobotDescription::icub(ArmVersion::V2).board_limits();
-    let mut catcher = Catcher::new(models, cfg).unwrap();
+    let mut catcher = Catcher::new(&Robot::default(), models, cfg).unwrap();
     let scenario = Scenario::builtin(scene).unwrap();
-    let mut sim = Sim::new(&scenario, seed).unwrap();
+    let mut sim = Sim::new(&Robot::default(), &scenario, seed).unwrap();
     let (mut obs, mut js) = (Vec::new(), Vec::new());
     let mut phases = Vec::new();
     let mut rejected = false;
@@ -340,7 +341,7 @@ fn settings_out_of_range_are_refused_by_name() {
             "accept_ticks",
         ),
     ] {
-        let err = Catcher::new(models(), cfg).unwrap_err();
+        let err = Catcher::new(&Robot::default(), models(), cfg).unwrap_err();
         assert!(
             matches!(err, CatcherError::Config { field: f, .. } if f == field),
             "{field}: {err}"
@@ -498,8 +499,8 @@ fn tick_and_step(c: &mut Catcher, sim: &mut Sim) -> TickOutput {
 
 fn reaching_pair(seed: u64) -> (Catcher, Catcher, Sim) {
     let scenario = Scenario::builtin("throw").unwrap();
-    let mut sim = Sim::new(&scenario, seed).unwrap();
-    let mut a = Catcher::new(models(), CatcherConfig::default()).unwrap();
+    let mut sim = Sim::new(&Robot::default(), &scenario, seed).unwrap();
+    let mut a = Catcher::new(&Robot::default(), models(), CatcherConfig::default()).unwrap();
     for _ in 0..100 {
         let out = tick_and_step(&mut a, &mut sim);
         if out.phase == Phase::Reach {
@@ -633,7 +634,7 @@ fn a_reset_beside_an_arm_away_from_rest_returns_it_at_the_return_speed_instead_o
     c.reset();
     check(&mut c, "after reset");
     // A catcher started beside the same arm does the same.
-    let mut fresh = Catcher::new(models(), CatcherConfig::default()).unwrap();
+    let mut fresh = Catcher::new(&Robot::default(), models(), CatcherConfig::default()).unwrap();
     check(&mut fresh, "new catcher");
 }
 
@@ -672,10 +673,10 @@ fn the_catcher_refuses_an_uncertified_ds_whatever_its_file_says() {
         .expect("a gmr file is not judged on load");
     let mut m = models();
     m.ds = TimedDs::new(&unstable).unwrap();
-    let err = Catcher::new(m.clone(), CatcherConfig::default()).unwrap_err();
+    let err = Catcher::new(&Robot::default(), m.clone(), CatcherConfig::default()).unwrap_err();
     assert!(matches!(err, CatcherError::Uncertified(_)), "{err}");
     assert!(err.to_string().contains("--allow-uncertified"), "{err}");
-    assert!(Catcher::new_uncertified(m, CatcherConfig::default()).is_ok());
+    assert!(Catcher::new_uncertified(&Robot::default(), m, CatcherConfig::default()).is_ok());
 }
 
 /// Phases of one catcher ticked at 50 Hz with an ideal arm (the joints read the last
@@ -687,7 +688,7 @@ fn in_a_row(throws: &[catchds_controller::object::Throw], gap_s: f64) -> Vec<(f6
 /// [`in_a_row`] from `t0`.
 fn in_a_row_from(throws: &[catchds_controller::object::Throw], gap_s: f64, t0: f64) -> Vec<(f64, Phase)> {
     use catchds_schemas::messages::JointState;
-    let mut c = Catcher::new(models(), CatcherConfig::default()).unwrap();
+    let mut c = Catcher::new(&Robot::default(), models(), CatcherConfig::default()).unwrap();
     let mut obs: Vec<BallObservation> = Vec::new();
     let mut start = t0;
     for th in throws {

@@ -27,6 +27,16 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// Runs `catchds ARGS` from the repository root and expects it to fail with `want` in its
+/// error line, with neither a panic nor a source location in it.
+fn refused(args: &[&str], want: &str) {
+    let out = catchds(&repo()).args(args).output().unwrap();
+    let err = failed_with(&out);
+    assert!(err.contains(want), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    assert!(!err.contains(".rs:"), "{args:?}: a source location in: {err}");
+}
+
 fn failed_with(out: &Output) -> String {
     assert!(!out.status.success(), "expected a failure, got {:?}", out.status);
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
@@ -69,60 +79,44 @@ fn a_timing_run_outside_the_repository_says_where_to_run_it() {
 
 #[test]
 fn durations_no_clock_can_hold_are_refused_before_anything_starts() {
-    for (args, want) in [
-        (
-            &["physics", "--auto-reset", "inf"][..],
-            "--auto-reset inf: give seconds",
-        ),
-        (
-            &["physics", "--auto-reset", "NaN"][..],
-            "--auto-reset NaN: give seconds",
-        ),
-        (
-            &["gym", "--idle-timeout", "1e20"][..],
-            "give a positive number of seconds, at most 1e6",
-        ),
-        (
-            &["gym", "--backend", "keys", "--idle-timeout=-1"][..],
-            "--idle-timeout -1: give a positive",
-        ),
-        (
-            &["demo", "--attach", "--recover-s", "-1"][..],
-            "--recover-s -1: give seconds, 0 to 3600",
-        ),
-        (
-            &["status", "--timeout", "inf"][..],
-            "--timeout inf: give a number of seconds",
-        ),
-        // A negative number is a value, not a flag: the command's own check answers.
-        (
-            &["sim", "--trace", "t.csv", "--duration", "-1"][..],
-            "--duration -1: give a positive number of seconds",
-        ),
-        (
-            &["sim", "--trace", "t.csv", "--duration", "1e9"][..],
-            "at most 3600",
-        ),
-        (&["bench", "physics", "--seconds", "1e12"][..], "at most 3600"),
-        (
-            &["bench", "timing", "--ticks", "0"][..],
-            "--ticks must be at least 1",
-        ),
-        (
-            &["repro", "timing-grid", "--runs", "0"][..],
-            "--runs must be at least 1",
-        ),
-        (&["gym", "--envs", "0"][..], "--envs 0: give 1..=4096"),
-        (
-            &["demo", "--accept-ticks", "0"][..],
-            "'0' for '--accept-ticks <N>'",
-        ),
-    ] {
-        let out = catchds(&repo()).args(args).output().unwrap();
-        let err = failed_with(&out);
-        assert!(err.contains(want), "{args:?}: {err}");
-        assert!(!err.contains("panicked"), "{args:?}: {err}");
-    }
+    refused(
+        &["physics", "--auto-reset", "inf"],
+        "--auto-reset inf: give seconds",
+    );
+    refused(
+        &["physics", "--auto-reset", "NaN"],
+        "--auto-reset NaN: give seconds",
+    );
+    refused(
+        &["gym", "--idle-timeout", "1e20"],
+        "give a positive number of seconds, at most 1e6",
+    );
+    refused(
+        &["gym", "--backend", "keys", "--idle-timeout=-1"],
+        "--idle-timeout -1: give a positive",
+    );
+    refused(
+        &["demo", "--attach", "--recover-s", "-1"],
+        "--recover-s -1: give seconds, 0 to 3600",
+    );
+    refused(
+        &["status", "--timeout", "inf"],
+        "--timeout inf: give a number of seconds",
+    );
+    // A negative number is a value, not a flag: the command's own check answers.
+    refused(
+        &["sim", "--trace", "t.csv", "--duration", "-1"],
+        "--duration -1: give a positive number of seconds",
+    );
+    refused(&["sim", "--trace", "t.csv", "--duration", "1e9"], "at most 3600");
+    refused(&["bench", "physics", "--seconds", "1e12"], "at most 3600");
+    refused(&["bench", "timing", "--ticks", "0"], "--ticks must be at least 1");
+    refused(
+        &["repro", "timing-grid", "--runs", "0"],
+        "--runs must be at least 1",
+    );
+    refused(&["gym", "--envs", "0"], "--envs 0: give 1..=4096");
+    refused(&["demo", "--accept-ticks", "0"], "'0' for '--accept-ticks <N>'");
 }
 
 #[test]
@@ -243,21 +237,14 @@ fn a_model_of_the_wrong_kind_or_dimension_in_the_model_directory_is_named() {
 
 #[test]
 fn zenoh_errors_name_the_flag_and_not_zenoh_source_lines() {
-    for (args, want) in [
-        (
-            &["status", "--connect", "notanendpoint"][..],
-            "--connect notanendpoint: not a zenoh endpoint",
-        ),
-        (
-            &["status", "--zenoh-config", "/nonexistent/z.json5"][..],
-            "reading zenoh configuration /nonexistent/z.json5",
-        ),
-    ] {
-        let out = catchds(&repo()).args(args).output().unwrap();
-        let err = failed_with(&out);
-        assert!(err.contains(want), "{args:?}: {err}");
-        assert!(!err.contains(".rs:"), "{args:?}: a source location in: {err}");
-    }
+    refused(
+        &["status", "--connect", "notanendpoint"],
+        "--connect notanendpoint: not a zenoh endpoint",
+    );
+    refused(
+        &["status", "--zenoh-config", "/nonexistent/z.json5"],
+        "reading zenoh configuration /nonexistent/z.json5",
+    );
 }
 
 /// A 7-D SEDS DS written by `catchds train ds` into `dir`, then every Aₖ negated (the
@@ -513,4 +500,102 @@ fn catchds_yarp_names_what_is_wrong_before_it_touches_the_robot() {
         let err = failed_with(&out);
         assert!(err.contains(want), "{args:?}: {err}");
     }
+}
+
+/// `--robot-description FILE` is the one robot of a run: its limits are the ones every
+/// command obeys (here `kin limits`, and the physics world of `sim`), and a bad file is
+/// refused by name before anything runs.
+#[test]
+fn a_robot_description_file_is_the_robot_of_the_run_and_a_bad_one_is_refused_by_name() {
+    let dir = scratch("robot-description");
+    let narrow = dir.join("narrow.json");
+    // The iCub v2 with its elbow (chain link 6, board joint 3) limited to 10°–20°.
+    let out = catchds(&repo())
+        .args(["kin", "limits", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let builtin: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let joints = builtin["joints"].as_array().unwrap();
+    let mut description = catchds_robot::RobotDescription::icub(catchds_robot::ArmVersion::V2);
+    description.arm.limits[catchds_robot::TORSO_DOF + 3] = catchds_robot::JointLimit::from_deg(10.0, 20.0);
+    std::fs::write(&narrow, serde_json::to_string(&description).unwrap()).unwrap();
+    let out = catchds(&repo())
+        .args(["kin", "limits", "--json", "--robot-description"])
+        .arg(&narrow)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let given: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let elbow = &given["joints"][3];
+    assert!(
+        (elbow["max_rad"].as_f64().unwrap() - 20f64.to_radians()).abs() < 1e-12,
+        "{given}"
+    );
+    assert_eq!(given["joints"][0], joints[0], "the other joints are the iCub's");
+
+    // The simulated arm is that robot: its rest elbow (45°) is held at the 20° limit.
+    let trace = dir.join("trace.csv");
+    let out = catchds(&repo())
+        .args([
+            "sim",
+            "--scenario",
+            "throw",
+            "--seed",
+            "1",
+            "--duration",
+            "0.2",
+            "--robot-description",
+        ])
+        .arg(&narrow)
+        .arg("--trace")
+        .arg(&trace)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == "q_r_elbow")
+        .expect("a q_r_elbow column");
+    let last: Vec<&str> = text
+        .lines()
+        .rfind(|l| !l.is_empty())
+        .unwrap()
+        .split(',')
+        .collect();
+    let q3: f64 = last[col].parse().unwrap();
+    assert!(
+        q3 < 21f64.to_radians(),
+        "elbow at {q3} rad: not the described robot's limit"
+    );
+
+    for (name, body, says) in [
+        ("missing.json", None, "--robot-description"),
+        ("not_json.json", Some("{arm: nope"), "--robot-description"),
+        ("unknown.json", Some(r#"{"legs": 2}"#), "unknown field"),
+        (
+            "zero_speed.json",
+            Some(r#"{"hand": {"speed_rad_s": [1, 1, 1, 1, 1, 1, 1, 1, 0]}}"#),
+            "speed",
+        ),
+        ("a_directory", None, "not a regular file"),
+    ] {
+        let path = dir.join(name);
+        if let Some(body) = body {
+            std::fs::write(&path, body).unwrap();
+        } else if name == "a_directory" {
+            std::fs::create_dir_all(&path).unwrap();
+        }
+        let out = catchds(&repo())
+            .args(["kin", "limits", "--robot-description"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        let err = failed_with(&out);
+        assert!(err.contains(says), "{name}: {err}");
+        assert!(err.contains(name), "{name}: the file is not named: {err}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -7,6 +7,7 @@
 mod common;
 
 use catchds_physics::{Scenario, Sim, World, WorldConfig, hand};
+use catchds_robot::Robot;
 use catchds_robot::rng::Rng;
 use catchds_robot::{ARM_DOF, BOARD_DOF, HandDescription};
 use common::{DEG, limit_excess, limits};
@@ -33,7 +34,7 @@ fn moving_command(start: &[f64; BOARD_DOF], t: f64) -> [f64; BOARD_DOF] {
 
 #[test]
 fn the_fingers_follow_the_palm_and_the_hand_joints() {
-    let mut w = World::new(awake_config()).unwrap();
+    let mut w = World::new(&Robot::default(), awake_config()).unwrap();
     let start = w.joint_state().q_rad;
     let mut worst: f64 = 0.0;
     let mut moved: f64 = 0.0;
@@ -74,7 +75,7 @@ fn the_fingers_touch_nothing_but_the_ball() {
     // Closing and moving hand, ball lying on the ground 1 m away: the only collider pair
     // the narrow phase tracks is ball–ground (no finger–palm, finger–finger or finger–arm
     // pairs).
-    let mut w = World::new(awake_config()).unwrap();
+    let mut w = World::new(&Robot::default(), awake_config()).unwrap();
     let start = w.joint_state().q_rad;
     let mut pairs = 0;
     for p in 0..50 {
@@ -86,7 +87,7 @@ fn the_fingers_touch_nothing_but_the_ball() {
 
 #[test]
 fn the_fingers_sleep_while_the_ball_is_away_and_wake_when_it_comes() {
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let hold = w.joint_state().q_rad;
     w.step_control(&hold).unwrap();
     assert!(!w.fingers_awake(), "the ball lies 1 m away");
@@ -114,7 +115,7 @@ fn a_closing_finger_pushes_the_ball() {
     let mut cfg = awake_config();
     cfg.gravity_m_s2 = 0.0;
     cfg.ball.drag_coefficient = 0.0;
-    let mut w = World::new(cfg).unwrap();
+    let mut w = World::new(&Robot::default(), cfg).unwrap();
     let mut cmd = w.joint_state().q_rad;
     let palm = w.palm_pose();
     let iso = Isometry3::from_parts(
@@ -141,7 +142,7 @@ fn sixty_seconds_of_random_arm_and_hand_commands_with_throws_never_fault() {
     // closing), a ball thrown onto the moving palm every 0.5 s, 60 s: grasps form and are
     // let go (a new throw releases a held ball).
     let scenario = Scenario::builtin("throw").unwrap();
-    let mut sim = Sim::new(&scenario, 5).unwrap();
+    let mut sim = Sim::new(&Robot::default(), &scenario, 5).unwrap();
     let mut rng = Rng::new(60);
     let lim = limits();
     let mut cmd = sim.hold_command();

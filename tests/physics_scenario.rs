@@ -11,6 +11,7 @@ use catchds_physics::{
     WireScene, WorldConfig,
 };
 use catchds_robot::ArmVersion;
+use catchds_robot::Robot;
 use catchds_robot::kinematics::ArmKinematics;
 use catchds_robot::rng::Rng;
 use catchds_schemas::messages::Outcome;
@@ -139,7 +140,7 @@ fn out_of_range_values_are_refused_naming_the_field() {
     // Sim::new refuses an invalid scenario too (it may have been edited after parsing).
     let mut s = Scenario::builtin("wire").unwrap();
     s.episode.hold_s = f64::NAN;
-    assert!(Sim::new(&s, 1).is_err());
+    assert!(Sim::new(&Robot::default(), &s, 1).is_err());
 }
 
 #[test]
@@ -170,9 +171,9 @@ fn load_names_the_scenario_after_the_file_and_errors_name_the_file() {
 fn the_same_seed_gives_the_same_initial_conditions_bit_for_bit() {
     for name in Scenario::builtin_names() {
         let s = Scenario::builtin(name).unwrap();
-        let a = Sim::new(&s, 42).unwrap();
-        let b = Sim::new(&s, 42).unwrap();
-        let c = Sim::new(&s, 43).unwrap();
+        let a = Sim::new(&Robot::default(), &s, 42).unwrap();
+        let b = Sim::new(&Robot::default(), &s, 42).unwrap();
+        let c = Sim::new(&Robot::default(), &s, 43).unwrap();
         assert_eq!(a.scene_init(), b.scene_init(), "{name}");
         assert_ne!(a.scene_init(), c.scene_init(), "{name}");
         let (pa, pb) = (a.true_ball(), b.true_ball());
@@ -250,7 +251,7 @@ fn a_thrown_ball_flies_through_its_aim_point() {
     let s = Scenario::builtin("throw").unwrap();
     let mut checked = 0;
     for seed in 0..20 {
-        let mut sim = Sim::new(&s, seed).unwrap();
+        let mut sim = Sim::new(&Robot::default(), &s, seed).unwrap();
         let SceneInit::Throw(t) = *sim.scene_init() else {
             panic!("not a throw")
         };
@@ -283,7 +284,7 @@ fn the_slope_ball_rolls_off_the_edge_and_falls_through_the_workspace() {
     let Scene::Slope(slope) = &s.scene else { panic!() };
     let mut through = 0;
     for seed in 0..10 {
-        let mut sim = Sim::new(&s, seed).unwrap();
+        let mut sim = Sim::new(&Robot::default(), &s, seed).unwrap();
         let SceneInit::Slope(layout) = sim.scene_init().clone() else {
             panic!()
         };
@@ -324,7 +325,7 @@ fn the_wire_ball_bounces_in_reach_and_never_reaches_the_ground() {
     let s = Scenario::builtin("wire").unwrap();
     let Scene::Wire(wire) = &s.scene else { panic!() };
     for seed in 0..3 {
-        let mut sim = Sim::new(&s, seed).unwrap();
+        let mut sim = Sim::new(&Robot::default(), &s, seed).unwrap();
         // Arm hanging down, out of the way.
         let mut cmd = sim.hold_command();
         cmd[..7].copy_from_slice(&[0.0, 0.3, 0.0, 0.3, 0.0, 0.0, 0.0]);

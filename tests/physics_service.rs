@@ -9,7 +9,9 @@
 
 mod common;
 
-use common::{free_port, runtime};
+use catchds_robot::Robot;
+use common::peer_config as config;
+use common::{ask, free_port, open, runtime, wait_token};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -24,27 +26,6 @@ use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::Sample;
 
-fn config(listen: Option<u16>, connect: Option<u16>) -> zenoh::Config {
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"peer\"").unwrap();
-    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
-    c.insert_json5("scouting/gossip/enabled", "false").unwrap();
-    let listen = listen.map_or_else(|| "[]".to_string(), |p| format!("[\"tcp/127.0.0.1:{p}\"]"));
-    c.insert_json5("listen/endpoints", &listen).unwrap();
-    if let Some(p) = connect {
-        c.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{p}\"]"))
-            .unwrap();
-    }
-    c
-}
-
-async fn open(c: zenoh::Config) -> Session {
-    tokio::time::timeout(Duration::from_secs(10), zenoh::open(c))
-        .await
-        .unwrap()
-        .unwrap()
-}
-
 /// Every message `sub` has received so far, decoded, oldest first.
 fn drain<M: codec::Message>(sub: &Subscriber<FifoChannelHandler<Sample>>) -> Vec<M> {
     let mut out = Vec::new();
@@ -54,37 +35,10 @@ fn drain<M: codec::Message>(sub: &Subscriber<FifoChannelHandler<Sample>>) -> Vec
     out
 }
 
-/// Sends a query and returns Ok(payload) or Err(ServiceError).
-async fn ask<M: codec::Message>(session: &Session, key: &str, payload: Vec<u8>) -> Result<M, ServiceError> {
-    let replies = session
-        .get(key)
-        .payload(payload)
-        .timeout(Duration::from_secs(10))
-        .await
-        .unwrap();
-    let reply = replies.recv_async().await.expect("no reply");
-    match reply.result() {
-        Ok(sample) => Ok(codec::decode(&sample.payload().to_bytes()).unwrap()),
-        Err(err) => Err(codec::decode::<ServiceError>(&err.payload().to_bytes()).unwrap()),
-    }
-}
-
 /// Waits until the service's liveliness token is visible.
 async fn wait_alive(session: &Session, robot: &RobotName) {
     let key = keys::alive(robot, &keys::ServiceName::new("physics").unwrap());
-    for _ in 0..200 {
-        let replies = session
-            .liveliness()
-            .get(&key)
-            .timeout(Duration::from_millis(200))
-            .await
-            .unwrap();
-        if replies.recv_async().await.is_ok() {
-            return;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    panic!("the physics service never declared {key}");
+    wait_token(session, &key).await;
 }
 
 struct Harness {
@@ -110,7 +64,7 @@ async fn start_with(scenario: &str, seed: u64, edit: impl FnOnce(&mut ServiceCon
     let server_session = open(config(Some(port), None)).await;
     let client = open(config(None, Some(port))).await;
     let robot = RobotName::sim();
-    let mut cfg = ServiceConfig::new(Scenario::builtin(scenario).unwrap());
+    let mut cfg = ServiceConfig::new(Robot::default(), Scenario::builtin(scenario).unwrap());
     cfg.clock = Clock::Lockstep;
     cfg.seed = seed;
     cfg.command_wait_s = 2.0;
@@ -231,7 +185,7 @@ fn bad_commands_are_refused_counted_and_the_last_good_one_stays_in_force() {
         let states = h.subscribe(keys::joint_state(&h.robot)).await;
 
         // A good command: the elbow to 60°.
-        let sim = Sim::new(&Scenario::builtin("throw").unwrap(), 2).unwrap();
+        let sim = Sim::new(&Robot::default(), &Scenario::builtin("throw").unwrap(), 2).unwrap();
         let mut q = sim.hold_command();
         q[3] = 60f64.to_radians();
         publisher
@@ -289,7 +243,7 @@ fn commands_stamped_off_the_episode_clock_move_nothing_and_release_no_step() {
                 .expect("joint states are published")
                 .q[3]
         };
-        let hold = Sim::new(&Scenario::builtin("throw").unwrap(), 5)
+        let hold = Sim::new(&Robot::default(), &Scenario::builtin("throw").unwrap(), 5)
             .unwrap()
             .hold_command();
         let (mut near, mut far) = (hold, hold);
@@ -391,7 +345,7 @@ fn the_watchdog_holds_the_arm_when_commands_stop() {
     runtime().block_on(async {
         let h = start("throw", 3).await;
         let publisher = h.commands().await;
-        let sim = Sim::new(&Scenario::builtin("throw").unwrap(), 3).unwrap();
+        let sim = Sim::new(&Robot::default(), &Scenario::builtin("throw").unwrap(), 3).unwrap();
         let start_q = sim.hold_command();
         // Command a fast elbow move once, then go silent.
         let mut q = start_q;
@@ -434,7 +388,7 @@ fn the_watchdog_holds_from_the_first_period_past_100_ms() {
         for (periods, trips) in [(5, 0), (6, 1)] {
             let h = start("throw", 3).await;
             let publisher = h.commands().await;
-            let q = Sim::new(&Scenario::builtin("throw").unwrap(), 3)
+            let q = Sim::new(&Robot::default(), &Scenario::builtin("throw").unwrap(), 3)
                 .unwrap()
                 .hold_command();
             publisher
@@ -495,7 +449,7 @@ fn lockstep_service_traces_match_the_in_process_sim_bit_for_bit() {
             let balls = h.subscribe(keys::ball_observation(&h.robot)).await;
             h.reset(scenario, seed).await.unwrap();
             let publisher = h.commands().await;
-            let mut sim = Sim::new(&Scenario::builtin(scenario).unwrap(), seed).unwrap();
+            let mut sim = Sim::new(&Robot::default(), &Scenario::builtin(scenario).unwrap(), seed).unwrap();
             let base = sim.hold_command();
             let mut expect_states = Vec::new();
             let mut expect_balls = Vec::new();

@@ -15,6 +15,7 @@
 
 mod common;
 
+use catchds_robot::Robot;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -679,7 +680,7 @@ fn lockstep(
     t0: f64,
 ) -> Vec<CatchPlan> {
     use catchds_controller::catching::{Catcher, CatcherConfig};
-    let mut c = Catcher::new(models.clone(), CatcherConfig::default()).unwrap();
+    let mut c = Catcher::new(&Robot::default(), models.clone(), CatcherConfig::default()).unwrap();
     let rest = *c.rest();
     let mut q = [0.0; 16];
     q[..7].copy_from_slice(&rest.as_slice()[3..]);

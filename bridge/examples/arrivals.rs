@@ -11,6 +11,7 @@
 //! needs the models in `target/models` (`catchds demo` writes them).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
+use catchds_robot::Robot;
 use std::collections::BTreeMap;
 
 use catchds_bridge::expert::Expert;
@@ -46,12 +47,12 @@ fn main() {
     let each = args.iter().any(|a| a == "--each");
     let scenario = Scenario::builtin(scene).unwrap();
     let models = catchds_bridge::models::load(std::path::Path::new("target/models")).unwrap();
-    let prototype = Catcher::new(models, CatcherConfig::default()).unwrap();
+    let prototype = Catcher::new(&Robot::default(), models, CatcherConfig::default()).unwrap();
     let mut arrivals = Vec::new();
     let mut untouched = (0, 0);
     let mut contacts = Vec::new();
     for seed in first..=last {
-        let mut sim = Sim::new(&scenario, seed).unwrap();
+        let mut sim = Sim::new(&Robot::default(), &scenario, seed).unwrap();
         let mut expert = Expert::new(&prototype);
         let (mut balls, mut states) = (Vec::new(), Vec::new());
         let mut command = sim.hold_command();

@@ -13,13 +13,14 @@
 use catchds_bridge::expert::Expert;
 use catchds_controller::catching::{Catcher, CatcherConfig};
 use catchds_physics::{HandPart, Scenario, Sim};
+use catchds_robot::Robot;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let scen = Scenario::builtin(args.get(1).map_or("throw", String::as_str)).unwrap();
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     let models = catchds_bridge::models::load(std::path::Path::new("target/models")).unwrap();
-    let proto = Catcher::new(models, CatcherConfig::default()).unwrap();
+    let proto = Catcher::new(&Robot::default(), models, CatcherConfig::default()).unwrap();
     let flag = |f: &str| args.iter().skip(3).any(|a| a == f);
     let quiet = flag("--ticks");
     let phases = flag("--phases");
@@ -34,7 +35,7 @@ fn main() {
     let quiet = quiet || exits;
     let mut times: Vec<(f64, String)> = Vec::new();
     for seed in from..from + seeds {
-        let mut sim = Sim::new(&scen, seed).unwrap();
+        let mut sim = Sim::new(&Robot::default(), &scen, seed).unwrap();
         let mut ex = Expert::new(&proto);
         let (mut balls, mut states, mut contacts) = (Vec::new(), Vec::new(), Vec::new());
         let mut touched = None;

@@ -7,12 +7,12 @@
 //! unreachable target costs bounded time and gives the closest configuration found.
 
 use catchds_controller::arm::{IkConfig, IkSolver, IkTarget};
-use catchds_robot::hand::{ClosedPreset, Hand};
+use catchds_robot::hand::Hand;
 use catchds_robot::kinematics::{ArmKinematics, JointVector};
-use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit};
+use catchds_robot::{ARM_DOF, BOARD_DOF, JointLimit, Robot};
 use nalgebra::Vector3;
 
-use crate::spec::{RESIDUAL_FRACTION, TASK_OFFSET_M, board_limits};
+use crate::spec::{RESIDUAL_FRACTION, TASK_OFFSET_M};
 use catchds_schemas::gym::ActionMode;
 
 /// Why an action was refused.
@@ -55,9 +55,9 @@ pub struct ActionMapper {
 }
 
 impl ActionMapper {
-    /// A mapper for the iCub v2 right arm.
-    pub fn new() -> Result<Self, String> {
-        let kin = ArmKinematics::icub(ArmVersion::V2);
+    /// A mapper for `robot`'s right arm.
+    pub fn new(robot: &Robot) -> Result<Self, String> {
+        let kin = robot.kinematics().clone();
         let cfg = IkConfig {
             max_iterations: 30,
             max_restarts: 0,
@@ -67,8 +67,8 @@ impl ActionMapper {
         let rest = kin.rest();
         let pose = kin.fk(&rest);
         Ok(Self {
-            limits: board_limits(),
-            hand: Hand::icub(ClosedPreset::Real),
+            limits: *robot.board_limits(),
+            hand: robot.hand().clone(),
             rest_palm_m: pose.position_m,
             rest_direction: pose.palm_direction(),
             kin,
@@ -189,8 +189,9 @@ mod tests {
 
     #[test]
     fn joint_actions_span_the_limits_and_invert() {
-        let mut m = ActionMapper::new().unwrap();
-        let limits = board_limits();
+        let robot = Robot::default();
+        let mut m = ActionMapper::new(&robot).unwrap();
+        let limits = *robot.board_limits();
         let (lo, _) = m.command(ActionMode::Joint, &[-1.0; 16], None).unwrap();
         let (hi, clipped) = m.command(ActionMode::Joint, &[2.0; 16], None).unwrap();
         assert!(clipped);
@@ -209,7 +210,7 @@ mod tests {
 
     #[test]
     fn bad_shapes_and_values_are_refused() {
-        let mut m = ActionMapper::new().unwrap();
+        let mut m = ActionMapper::new(&Robot::default()).unwrap();
         assert_eq!(
             m.command(ActionMode::Task, &[0.0; 16], None).unwrap_err(),
             ActionError::Shape {
@@ -232,7 +233,7 @@ mod tests {
 
     #[test]
     fn a_zero_residual_is_the_expert_and_a_rest_task_is_rest() {
-        let mut m = ActionMapper::new().unwrap();
+        let mut m = ActionMapper::new(&Robot::default()).unwrap();
         let expert = m.rest_command();
         let (c, _) = m
             .command(ActionMode::Residual, &[0.0; 16], Some(&expert))

@@ -8,7 +8,8 @@
 //! use catchds_physics::scenario::Scenario;
 //! use std::sync::Arc;
 //!
-//! let ctx = Arc::new(EnvContext::new(Scenario::builtin("throw").unwrap(), vec![], None, 0).unwrap());
+//! let robot = catchds_robot::Robot::default();
+//! let ctx = Arc::new(EnvContext::new(&robot, Scenario::builtin("throw").unwrap(), vec![], None, 0).unwrap());
 //! let mut env = CatchEnv::new(ctx, 0);
 //! let first = env.reset(&ResetParams { seed: Some(3), ..ResetParams::default() }).unwrap();
 //! assert_eq!(first.obs.len(), catchds_bridge::spec::OBS_DIM);
@@ -26,7 +27,7 @@ use catchds_controller::catching::Catcher;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
 use catchds_physics::world::{CONTROL_DT_S, PhysicsError, panic_message};
-use catchds_robot::BOARD_DOF;
+use catchds_robot::{BOARD_DOF, Robot};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::messages::{BallObservation, ErrorKind, JointState, Outcome};
 
@@ -120,12 +121,14 @@ pub struct EnvContext {
     pub base_seed: u64,
     expert: Option<Catcher>,
     mapper: ActionMapper,
+    robot: Robot,
 }
 
 impl EnvContext {
     /// A context for `scenario` (plus the built-ins and `extra`); with an `expert` catcher
     /// (built by [`Catcher::new`], which refuses an uncertified DS) the expert is available.
     pub fn new(
+        robot: &Robot,
         scenario: Scenario,
         extra: Vec<Scenario>,
         expert: Option<Catcher>,
@@ -144,14 +147,20 @@ impl EnvContext {
         let default_scenario = scenario.name.clone();
         scenarios.insert(scenario.name.clone(), scenario);
         Ok(Self {
-            obs: ObsSpace::new(scenarios.values()),
+            obs: ObsSpace::new(robot, scenarios.values()),
             scenarios,
             default_scenario,
             reward: RewardConfig::default(),
             base_seed,
             expert,
-            mapper: ActionMapper::new()?,
+            mapper: ActionMapper::new(robot)?,
+            robot: robot.clone(),
         })
+    }
+
+    /// The robot every env simulates or drives.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
     }
 
     /// The catcher every env's expert copies.
@@ -389,7 +398,7 @@ impl CatchEnv {
             return Err(EnvError::NoExpert);
         }
         let seed = params.seed.unwrap_or(self.next_seed);
-        let sim = Sim::new(scenario, seed)?;
+        let sim = Sim::new(&self.ctx.robot, scenario, seed)?;
         let physics_us = started.elapsed().as_secs_f64() * 1e6;
         self.next_seed = seed.wrapping_add(1);
         self.scenario = name.clone();
@@ -671,7 +680,16 @@ mod tests {
     use super::*;
 
     fn ctx() -> Arc<EnvContext> {
-        Arc::new(EnvContext::new(Scenario::builtin("throw").unwrap(), vec![], None, 5).unwrap())
+        Arc::new(
+            EnvContext::new(
+                &Robot::default(),
+                Scenario::builtin("throw").unwrap(),
+                vec![],
+                None,
+                5,
+            )
+            .unwrap(),
+        )
     }
 
     fn run(env: &mut CatchEnv, seed: u64, n: usize) -> Vec<Transition> {

@@ -26,7 +26,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use catchds_robot::kinematics::ArmKinematics;
-use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF};
+use catchds_robot::{ARM_DOF, BOARD_DOF};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::codec::{self, ENCODING, Message};
 use catchds_schemas::keys::{self, EnvId, RobotName, ServiceName};

@@ -31,7 +31,7 @@
 //! in force \[rad\] (the effort term penalises jerky commands in every action mode).
 
 use catchds_physics::scenario::Scenario;
-use catchds_robot::{ArmVersion, BOARD_DOF, JointLimit, RIGHT_ARM_BOARD_ORDER, RobotDescription};
+use catchds_robot::{BOARD_DOF, RIGHT_ARM_BOARD_ORDER, Robot};
 
 use catchds_schemas::gym::{ActionMode, ActionSpec, BoxSpec, RewardSpec};
 
@@ -109,15 +109,10 @@ pub struct ObsSpace {
     pub t_max_s: f64,
 }
 
-/// The board limits of the iCub v2 right arm.
-pub fn board_limits() -> [JointLimit; BOARD_DOF] {
-    RobotDescription::icub(ArmVersion::V2).board_limits()
-}
-
 impl ObsSpace {
     /// Bounds covering every scenario in `scenarios`.
-    pub fn new<'a>(scenarios: impl IntoIterator<Item = &'a Scenario>) -> Self {
-        let limits = board_limits();
+    pub fn new<'a>(robot: &Robot, scenarios: impl IntoIterator<Item = &'a Scenario>) -> Self {
+        let limits = robot.board_limits();
         let mut low = [0.0; OBS_DIM];
         let mut high = [0.0; OBS_DIM];
         for i in 0..BOARD_DOF {
@@ -242,7 +237,7 @@ mod tests {
             .iter()
             .map(|n| Scenario::builtin(n).unwrap())
             .collect();
-        let space = ObsSpace::new(&scenes);
+        let space = ObsSpace::new(&Robot::default(), &scenes);
         for i in 0..OBS_DIM {
             assert!(space.low[i] < space.high[i], "entry {i}");
             assert!(space.low[i].is_finite() && space.high[i].is_finite());

@@ -17,11 +17,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some(s) => s.parse()?,
         None => 20.0,
     };
-    for (name, r) in bench_breakdown(seconds)? {
+    let robot = catchds_robot::Robot::default();
+    for (name, r) in bench_breakdown(&robot, seconds)? {
         line(&name, &r);
     }
     for name in Scenario::builtin_names() {
-        let r = bench_scenario(&Scenario::builtin(name)?, 1, seconds)?;
+        let r = bench_scenario(&robot, &Scenario::builtin(name)?, 1, seconds)?;
         line(&format!("scenario {name}"), &r);
     }
     Ok(())

@@ -11,7 +11,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(s) = std::env::args().nth(2) {
         config.solver_iterations = s.parse()?;
     }
-    let r = catchds_physics::bench_steps(config, seconds)?;
+    let r = catchds_physics::bench_steps(&catchds_robot::Robot::default(), config, seconds)?;
     println!(
         "{{\"realtime_factor\": {:.1}, \"step_us_median\": {:.2}, \"step_us_p99\": {:.2}, \"bodies\": {}, \"contacts_max\": {}, \"periods\": {}}}",
         r.realtime_factor, r.step_us_median, r.step_us_p99, r.bodies, r.contacts_max, r.periods

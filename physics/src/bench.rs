@@ -16,8 +16,8 @@
 
 use std::time::Instant;
 
-use catchds_robot::hand::{ClosedPreset, Hand};
-use catchds_robot::{ARM_DOF, BOARD_DOF};
+use catchds_robot::hand::Hand;
+use catchds_robot::{ARM_DOF, BOARD_DOF, Robot};
 use nalgebra::Vector3;
 
 use crate::WorldConfig;
@@ -95,10 +95,10 @@ fn periods_of(seconds: f64) -> usize {
 
 /// Simulates `seconds` of the moving-arm-plus-throws workload on a bare [`World`] and times
 /// each 20 ms period.
-pub fn bench_steps(config: WorldConfig, seconds: f64) -> Result<BenchReport, PhysicsError> {
-    let mut world = World::new(config)?;
+pub fn bench_steps(robot: &Robot, config: WorldConfig, seconds: f64) -> Result<BenchReport, PhysicsError> {
+    let mut world = World::new(robot, config)?;
     let start_q = world.joint_state().q_rad;
-    let hand = Hand::icub(ClosedPreset::Real);
+    let hand = robot.hand();
     let (us, busy, contacts_max) = time_periods(periods_of(seconds), |p| {
         let t = p as f64 * CONTROL_DT_S;
         if p % 50 == 0 {
@@ -110,7 +110,7 @@ pub fn bench_steps(config: WorldConfig, seconds: f64) -> Result<BenchReport, Phy
             let v = (palm - from) / flight - g * (0.5 * flight);
             world.set_ball(from, v)?;
         }
-        world.step_control(&moving_command(&start_q, &hand, t))?;
+        world.step_control(&moving_command(&start_q, hand, t))?;
         Ok(world.active_contacts())
     })?;
     Ok(report(&us, busy, world.body_count(), contacts_max))
@@ -119,10 +119,15 @@ pub fn bench_steps(config: WorldConfig, seconds: f64) -> Result<BenchReport, Phy
 /// Simulates `seconds` of `scenario` from `seed` with the arm and hand tracking a moving
 /// command, starting the next episode (seed + 1, …) whenever one ends, and times each
 /// period of stepping.
-pub fn bench_scenario(scenario: &Scenario, seed: u64, seconds: f64) -> Result<BenchReport, PhysicsError> {
-    let mut sim = Sim::new(scenario, seed)?;
+pub fn bench_scenario(
+    robot: &Robot,
+    scenario: &Scenario,
+    seed: u64,
+    seconds: f64,
+) -> Result<BenchReport, PhysicsError> {
+    let mut sim = Sim::new(robot, scenario, seed)?;
     let start_q = sim.hold_command();
-    let hand = Hand::icub(ClosedPreset::Real);
+    let hand = robot.hand();
     let mut episode = 0u64;
     let mut restart: Option<Sim> = None;
     let periods = periods_of(seconds);
@@ -133,7 +138,7 @@ pub fn bench_scenario(scenario: &Scenario, seed: u64, seconds: f64) -> Result<Be
         if let Some(next) = restart.take() {
             sim = next;
         }
-        let cmd = moving_command(&start_q, &hand, sim.time_s());
+        let cmd = moving_command(&start_q, hand, sim.time_s());
         let t0 = Instant::now();
         sim.step_control(&cmd)?;
         let dt = t0.elapsed().as_secs_f64();
@@ -143,7 +148,7 @@ pub fn bench_scenario(scenario: &Scenario, seed: u64, seconds: f64) -> Result<Be
         if sim.outcome().is_some() {
             // Built outside the timed region.
             episode += 1;
-            restart = Some(Sim::new(scenario, seed.wrapping_add(episode))?);
+            restart = Some(Sim::new(robot, scenario, seed.wrapping_add(episode))?);
         }
     }
     per_step_us.sort_by(f64::total_cmp);
@@ -159,7 +164,7 @@ pub fn bench_scenario(scenario: &Scenario, seed: u64, seconds: f64) -> Result<Be
 ///   disabled ball lies 1 m away, so the fingers sleep);
 /// - `"arm + fingers + ball (throw scene)"`: [`bench_scenario`] on the built-in `throw`
 ///   scenario (ball flight with drag, contacts, sensors, catch detector).
-pub fn bench_breakdown(seconds: f64) -> Result<Vec<(String, BenchReport)>, PhysicsError> {
+pub fn bench_breakdown(robot: &Robot, seconds: f64) -> Result<Vec<(String, BenchReport)>, PhysicsError> {
     let mut out = Vec::with_capacity(4);
     for (name, fingers, wake) in [
         ("arm multibody", false, 0.4),
@@ -169,12 +174,12 @@ pub fn bench_breakdown(seconds: f64) -> Result<Vec<(String, BenchReport)>, Physi
         let mut config = WorldConfig::default();
         config.hand.fingers = fingers;
         config.hand.finger_wake_distance_m = wake;
-        let mut world = World::new(config)?;
+        let mut world = World::new(robot, config)?;
         world.set_ball_enabled(false);
         let start_q = world.joint_state().q_rad;
-        let hand = Hand::icub(ClosedPreset::Real);
+        let hand = robot.hand();
         let (us, busy, contacts_max) = time_periods(periods_of(seconds), |p| {
-            world.step_control(&moving_command(&start_q, &hand, p as f64 * CONTROL_DT_S))?;
+            world.step_control(&moving_command(&start_q, hand, p as f64 * CONTROL_DT_S))?;
             Ok(world.active_contacts())
         })?;
         out.push((
@@ -185,7 +190,7 @@ pub fn bench_breakdown(seconds: f64) -> Result<Vec<(String, BenchReport)>, Physi
     let throw = Scenario::builtin("throw")?;
     out.push((
         "arm + fingers + ball (throw scene)".to_string(),
-        bench_scenario(&throw, 1, seconds)?,
+        bench_scenario(robot, &throw, 1, seconds)?,
     ));
     Ok(out)
 }

@@ -57,7 +57,7 @@ use std::collections::BTreeMap;
 use std::future::Future;
 use std::time::Duration;
 
-use catchds_robot::BOARD_DOF;
+use catchds_robot::{BOARD_DOF, Robot};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::codec::{self, ENCODING, Message};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
@@ -87,6 +87,8 @@ pub enum Clock {
 pub struct ServiceConfig {
     /// The `{robot}` key segment (default `icubSim`).
     pub robot: RobotName,
+    /// The arm and hand the world simulates.
+    pub arm: Robot,
     /// The clock (default realtime).
     pub clock: Clock,
     /// The scenario the service starts with and resets to when a reset names it.
@@ -141,10 +143,11 @@ impl ServiceConfig {
         Ok(())
     }
 
-    /// A configuration for `scenario` with the defaults above.
-    pub fn new(scenario: Scenario) -> Self {
+    /// A configuration for `arm` in `scenario` with the defaults above.
+    pub fn new(arm: Robot, scenario: Scenario) -> Self {
         Self {
             robot: RobotName::sim(),
+            arm,
             clock: Clock::Realtime,
             scenario,
             extra_scenarios: Vec::new(),
@@ -273,7 +276,7 @@ impl Node {
             scenarios.insert(s.name.clone(), s.clone());
         }
         scenarios.insert(cfg.scenario.name.clone(), cfg.scenario.clone());
-        let sim = Sim::new(&cfg.scenario, cfg.seed)?;
+        let sim = Sim::new(&cfg.arm, &cfg.scenario, cfg.seed)?;
         let command = sim.hold_command();
         Ok(Self {
             cfg,
@@ -311,7 +314,8 @@ impl Node {
                 ),
             ));
         };
-        let sim = Sim::new(s, seed).map_err(|e| ServiceError::new(ErrorKind::Fault, e.to_string()))?;
+        let sim = Sim::new(&self.cfg.arm, s, seed)
+            .map_err(|e| ServiceError::new(ErrorKind::Fault, e.to_string()))?;
         self.sim = sim;
         self.episode += 1;
         self.stats.episodes += 1;

@@ -45,9 +45,9 @@
 use std::fmt::Write as _;
 use std::sync::LazyLock;
 
-use catchds_robot::hand::{ClosedPreset, Hand};
+use catchds_robot::hand::Hand;
 use catchds_robot::rng::Rng;
-use catchds_robot::{BOARD_DOF, RIGHT_ARM_BOARD_ORDER};
+use catchds_robot::{BOARD_DOF, RIGHT_ARM_BOARD_ORDER, Robot};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::messages::{BallObservation, EpisodeEvent, JointState, Outcome};
 use nalgebra::Vector3;
@@ -136,7 +136,8 @@ fn holds(contacts: &[HandContact], mu: f64) -> bool {
 ///
 /// ```
 /// use catchds_physics::{Scenario, Sim};
-/// let mut sim = Sim::new(&Scenario::builtin("throw").unwrap(), 7).unwrap();
+/// let robot = catchds_robot::Robot::default();
+/// let mut sim = Sim::new(&robot, &Scenario::builtin("throw").unwrap(), 7).unwrap();
 /// let hold = sim.hold_command();
 /// for _ in 0..5 {
 ///     sim.step_control(&hold).unwrap();
@@ -158,11 +159,11 @@ pub struct Sim {
 }
 
 impl Sim {
-    /// Validates `scenario`, builds a fresh world from it, draws the scene from `seed` and
-    /// places the ball; the episode clock starts at 0.
-    pub fn new(scenario: &Scenario, seed: u64) -> Result<Sim, PhysicsError> {
+    /// Validates `scenario`, builds a fresh world for `robot` from it, draws the scene from
+    /// `seed` and places the ball; the episode clock starts at 0.
+    pub fn new(robot: &Robot, scenario: &Scenario, seed: u64) -> Result<Sim, PhysicsError> {
         scenario.validate()?;
-        let mut world = World::new(scenario.world)?;
+        let mut world = World::new(robot, scenario.world)?;
         let root = Rng::new(seed);
         let mut scene_rng = root.fork(SCENE_STREAM);
         let scene = SceneRuntime::build(&scenario.scene, &mut world, &mut scene_rng)?;
@@ -172,7 +173,7 @@ impl Sim {
         let e = &scenario.episode;
         let detector = Detector {
             config: e.clone(),
-            hand: Hand::icub(ClosedPreset::Real),
+            hand: robot.hand().clone(),
             contacts: Vec::with_capacity(16),
             first: None,
             approach_speed_m_s: world.ball_state().velocity_m_s.norm(),

@@ -6,7 +6,8 @@ use catchds_physics::{Scenario, bench_breakdown, bench_scenario};
 
 #[test]
 fn the_breakdown_and_the_scenario_benchmarks_run() {
-    let parts = bench_breakdown(0.2).unwrap();
+    let robot = catchds_robot::Robot::default();
+    let parts = bench_breakdown(&robot, 0.2).unwrap();
     let names: Vec<&str> = parts.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(
         names,
@@ -26,6 +27,6 @@ fn the_breakdown_and_the_scenario_benchmarks_run() {
             "{name}: {r:?}"
         );
     }
-    let wire = bench_scenario(&Scenario::builtin("wire").unwrap(), 1, 0.2).unwrap();
+    let wire = bench_scenario(&robot, &Scenario::builtin("wire").unwrap(), 1, 0.2).unwrap();
     assert_eq!(wire.bodies, 20, "the wire's anchor is a body");
 }

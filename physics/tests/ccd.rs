@@ -3,6 +3,7 @@
 //! the palm, over 1,000 seeded throws aimed at it.
 
 use catchds_physics::{World, WorldConfig, hand};
+use catchds_robot::Robot;
 use catchds_robot::rng::Rng;
 use nalgebra::{Vector3, vector};
 
@@ -13,7 +14,7 @@ fn a_thousand_seeded_8_m_s_throws_at_the_palm_never_tunnel_through_it() {
     // must never be behind the palm plane inside the palm's footprint. Between throws the
     // ball is parked and the arm recovers for 20 ms.
     let mut rng = Rng::new(88);
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let hold = w.joint_state().q_rad;
     let g = vector![0.0, 0.0, -9.81];
     let (cx, hx, hy) = (hand::PALM_CENTRE_M[0], hand::PALM_HALF_M[0], hand::PALM_HALF_M[1]);

@@ -3,11 +3,12 @@
 //! byte-identical traces, over 10 seeds of every built-in scene.
 
 use catchds_physics::{Scenario, Sim};
+use catchds_robot::Robot;
 
 /// 1.5 s of `scenario` from `seed` with the hold command, the CSV trace of every period,
 /// plus the observations and the outcome, as text.
 fn trace(scenario: &Scenario, seed: u64) -> String {
-    let mut sim = Sim::new(scenario, seed).unwrap();
+    let mut sim = Sim::new(&Robot::default(), scenario, seed).unwrap();
     let hold = sim.hold_command();
     let mut out = String::from(Sim::trace_header());
     out.push('\n');
@@ -50,7 +51,7 @@ fn ten_seeds_of_every_scene_give_byte_identical_traces() {
 #[test]
 fn the_trace_row_matches_its_header() {
     let s = Scenario::builtin("throw").unwrap();
-    let mut sim = Sim::new(&s, 3).unwrap();
+    let mut sim = Sim::new(&Robot::default(), &s, 3).unwrap();
     let header = Sim::trace_header();
     assert!(!header.ends_with('\n'));
     let cols = header.split(',').count();

@@ -2,6 +2,7 @@
 //! The sensors: 100 Hz ball observations with Gaussian noise, a
 //! latency, a measuring region and drop-outs; joint states at 100 Hz.
 
+use catchds_robot::Robot;
 use std::collections::BTreeMap;
 
 use catchds_physics::{Scenario, Sim};
@@ -18,7 +19,7 @@ fn run(
     BTreeMap<u64, Vector3<f64>>,
     Vec<catchds_schemas::messages::BallObservation>,
 ) {
-    let mut sim = Sim::new(s, seed).unwrap();
+    let mut sim = Sim::new(&Robot::default(), s, seed).unwrap();
     let hold = sim.hold_command();
     let mut truth = BTreeMap::new();
     truth.insert(0, sim.true_ball().position_m);
@@ -147,7 +148,10 @@ fn changing_the_sensors_does_not_change_the_scene() {
     let mut b = a.clone();
     b.sensors.noise_std_m = 0.02;
     b.sensors.dropout_probability = 0.3;
-    let (sa, sb) = (Sim::new(&a, 5).unwrap(), Sim::new(&b, 5).unwrap());
+    let (sa, sb) = (
+        Sim::new(&Robot::default(), &a, 5).unwrap(),
+        Sim::new(&Robot::default(), &b, 5).unwrap(),
+    );
     assert_eq!(sa.scene_init(), sb.scene_init());
     let (ta, _) = run(&a, 5, 30);
     let (tb, _) = run(&b, 5, 30);
@@ -157,7 +161,7 @@ fn changing_the_sensors_does_not_change_the_scene() {
 #[test]
 fn joint_states_come_at_100_hz_stamped() {
     let s = Scenario::builtin("throw").unwrap();
-    let mut sim = Sim::new(&s, 1).unwrap();
+    let mut sim = Sim::new(&Robot::default(), &s, 1).unwrap();
     let hold = sim.hold_command();
     let mut states = Vec::new();
     for _ in 0..10 {

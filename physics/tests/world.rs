@@ -5,6 +5,7 @@
 
 use catchds_physics::ball::{BallState, rk4_flight};
 use catchds_physics::{PhysicsError, World, WorldConfig};
+use catchds_robot::Robot;
 use catchds_robot::kinematics::{ArmKinematics, JointVector};
 use catchds_robot::rng::Rng;
 use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, RobotDescription, TORSO_DOF};
@@ -32,7 +33,7 @@ fn assert_within_limits(q: &[f64; BOARD_DOF], tol: f64, when: &str) {
 fn drag_free_flight_matches_the_parabola_to_1mm_over_1s() {
     let mut cfg = WorldConfig::default();
     cfg.ball.drag_coefficient = 0.0;
-    let mut w = World::new(cfg).unwrap();
+    let mut w = World::new(&Robot::default(), cfg).unwrap();
     let hold = w.joint_state().q_rad;
     let (p0, v0) = (vector![-3.0, 1.5, 1.5], vector![1.0, -0.5, 3.0]);
     w.set_ball(p0, v0).unwrap();
@@ -58,7 +59,7 @@ fn drag_free_flight_matches_the_parabola_to_1mm_over_1s() {
 fn drag_slows_the_ball_as_the_quadratic_law_says() {
     let cfg = WorldConfig::default();
     let k = cfg.ball.drag_per_mass();
-    let mut w = World::new(cfg).unwrap();
+    let mut w = World::new(&Robot::default(), cfg).unwrap();
     let hold = w.joint_state().q_rad;
     let start = BallState {
         position_m: vector![-3.0, 1.5, 0.5],
@@ -101,7 +102,7 @@ fn step_targets(w: &World) -> [f64; BOARD_DOF] {
 
 #[test]
 fn the_arm_tracks_a_20_degree_step_in_every_joint_within_1_degree_in_300ms() {
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let target = step_targets(&w);
     let mut settled_at = None;
     for period in 1..=50 {
@@ -133,7 +134,7 @@ fn the_arm_tracks_a_20_degree_step_in_every_joint_within_1_degree_in_300ms() {
 
 #[test]
 fn a_held_posture_stays_held_under_gravity() {
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let hold = w.joint_state().q_rad;
     let palm0 = w.palm_pose().position_m;
     let mut worst: f64 = 0.0;
@@ -153,7 +154,7 @@ fn a_held_posture_stays_held_under_gravity() {
     // Gravity acts: with the motors made weak, the same posture does not hold.
     let mut weak = WorldConfig::default();
     weak.motor.max_torque_nm = [0.2; ARM_DOF];
-    let mut w = World::new(weak).unwrap();
+    let mut w = World::new(&Robot::default(), weak).unwrap();
     for _ in 0..50 {
         w.step_control(&hold).unwrap();
     }
@@ -165,7 +166,7 @@ fn a_held_posture_stays_held_under_gravity() {
 #[test]
 fn the_palm_pose_is_the_fk_of_the_simulated_joint_angles() {
     let kin = ArmKinematics::icub(ArmVersion::V2);
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let target = step_targets(&w);
     for _ in 0..10 {
         w.step_control(&target).unwrap();
@@ -186,7 +187,7 @@ fn the_palm_pose_is_the_fk_of_the_simulated_joint_angles() {
 
 #[test]
 fn commands_are_clamped_into_the_limits() {
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let mut cmd = w.joint_state().q_rad;
     cmd[3] = 10.0; // elbow far beyond 106°
     cmd[1] = -10.0; // shoulder roll far below 0°
@@ -204,7 +205,7 @@ fn commands_are_clamped_into_the_limits() {
 
 #[test]
 fn a_nan_command_is_refused_and_the_last_good_one_stays_in_force() {
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let good = step_targets(&w);
     w.step_control(&good).unwrap();
     let in_force = *w.command();
@@ -244,7 +245,7 @@ fn random_command(rng: &mut Rng) -> [f64; BOARD_DOF] {
 /// A trace of every 20 ms: all joint q, q̇, the palm and ball states, as raw bits.
 fn run_trace(seed: u64, periods: usize) -> Vec<u64> {
     let mut rng = Rng::new(seed);
-    let mut w = World::new(WorldConfig::default()).expect("default world");
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).expect("default world");
     let palm = w.palm_pose().position_m;
     w.set_ball(palm + vector![-1.2, 0.0, 0.1], vector![6.0, 0.0, 1.2])
         .expect("finite ball");
@@ -286,7 +287,7 @@ fn two_runs_with_the_same_inputs_are_bit_identical() {
 #[test]
 fn twenty_seconds_of_random_targets_stay_finite_and_inside_the_limits() {
     let mut rng = Rng::new(2010);
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let mut cmd = w.joint_state().q_rad;
     let mut worst_excess: f64 = 0.0;
     for p in 0..1000 {
@@ -331,7 +332,7 @@ fn twenty_seconds_of_random_targets_stay_finite_and_inside_the_limits() {
 /// signed distance of its centre to the palm plane and its speed along the normal 100 ms
 /// later.
 fn palm_hit(config: WorldConfig) -> (f64, f64) {
-    let mut w = World::new(config).unwrap();
+    let mut w = World::new(&Robot::default(), config).unwrap();
     let hold = w.joint_state().q_rad;
     let palm = w.palm_pose();
     let n = palm.palm_direction();
@@ -375,7 +376,7 @@ fn a_fast_ball_thrown_at_the_palm_stops_at_its_face_without_bouncing() {
 
 #[test]
 fn a_blown_up_state_is_reported_as_a_fault_and_the_world_stays_frozen() {
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let hold = w.joint_state().q_rad;
     // Finite, but the drag force of 1e37 m/s overflows: the state goes non-finite.
     w.set_ball(vector![-1.0, 0.5, 0.5], vector![1e37, 0.0, 0.0])
@@ -389,7 +390,7 @@ fn a_blown_up_state_is_reported_as_a_fault_and_the_world_stays_frozen() {
 
 #[test]
 fn the_hand_joints_move_towards_their_command_at_the_preset_speed() {
-    let mut w = World::new(WorldConfig::default()).unwrap();
+    let mut w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let start = w.joint_state().q_rad;
     let mut cmd = start;
     let hand = catchds_robot::HandDescription::icub();
@@ -420,7 +421,7 @@ fn a_world_can_move_to_another_thread() {
     // The service will step the world on its own thread.
     fn is_send<T: Send>() {}
     is_send::<World>();
-    let w = World::new(WorldConfig::default()).unwrap();
+    let w = World::new(&Robot::default(), WorldConfig::default()).unwrap();
     let t = std::thread::spawn(move || {
         let mut w = w;
         let hold = w.joint_state().q_rad;

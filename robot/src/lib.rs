@@ -8,6 +8,8 @@
 //!   of that chain.
 //! - [`hand`]: the fingers as a function of the grasp variable ρ, Eq. 11 of Kim,
 //!   Gribovskaya & Billard (2010), and its inverse.
+//! - [`robot`] (re-exported at the root): [`Robot`], one validated robot built once from a
+//!   description and passed to the world, the catcher, the bridge and the YARP adapter.
 //! - [`rng`]: the seeded random streams every simulation and learning run draws from.
 //! - [`stats`]: quantiles (one stated convention), median, MAD and the Wilson interval.
 //!
@@ -18,6 +20,8 @@ pub mod description;
 pub mod hand;
 pub mod kinematics;
 pub mod rng;
+pub mod robot;
 pub mod stats;
 
 pub use description::*;
+pub use robot::{BuildError, Robot};

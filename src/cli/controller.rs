@@ -1,6 +1,7 @@
 //! `catchds controller`: the controller service ([`catchds::controller_service`]) on the
 //! session the Zenoh flags open, until SIGINT or SIGTERM.
 
+use catchds_robot::Robot;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
@@ -34,7 +35,7 @@ pub struct ControllerArgs {
 }
 
 /// Runs `catchds controller`.
-pub fn run(args: ControllerArgs) -> anyhow::Result<()> {
+pub fn run(args: ControllerArgs, arm: &Robot) -> anyhow::Result<()> {
     let catcher = CatcherConfig {
         accept_ticks: args.accept_ticks,
         ..CatcherConfig::default()
@@ -48,6 +49,7 @@ pub fn run(args: ControllerArgs) -> anyhow::Result<()> {
         let stats = Arc::new(Mutex::new(ControllerStats::default()));
         let cfg = ControllerConfig {
             robot,
+            arm: arm.clone(),
             models,
             catcher,
             uncertified,

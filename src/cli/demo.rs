@@ -1,6 +1,7 @@
 //! `catchds demo`: the flags of the main job, checked and named in errors; the trials run in
 //! [`catchds::demo::run`]; the table, the files and the JSON written here.
 
+use catchds_robot::Robot;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -68,7 +69,7 @@ pub struct DemoArgs {
 }
 
 /// Runs `catchds demo`.
-pub fn run(args: DemoArgs) -> anyhow::Result<()> {
+pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
     if args.trials == 0 || args.trials > 100_000 {
         bail!("--trials {}: give 1..=100000", args.trials);
     }
@@ -118,6 +119,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         trials: args.trials,
         seed: args.seed,
         robot,
+        arm: arm.clone(),
         catcher: CatcherConfig {
             accept_ticks: args.accept_ticks,
             ..CatcherConfig::default()
@@ -147,7 +149,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         print!("{}", demo::table(&run.summaries));
     }
     if let Some(dir) = &args.out {
-        demo::write(dir, &run)?;
+        demo::write(arm, dir, &run)?;
         eprintln!("wrote {}", dir.display());
     }
     if args.json {

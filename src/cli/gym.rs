@@ -2,6 +2,7 @@
 //! keys, the claims and the idle reclaim, `catchds_bridge::spec` for the spaces and the
 //! reward, and `bridge/python` for the Python client (`import catchds`).
 
+use catchds_robot::Robot;
 use std::path::PathBuf;
 
 use anyhow::{Context as _, bail};
@@ -68,7 +69,7 @@ pub struct GymArgs {
 }
 
 /// Runs `catchds gym`.
-pub fn gym(args: GymArgs) -> anyhow::Result<()> {
+pub fn gym(args: GymArgs, arm: &Robot) -> anyhow::Result<()> {
     if args.backend == Backend::Keys && args.envs != 1 {
         bail!("--backend keys drives one robot: it serves exactly one env (--envs 1)");
     }
@@ -82,12 +83,13 @@ pub fn gym(args: GymArgs) -> anyhow::Result<()> {
     } else {
         let models = catchds::models::load_or_train(&catchds::models::dir(&args.models), uncertified)?;
         Some(catchds::models::catcher(
+            arm,
             models,
             CatcherConfig::default(),
             uncertified,
         )?)
     };
-    let ctx = EnvContext::new(scenario, Vec::new(), expert, args.seed)
+    let ctx = EnvContext::new(arm, scenario, Vec::new(), expert, args.seed)
         .map_err(anyhow::Error::msg)
         .context("building the envs")?;
     let cfg = ServerConfig {

@@ -11,7 +11,6 @@
 //! `iters_p50`/`iters_p95` (DLS iterations per solve, restarts included), `iter_us` (solve
 //! time / iterations), `solve_us_median`, and the restarts used.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context as _, bail};
@@ -19,7 +18,7 @@ use catchds_controller::arm::{IkConfig, IkError, IkSolver, IkTarget};
 use catchds_controller::arm::{ReachConfig, ReachModel};
 use catchds_robot::kinematics::{ArmKinematics, DOF, JointVector};
 use catchds_robot::rng::Rng;
-use catchds_robot::{ARM_DOF, ArmDescription, ArmVersion, RobotDescription, TORSO_DOF, TorsoLock};
+use catchds_robot::{ARM_DOF, ArmDescription, ArmVersion, Robot, TORSO_DOF, TorsoLock};
 use serde::Serialize;
 
 /// `catchds kin` subcommands.
@@ -46,19 +45,15 @@ pub struct LimitsArgs {
     arm: ArmArgs,
 }
 
-/// Which arm: a built-in table or a description file.
+/// Which built-in arm (`--robot-description FILE` overrides it).
 #[derive(Debug, Clone, clap::Args)]
 pub struct ArmArgs {
-    /// iCub arm table: v1, v2 or v3.
+    /// iCub arm table: v1, v2 or v3 (ignored with --robot-description).
     #[arg(long, default_value = "v2", value_parser = parse_version)]
-    version: ArmVersion,
-    /// A robot description (JSON, `catchds_robot::RobotDescription`; missing
-    /// fields take the iCub v2 defaults). Overrides --version.
-    #[arg(long, value_name = "FILE")]
-    robot: Option<PathBuf>,
+    pub version: ArmVersion,
 }
 
-/// The arm an IK solver works on: `--version`/`--robot`, and `--free-torso`.
+/// The arm an IK solver works on: `--version` (or `--robot-description`), and `--free-torso`.
 #[derive(Debug, clap::Args)]
 pub struct SolverArmArgs {
     /// Let IK move the three torso joints (blocked at 0 by default).
@@ -69,9 +64,9 @@ pub struct SolverArmArgs {
 }
 
 impl SolverArmArgs {
-    /// The arm description, torso free or blocked.
-    fn load(&self) -> anyhow::Result<ArmDescription> {
-        load_arm(&self.arm, self.free_torso)
+    /// `robot`'s arm, torso free or blocked.
+    fn arm(&self, robot: &Robot) -> ArmDescription {
+        arm_of(robot, self.free_torso)
     }
 }
 
@@ -137,36 +132,38 @@ fn parse_version(s: &str) -> Result<ArmVersion, String> {
     s.parse().map_err(|e| format!("{e}"))
 }
 
-fn load_robot(args: &ArmArgs) -> anyhow::Result<RobotDescription> {
-    match &args.robot {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading robot description {}", path.display()))?;
-            let robot: RobotDescription = serde_json::from_str(&text)
-                .with_context(|| format!("parsing robot description {}", path.display()))?;
-            robot
-                .validate()
-                .with_context(|| format!("robot description {}", path.display()))?;
-            Ok(robot)
-        }
-        None => Ok(RobotDescription::icub(args.version)),
-    }
-}
-
-fn load_arm(args: &ArmArgs, free_torso: bool) -> anyhow::Result<ArmDescription> {
-    let mut arm = load_robot(args)?.arm;
+fn arm_of(robot: &Robot, free_torso: bool) -> ArmDescription {
+    let mut arm = robot.description().arm.clone();
     if free_torso {
         arm.torso = TorsoLock::free();
     }
-    Ok(arm)
+    arm
 }
 
-/// Runs a `kin` subcommand.
-pub fn run(cmd: KinCommand) -> anyhow::Result<()> {
+impl KinCommand {
+    /// The built-in arm table its `--version` asks for.
+    pub fn version(&self) -> ArmVersion {
+        match self {
+            KinCommand::Fk(a) => a.arm.version,
+            KinCommand::Ik(a) => a.solver_arm.arm.version,
+            KinCommand::Limits(a) => a.arm.version,
+        }
+    }
+}
+
+impl BenchIkArgs {
+    /// The built-in arm table its `--version` asks for.
+    pub fn version(&self) -> ArmVersion {
+        self.solver_arm.arm.version
+    }
+}
+
+/// Runs a `kin` subcommand on `robot` (built from `--robot-description` or `--version`).
+pub fn run(cmd: KinCommand, robot: &Robot) -> anyhow::Result<()> {
     match cmd {
-        KinCommand::Fk(a) => fk(a),
-        KinCommand::Ik(a) => ik(a),
-        KinCommand::Limits(a) => limits(a),
+        KinCommand::Fk(a) => fk(a, robot),
+        KinCommand::Ik(a) => ik(a, robot),
+        KinCommand::Limits(a) => limits(a, robot),
     }
 }
 
@@ -177,9 +174,8 @@ struct LimitOut<'a> {
     max_rad: f64,
 }
 
-fn limits(args: LimitsArgs) -> anyhow::Result<()> {
-    let robot = load_robot(&args.arm)?;
-    let names = robot.board_joint_names();
+fn limits(args: LimitsArgs, robot: &Robot) -> anyhow::Result<()> {
+    let names = robot.description().board_joint_names();
     let joints: Vec<LimitOut> = names
         .iter()
         .zip(robot.board_limits())
@@ -217,7 +213,7 @@ struct FkOut {
     palm_direction: [f64; 3],
 }
 
-fn fk(args: FkArgs) -> anyhow::Result<()> {
+fn fk(args: FkArgs, robot: &Robot) -> anyhow::Result<()> {
     if args.q.len() != ARM_DOF {
         bail!(
             "--q has {} values; give the {ARM_DOF} arm joints in radians, comma-separated",
@@ -230,8 +226,7 @@ fn fk(args: FkArgs) -> anyhow::Result<()> {
             args.torso.len()
         );
     }
-    let arm = load_arm(&args.arm, true)?;
-    let kin = ArmKinematics::new(&arm)?;
+    let kin = ArmKinematics::new(&arm_of(robot, true))?;
     let all: Vec<f64> = args.torso.iter().chain(&args.q).copied().collect();
     let q = kin.joint_vector(&all)?;
     if !kin.is_admissible(&q, 1e-9) {
@@ -270,9 +265,8 @@ struct IkOut {
     reachable: bool,
 }
 
-fn ik(args: IkArgs) -> anyhow::Result<()> {
-    let arm = args.solver_arm.load()?;
-    let kin = ArmKinematics::new(&arm)?;
+fn ik(args: IkArgs, robot: &Robot) -> anyhow::Result<()> {
+    let kin = ArmKinematics::new(&args.solver_arm.arm(robot))?;
     let solver = IkSolver::new(kin.clone(), IkConfig::default())?;
     let target = IkTarget::from_slices(&args.position, &args.palm).map_err(|e| {
         if let IkError::NotUnit { norm } = e {
@@ -438,12 +432,11 @@ fn bench_reach(kin: &ArmKinematics, targets: &[IkTarget]) -> anyhow::Result<Reac
 }
 
 /// Runs `bench ik`.
-pub fn bench_ik(args: BenchIkArgs) -> anyhow::Result<()> {
+pub fn bench_ik(args: BenchIkArgs, robot: &Robot) -> anyhow::Result<()> {
     if args.targets == 0 {
         bail!("--targets must be at least 1");
     }
-    let arm = args.solver_arm.load()?;
-    let kin = ArmKinematics::new(&arm)?;
+    let kin = ArmKinematics::new(&args.solver_arm.arm(robot))?;
     let solver = IkSolver::new(kin.clone(), IkConfig::default())?;
     // Forked so that the targets never replay the reach model's own samples (seed 1).
     let mut rng = Rng::new(args.seed).fork(0x1c);
@@ -487,7 +480,7 @@ pub fn bench_ik(args: BenchIkArgs) -> anyhow::Result<()> {
     let out = BenchOut {
         targets: n,
         seed: args.seed,
-        arm: arm.name.clone(),
+        arm: robot.description().arm.name.clone(),
         warm_start_distance_rad: WARM_DISTANCE_RAD,
         warm: warm_report,
         rest: rest_report,

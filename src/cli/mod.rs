@@ -17,9 +17,41 @@ pub mod zenoh_flags;
 
 pub use zenoh_flags::ZenohArgs;
 
-use anyhow::bail;
+use std::path::Path;
+
+use anyhow::{Context as _, bail};
 use catchds::models::Uncertified;
+use catchds_robot::{ArmVersion, Robot, RobotDescription};
 use catchds_schemas::keys::RobotName;
+
+/// The one robot of a run: the description in `file` (JSON,
+/// `catchds_robot::RobotDescription`; missing fields take the iCub v2 defaults), or the
+/// built-in iCub of `version`.
+pub fn robot(file: Option<&Path>, version: ArmVersion) -> anyhow::Result<Robot> {
+    let Some(path) = file else {
+        return Ok(Robot::icub(version));
+    };
+    let what = || format!("--robot-description {}", path.display());
+    // A regular file (checked before it is opened, so a FIFO cannot block the reader), and
+    // a description is a few kilobytes.
+    let meta = std::fs::metadata(path).with_context(what)?;
+    if !meta.is_file() {
+        bail!("{}: not a regular file; give a JSON robot description", what());
+    }
+    if meta.len() > MAX_ROBOT_DESCRIPTION_BYTES {
+        bail!(
+            "{}: {} bytes, more than the {MAX_ROBOT_DESCRIPTION_BYTES}-byte limit of a robot description",
+            what(),
+            meta.len()
+        );
+    }
+    let text = std::fs::read_to_string(path).with_context(what)?;
+    let description: RobotDescription = serde_json::from_str(&text).with_context(what)?;
+    Robot::new(description).with_context(what)
+}
+
+/// The largest `--robot-description` file read \[bytes\].
+pub const MAX_ROBOT_DESCRIPTION_BYTES: u64 = 1 << 20;
 
 /// `--allow-uncertified`, for the commands that run the catcher on an arm.
 #[derive(Debug, Clone, Copy, Default, clap::Args)]

@@ -1,6 +1,7 @@
 //! `catchds physics` (the physics service), `catchds sim` (one episode to a CSV trace) and
 //! `catchds bench physics`.
 
+use catchds_robot::Robot;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -57,14 +58,14 @@ pub struct PhysicsArgs {
 }
 
 /// Runs `catchds physics`.
-pub fn physics(args: PhysicsArgs) -> anyhow::Result<()> {
+pub fn physics(args: PhysicsArgs, arm: &Robot) -> anyhow::Result<()> {
     let scenario = load_scenario(&args.scenario)?;
     let extra = args
         .extra
         .iter()
         .map(|p| Scenario::load(p).with_context(|| format!("loading scenario file {}", p.display())))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let mut cfg = ServiceConfig::new(scenario);
+    let mut cfg = ServiceConfig::new(arm.clone(), scenario);
     cfg.robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
     cfg.clock = match args.clock {
         ClockArg::Realtime => Clock::Realtime,
@@ -180,7 +181,7 @@ fn read_commands(path: &Path) -> anyhow::Result<Vec<(f64, [f64; BOARD_DOF])>> {
 const MAX_SIMULATED_S: f64 = 3600.0;
 
 /// Runs `catchds sim`.
-pub fn sim(args: SimArgs) -> anyhow::Result<()> {
+pub fn sim(args: SimArgs, arm: &Robot) -> anyhow::Result<()> {
     let scenario = load_scenario(&args.scenario)?;
     if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= MAX_SIMULATED_S) {
         bail!(
@@ -193,7 +194,7 @@ pub fn sim(args: SimArgs) -> anyhow::Result<()> {
         None => Vec::new(),
     };
     catchds::outputs::file("--trace", &args.trace)?;
-    let mut sim = Sim::new(&scenario, args.seed)?;
+    let mut sim = Sim::new(arm, &scenario, args.seed)?;
     let mut command = sim.hold_command();
     let periods = (args.duration / catchds_physics::CONTROL_DT_S).round() as usize;
     let mut out = String::with_capacity(periods * 600);
@@ -280,7 +281,7 @@ struct BenchPhysicsReport {
 }
 
 /// Runs `catchds bench physics`.
-pub fn bench_physics(args: BenchPhysicsArgs) -> anyhow::Result<()> {
+pub fn bench_physics(args: BenchPhysicsArgs, arm: &Robot) -> anyhow::Result<()> {
     let scenario = load_scenario(&args.scenario)?;
     if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= MAX_SIMULATED_S) {
         bail!(
@@ -288,9 +289,9 @@ pub fn bench_physics(args: BenchPhysicsArgs) -> anyhow::Result<()> {
             args.seconds
         );
     }
-    let report = catchds_physics::bench::bench_scenario(&scenario, args.seed, args.seconds)?;
+    let report = catchds_physics::bench::bench_scenario(arm, &scenario, args.seed, args.seconds)?;
     let parts = if args.breakdown {
-        catchds_physics::bench::bench_breakdown(args.seconds)?
+        catchds_physics::bench::bench_breakdown(arm, args.seconds)?
     } else {
         Vec::new()
     };

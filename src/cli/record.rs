@@ -6,6 +6,7 @@
 //!
 //! Also `catchds record throws`: ball throws observed in a scene, arm at rest.
 
+use catchds_robot::Robot;
 use std::io::BufRead as _;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -16,7 +17,6 @@ use catchds::scenes::load as load_scenario;
 use catchds::throws::record_many;
 use catchds_controller::learning::{self, Demos};
 use catchds_robot::ArmVersion;
-use catchds_robot::kinematics::ArmKinematics;
 use catchds_schemas::codec;
 use catchds_schemas::keys::{self, RobotName};
 use catchds_schemas::messages::JointState;
@@ -33,9 +33,9 @@ pub struct RecordDemosArgs {
     /// Seed: the same seed gives the same file, byte for byte (synthetic only).
     #[arg(long, default_value_t = 2010)]
     seed: u64,
-    /// iCub arm version of the kinematics: v1, v2 or v3.
+    /// iCub arm version of the kinematics: v1, v2 or v3 (ignored with --robot-description).
     #[arg(long, default_value = "v2")]
-    version: ArmVersion,
+    pub version: ArmVersion,
     /// CSV to write (`demo,t,x,y,z,ox,oy,oz,rho`).
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
@@ -62,13 +62,12 @@ pub struct RecordDemosArgs {
 }
 
 /// Runs `catchds record demos`.
-pub fn record_demos(args: RecordDemosArgs) -> anyhow::Result<()> {
+pub fn record_demos(args: RecordDemosArgs, arm: &Robot) -> anyhow::Result<()> {
     catchds::outputs::file("--out", &args.out)?;
     if args.from_keys {
-        return record_from_keys(args);
+        return record_from_keys(args, arm);
     }
-    let kin = ArmKinematics::icub(args.version);
-    let d = learning::generate(args.count.unwrap_or(40), args.seed, &kin)?;
+    let d = learning::generate(args.count.unwrap_or(40), args.seed, arm.kinematics())?;
     write(&args.out, &d)?;
     let durations: Vec<f64> = d.demos.iter().map(|m| m.duration()).collect();
     let (lo, hi) = durations
@@ -92,7 +91,7 @@ fn write(out: &std::path::Path, d: &Demos) -> anyhow::Result<()> {
     std::fs::write(out, d.to_csv()).with_context(|| format!("writing {}", out.display()))
 }
 
-fn record_from_keys(args: RecordDemosArgs) -> anyhow::Result<()> {
+fn record_from_keys(args: RecordDemosArgs, arm: &Robot) -> anyhow::Result<()> {
     if !(args.move_speed.is_finite() && args.move_speed > 0.0) {
         bail!("--move-speed {}: give a speed in m/s", args.move_speed);
     }
@@ -100,7 +99,7 @@ fn record_from_keys(args: RecordDemosArgs) -> anyhow::Result<()> {
         bail!("--rest-s {}: give seconds", args.rest_s);
     }
     let robot = RobotName::new(&args.robot).map_err(anyhow::Error::from)?;
-    let mut rec = Recorder::new(args.version, args.split, args.move_speed, args.rest_s);
+    let mut rec = Recorder::new(arm, args.split, args.move_speed, args.rest_s);
     let count = args.count.unwrap_or(usize::MAX);
     let rt = catchds::net::runtime()?;
     let out = args.out.clone();
@@ -201,13 +200,13 @@ pub struct RecordThrowsArgs {
 }
 
 /// Runs `catchds record throws`.
-pub fn record_throws(args: RecordThrowsArgs) -> anyhow::Result<()> {
+pub fn record_throws(args: RecordThrowsArgs, arm: &Robot) -> anyhow::Result<()> {
     if args.count == 0 || args.count > 10_000 {
         bail!("--count {}: give 1..=10000 throws", args.count);
     }
     let scenario = load_scenario(&args.scenario)?;
     catchds::outputs::file("--out", &args.out)?;
-    let (observed, _) = record_many(&scenario, args.count, args.seed)?;
+    let (observed, _) = record_many(arm, &scenario, args.count, args.seed)?;
     observed.save(&args.out)?;
     eprintln!(
         "recorded {} throws of `{}` ({} observations) → {}",

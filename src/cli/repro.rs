@@ -20,7 +20,7 @@ use serde::Serialize;
 use catchds::plot;
 
 /// ξ = [x; o; ρ].
-type Xi = SVector<f64, 7>;
+pub type Xi = SVector<f64, 7>;
 
 use catchds::models::MAX_RATE;
 
@@ -654,86 +654,11 @@ pub fn run_timing_grid(args: TimingGridArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Arguments of `catchds bench timing`.
-#[derive(Debug, clap::Args)]
-pub struct BenchTimingArgs {
-    /// Catching demonstrations.
-    #[arg(long, value_name = "FILE", default_value = DEFAULT_DEMOS)]
-    demos: PathBuf,
-    /// Timed controller steps.
-    #[arg(long, default_value_t = 3000)]
-    ticks: usize,
-    /// Print JSON on stdout.
-    #[arg(long)]
-    json: bool,
-}
-
-/// `bench timing --json`.
-#[derive(Serialize)]
-struct BenchTimingReport {
-    tick_us_median: f64,
-    tick_us_p99: f64,
-    /// The longest horizon T̂ integrated \[s\].
-    horizon_s: f64,
-    horizon_s_median: f64,
-    evaluations_mean: f64,
-    sub_dt_s: f64,
-}
-
-/// Runs `catchds bench timing`: one controller step — T̂ by forward integration of the 7-D
-/// SEDS DS at Δt' = 2 ms until ‖ξ − ξᵍ‖ < ε, plus the λ update — from each demonstration's
-/// start toward its catch point (the longest horizons of a motion), timed one by one.
-pub fn run_bench_timing(args: BenchTimingArgs) -> anyhow::Result<()> {
-    if args.ticks == 0 {
-        bail!("--ticks must be at least 1");
-    }
-    let models = train(&args.demos, 6, 0)?;
-    let params = TimingParams::default();
-    let ctl0 = TimingController::new(params)?;
-    let mut times = Vec::with_capacity(args.ticks);
-    let mut horizons = Vec::with_capacity(args.ticks);
-    let mut evals = Vec::with_capacity(args.ticks);
-    let n = models.demos.demos.len();
-    for i in 0..args.ticks {
-        let demo = &models.demos.demos[i % n];
-        let start = Xi::from_column_slice(demo.x.row(0));
-        let goal = Xi::from_column_slice(demo.x.row(demo.len() - 1));
-        let mut ctl = ctl0.clone();
-        let t0 = std::time::Instant::now();
-        let tick = ctl.update(&models.ds, &start, &goal, 0.0, 1.0)?;
-        times.push(t0.elapsed().as_secs_f64() * 1e6);
-        horizons.push(tick.predicted_s);
-        evals.push(tick.evaluations as f64);
-    }
-    times.sort_by(f64::total_cmp);
-    horizons.sort_by(f64::total_cmp);
-    let out = BenchTimingReport {
-        tick_us_median: quantile(&times, 0.5),
-        tick_us_p99: quantile(&times, 0.99),
-        horizon_s: quantile(&horizons, 1.0),
-        horizon_s_median: quantile(&horizons, 0.5),
-        evaluations_mean: evals.iter().sum::<f64>() / evals.len().max(1) as f64,
-        sub_dt_s: params.sub_dt(),
-    };
-    if args.json {
-        println!("{}", catchds::outputs::json(&out)?);
-    } else {
-        println!(
-            "timing tick: median {:.1} µs, p99 {:.1} µs, horizons up to {:.2} s (Δt' = {} ms)",
-            quantile(&times, 0.5),
-            quantile(&times, 0.99),
-            quantile(&horizons, 1.0),
-            params.sub_dt() * 1e3
-        );
-    }
-    Ok(())
-}
-
 /// Fig. 3 as a figure: one panel per dimension of ξ, DS and DMP with and without timing,
 /// the demonstrations in light lines, the target as a step line, the jumps and the wanted
 /// arrival marked.
 fn fig3_figure(demos: &Demos, runs: &[Run; 4], wishes: &[Wish; 3]) -> plot::Figure {
-    use plot::{Color, Figure, Legend, Panel, Series, VLine};
+    use plot::{Color, Figure, Legend, Panel, RefLine, Series};
     let names = [
         "x [m]",
         "y [m]",
@@ -792,9 +717,9 @@ fn fig3_figure(demos: &Demos, runs: &[Run; 4], wishes: &[Wish; 3]) -> plot::Figu
             panel = panel.series(s);
         }
         panel = panel
-            .vline(VLine::new(0.2, plot::Color::DARK_GREY).label("target jumps"))
-            .vline(VLine::new(0.5, plot::Color::DARK_GREY).label("target jumps"))
-            .vline(VLine::new(wishes[2].wanted_s, Color::rgb(0, 0, 0)).label("wanted arrival"))
+            .vline(RefLine::new(0.2, plot::Color::DARK_GREY).label("target jumps"))
+            .vline(RefLine::new(0.5, plot::Color::DARK_GREY).label("target jumps"))
+            .vline(RefLine::new(wishes[2].wanted_s, Color::rgb(0, 0, 0)).label("wanted arrival"))
             .x_range(0.0, end);
         if j != 0 {
             panel = panel.legend(Legend::Hidden);

@@ -2,6 +2,7 @@
 //! ([`catchds_yarp::adapter`]), and `catchds yarp tracker`, a ball-tracker stand-in that
 //! plays recorded throws on a YARP port (for the test robot of `scripts/yarp_robot.sh`).
 
+use catchds_robot::Robot;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -120,14 +121,14 @@ struct TrackerArgs {
 }
 
 /// Runs `catchds yarp`.
-pub fn yarp(args: YarpArgs) -> anyhow::Result<()> {
+pub fn yarp(args: YarpArgs, arm: &Robot) -> anyhow::Result<()> {
     match args.command {
         Some(YarpCommand::Tracker(t)) => tracker(t),
-        None => run_adapter(args.adapter),
+        None => run_adapter(args.adapter, arm),
     }
 }
 
-fn run_adapter(a: AdapterArgs) -> anyhow::Result<()> {
+fn run_adapter(a: AdapterArgs, arm: &Robot) -> anyhow::Result<()> {
     let ns = a.name_server.locate()?;
     if a.watchdog_ms == 0 || a.watchdog_ms > 10_000 {
         bail!("--watchdog-ms {}: give 1 to 10000 ms", a.watchdog_ms);
@@ -146,6 +147,7 @@ fn run_adapter(a: AdapterArgs) -> anyhow::Result<()> {
     }
     let cfg = AdapterConfig {
         robot: RobotName::new(&a.robot).map_err(anyhow::Error::from)?,
+        arm: arm.clone(),
         prefix: a.prefix.clone(),
         ball_port: a.ball_port.clone(),
         ball_format: BallFormat {

@@ -6,7 +6,7 @@ use catchds_controller::catching::{CatchConfig, CatchPlanner};
 use catchds_controller::object::PathPoint;
 use catchds_physics::scenario::Scenario;
 use catchds_physics::sim::Sim;
-use catchds_robot::ArmVersion;
+use catchds_robot::Robot;
 use catchds_robot::kinematics::ArmKinematics;
 
 use crate::throws::{ARM_SPAN_M, SHOULDER_M};
@@ -29,6 +29,7 @@ const JUDGE_IK_ATTEMPTS: usize = 200;
 
 /// Judges catchability on the true path.
 pub struct Judge {
+    robot: Robot,
     kin: ArmKinematics,
     reach: ReachModel,
     ik: IkSolver,
@@ -36,17 +37,23 @@ pub struct Judge {
 }
 
 impl Judge {
-    /// With the catcher's own catch settings.
-    pub fn new(cfg: CatchConfig) -> anyhow::Result<Self> {
-        let kin = ArmKinematics::icub(ArmVersion::V2);
+    /// For `robot`, with the catcher's own catch settings.
+    pub fn new(robot: &Robot, cfg: CatchConfig) -> anyhow::Result<Self> {
+        let kin = robot.kinematics().clone();
         let reach = ReachModel::build(&kin, &ReachConfig::default())?;
         let ik = IkSolver::new(kin.clone(), IkConfig::default())?;
-        Ok(Self { kin, reach, ik, cfg })
+        Ok(Self {
+            robot: robot.clone(),
+            kin,
+            reach,
+            ik,
+            cfg,
+        })
     }
 
     /// Replays `scenario` with `seed` at rest and judges the true path.
     pub fn truth(&self, scenario: &Scenario, seed: u64) -> anyhow::Result<Truth> {
-        let mut sim = Sim::new(scenario, seed)?;
+        let mut sim = Sim::new(&self.robot, scenario, seed)?;
         let hold = sim.hold_command();
         let periods = (scenario.max_duration_s() / catchds_physics::CONTROL_DT_S).ceil() as usize;
         let ground = scenario.world.ground_z_m + scenario.world.ball.radius_m + 0.005;

@@ -49,6 +49,7 @@ use anyhow::Context as _;
 use catchds_controller::catching::{CatcherConfig, CatcherModels};
 use catchds_physics::scenario::Scenario;
 use catchds_physics::service::{Clock, ServiceConfig};
+use catchds_robot::Robot;
 use catchds_schemas::keys::RobotName;
 use zenoh::Session;
 
@@ -84,6 +85,8 @@ pub struct DemoConfig {
     pub seed: u64,
     /// The `{robot}` key segment.
     pub robot: RobotName,
+    /// The arm and hand: the in-process services' and the judge's.
+    pub arm: Robot,
     /// The in-process controller's settings; its catch settings are also the judge's.
     pub catcher: CatcherConfig,
     /// Pace the trials at the wall clock (the physics runs its realtime clock).
@@ -131,7 +134,7 @@ fn start_services(
         Services::Attached { recover } => return (Vec::new(), Some(recover)),
         Services::InProcess { models, uncertified } => (models, uncertified),
     };
-    let mut pcfg = ServiceConfig::new(cfg.scenes[0].clone());
+    let mut pcfg = ServiceConfig::new(cfg.arm.clone(), cfg.scenes[0].clone());
     pcfg.robot = cfg.robot.clone();
     pcfg.clock = if cfg.realtime {
         Clock::Realtime
@@ -154,6 +157,7 @@ fn start_services(
     }));
     let ccfg = ControllerConfig {
         robot: cfg.robot.clone(),
+        arm: cfg.arm.clone(),
         models: *models,
         catcher: cfg.catcher,
         uncertified,
@@ -180,7 +184,7 @@ async fn wait_for_services(session: &Session, robot: &RobotName, wait: Duration)
 /// trial (a service that never came up) is returned; one during the trials ends the run,
 /// which is returned with what it completed and [`DemoRun::aborted`] set.
 pub async fn run(session: &Session, cfg: &DemoConfig, services: Services) -> anyhow::Result<DemoRun> {
-    let judge = Judge::new(cfg.catcher.catch)?;
+    let judge = Judge::new(&cfg.arm, cfg.catcher.catch)?;
     let stats = Arc::new(Mutex::new(ControllerStats::default()));
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let (mut tasks, recover) = start_services(session, cfg, services, &stats, &stop_rx);

@@ -7,6 +7,8 @@ use anyhow::Context as _;
 use catchds_controller::object::PathPoint;
 use catchds_schemas::messages::{BallPrediction, JointState};
 
+use catchds_robot::Robot;
+
 use super::{DemoRun, Seen, Trial, Truth};
 
 /// `summary.json` and `demo --json`: every scene's summary, by name.
@@ -24,7 +26,7 @@ impl<'a> SummaryReport<'a> {
 }
 
 /// Writes `trials.csv`, `summary.json` and the plots of `run` into `dir`.
-pub fn write(dir: &Path, run: &DemoRun) -> anyhow::Result<()> {
+pub fn write(robot: &Robot, dir: &Path, run: &DemoRun) -> anyhow::Result<()> {
     let (results, summaries) = (&run.results, &run.summaries);
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut csv = String::from(
@@ -56,6 +58,7 @@ pub fn write(dir: &Path, run: &DemoRun) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&crate::outputs::json(&SummaryReport::new(summaries))?)?,
     )?;
     super::plot::write(
+        robot,
         dir,
         results.iter().map(|(k, v)| (k.as_str(), v.as_slice())),
         summaries,

@@ -8,8 +8,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context as _;
-use catchds_robot::kinematics::ArmKinematics;
-use catchds_robot::{ARM_DOF, ArmVersion};
+use catchds_robot::{ARM_DOF, Robot};
 use catchds_schemas::messages::BallPrediction;
 
 use super::output::views;
@@ -53,11 +52,12 @@ fn predictions_to_draw(all: &[BallPrediction]) -> Vec<&BallPrediction> {
 
 /// Writes `paths_<scene>.png` (+ `.svg`) per scene and `success.png`.
 pub fn write<'a>(
+    robot: &Robot,
     dir: &Path,
     scenes: impl Iterator<Item = (&'a str, &'a [(Trial, Truth, Seen)])>,
     summaries: &BTreeMap<String, SceneSummary>,
 ) -> anyhow::Result<()> {
-    let kin = ArmKinematics::icub(ArmVersion::V2);
+    let kin = robot.kinematics();
     for (name, rows) in scenes {
         let mut fig = Figure::new(format!(
             "{name}: hand (blue), ball true (grey) / predicted (orange), planned catch (green)"

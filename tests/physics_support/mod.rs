@@ -5,6 +5,7 @@
 
 use catchds_controller::arm::{IkConfig, IkSolver, IkTarget};
 use catchds_physics::{Scenario, Sim};
+use catchds_robot::Robot;
 use catchds_robot::kinematics::ArmKinematics;
 use catchds_robot::{ARM_DOF, ArmVersion, BOARD_DOF, JointLimit, RobotDescription};
 use nalgebra::Vector3;
@@ -44,7 +45,7 @@ pub fn parked() -> Vector3<f64> {
 pub fn palm_up_sim(max_duration_s: f64) -> (Sim, [f64; BOARD_DOF]) {
     let mut scenario = Scenario::builtin("throw").expect("built-in");
     scenario.episode.max_duration_s = Some(max_duration_s);
-    let mut sim = Sim::new(&scenario, 1).expect("sim");
+    let mut sim = Sim::new(&Robot::default(), &scenario, 1).expect("sim");
     let mut cmd = sim.hold_command();
     cmd[..ARM_DOF].copy_from_slice(&palm_up_arm());
     for _ in 0..50 {

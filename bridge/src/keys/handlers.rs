@@ -18,7 +18,7 @@ impl KeysEnv {
         let ctx = Arc::new(ctx);
         Self {
             mapper: ctx.mapper().clone(),
-            kin: ArmKinematics::icub(ArmVersion::V2),
+            kin: ctx.robot().kinematics().clone(),
             expert: None,
             claim: None,
             last_used: Instant::now(),

@@ -8,7 +8,14 @@ fn shared(envs: usize) -> Shared {
 
 /// `envs` envs on the throw scene, an idle client's reclaimed after `idle_timeout_s`.
 fn shared_idle(envs: usize, idle_timeout_s: f64) -> Shared {
-    let ctx = EnvContext::new(Scenario::builtin("throw").unwrap(), vec![], None, 7).unwrap();
+    let ctx = EnvContext::new(
+        &catchds_robot::Robot::default(),
+        Scenario::builtin("throw").unwrap(),
+        vec![],
+        None,
+        7,
+    )
+    .unwrap();
     let cfg = ServerConfig {
         envs,
         idle_timeout_s,

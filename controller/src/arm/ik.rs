@@ -180,7 +180,8 @@ impl Default for IkConfig {
 }
 
 impl IkConfig {
-    fn validate(&self) -> Result<(), IkError> {
+    /// Checks the tolerances, gains and counts (they do not depend on the chain).
+    pub fn validate(&self) -> Result<(), IkError> {
         let bad = |field, reason| Err(IkError::Config { field, reason });
         let positive = [
             ("position_tolerance_m", self.position_tolerance_m),

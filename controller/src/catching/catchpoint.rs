@@ -74,7 +74,6 @@ use serde::{Deserialize, Serialize};
 use crate::arm::ReachModel;
 use crate::arm::{IkConfig, IkError, IkSolution, IkSolver, IkTarget};
 use crate::object::PathPoint;
-use catchds_robot::ArmVersion;
 use catchds_robot::kinematics::ArmKinematics;
 use catchds_robot::kinematics::JointVector;
 
@@ -198,8 +197,7 @@ impl CatchConfig {
         if self.ik_attempts == 0 {
             return bad("ik_attempts", 0.0, "must be ≥ 1");
         }
-        // IkConfig's own checks (they do not depend on the chain).
-        IkSolver::new(ArmKinematics::icub(ArmVersion::V2), self.ik)?;
+        self.ik.validate()?;
         Ok(())
     }
 }

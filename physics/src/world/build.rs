@@ -301,17 +301,16 @@ impl Sets {
 }
 
 impl World {
-    /// Builds the world for the iCub v2 arm, arm at the rest posture
+    /// Builds the world for `robot`'s arm, arm at the rest posture
     /// (−30°, 30°, 0, 45°, 0, 0, 0), hand open, ball parked on the ground 1 m in front, then
     /// holds that posture for `settle_s` (motors switched on before the clock starts) and
     /// sets the clock to 0.
-    pub fn new(config: WorldConfig) -> Result<Self, PhysicsError> {
+    pub fn new(robot: &Robot, config: WorldConfig) -> Result<Self, PhysicsError> {
         config.validate()?;
-        let robot = RobotDescription::icub(ArmVersion::V2);
-        let kin = catchds_robot::kinematics::ArmKinematics::icub(ArmVersion::V2);
-        let rest = kin.rest();
-        let limits = robot.board_limits();
-        let (consts, frames) = link_frames(&robot.arm, &rest);
+        let rest = robot.kinematics().rest();
+        let limits = *robot.board_limits();
+        let description = robot.description();
+        let (consts, frames) = link_frames(&description.arm, &rest);
         let mut sets = Sets {
             bodies: RigidBodySet::new(),
             colliders: ColliderSet::new(),
@@ -320,7 +319,7 @@ impl World {
         let root = sets.insert_torso(&frames[TORSO_DOF], config.ground_z_m);
         let arm = sets.insert_arm(
             root,
-            &robot.arm,
+            &description.arm,
             (&consts, &frames),
             &rest,
             &limits,
@@ -329,7 +328,7 @@ impl World {
         let hc = &config.hand;
         let palm_collider = sets.insert_palm(arm.palm_body, hc);
         sets.pose_at_rest(&arm, &rest)?;
-        let hand = HandDescription::icub();
+        let hand = &description.hand;
         let hand_q: [f64; HAND_DOF] = std::array::from_fn(|j| limits[ARM_DOF + j].clamp(hand.open_rad[j]));
         let (finger_bodies, finger_colliders) = if hc.fingers {
             sets.insert_fingers(arm.palm_body, hc, &hand_q)
@@ -349,6 +348,7 @@ impl World {
         let command = catchds_robot::kinematics::board_vector(&rest, &hand_q);
         let ramp = catchds_robot::kinematics::arm_joints(&rest);
         let mut world = Self {
+            robot: robot.clone(),
             gravity: Vector::new(0.0, 0.0, -config.gravity_m_s2 as f32),
             drag_k: config.ball.drag_per_mass(),
             config,

@@ -71,10 +71,7 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use catchds_robot::kinematics::PalmPose;
-use catchds_robot::{
-    ARM_DOF, ArmVersion, BOARD_DOF, HAND_DOF, HandDescription, JointLimit, RIGHT_ARM_BOARD_ORDER,
-    RobotDescription, TORSO_DOF,
-};
+use catchds_robot::{ARM_DOF, BOARD_DOF, HAND_DOF, JointLimit, RIGHT_ARM_BOARD_ORDER, Robot, TORSO_DOF};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::dynamics::{
     CCDSolver, CoefficientCombineRule, GenericJointBuilder, ImpulseJointHandle, ImpulseJointSet,
@@ -233,7 +230,8 @@ impl HandContact {
 ///
 /// ```
 /// use catchds_physics::{World, WorldConfig};
-/// let mut world = World::new(WorldConfig::default()).unwrap();
+/// let robot = catchds_robot::Robot::default();
+/// let mut world = World::new(&robot, WorldConfig::default()).unwrap();
 /// let hold = world.joint_state().q_rad;
 /// world.step_control(&hold).unwrap();
 /// assert!((world.time_s() - 0.02).abs() < 1e-12);
@@ -241,6 +239,7 @@ impl HandContact {
 /// assert!((q[3] - hold[3]).abs() < 0.01); // the elbow holds its angle under gravity
 /// ```
 pub struct World {
+    robot: Robot,
     config: WorldConfig,
     gravity: Vector,
     params: IntegrationParameters,
@@ -333,6 +332,11 @@ impl World {
     /// The configuration the world was built from.
     pub fn config(&self) -> &WorldConfig {
         &self.config
+    }
+
+    /// The robot the world was built for.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
     }
 
     /// Makes the world fault as Rapier would: from the next step on, every step returns

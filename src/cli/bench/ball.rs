@@ -5,6 +5,7 @@ use anyhow::bail;
 use catchds::scenes::load as load_scenario;
 use catchds::throws::record_many;
 use catchds_controller::object::{BallEvalConfig, evaluate};
+use catchds_robot::Robot;
 
 /// `--object radius=R,mass=M,drag=C`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,7 +75,7 @@ pub struct BenchBallArgs {
 }
 
 /// Runs `catchds bench ball`.
-pub fn bench_ball(args: BenchBallArgs) -> anyhow::Result<()> {
+pub fn bench_ball(args: BenchBallArgs, arm: &Robot) -> anyhow::Result<()> {
     if args.train == 0 || args.test == 0 {
         bail!(
             "--train {} --test {}: give at least one throw of each",
@@ -109,8 +110,8 @@ pub fn bench_ball(args: BenchBallArgs) -> anyhow::Result<()> {
             b.radius_m, b.mass_kg, b.drag_coefficient
         ))
     };
-    let (train, _) = record_many(&scenario, args.train, args.seed).map_err(object)?;
-    let (test, truth) = record_many(&scenario, args.test, args.seed + 100_000).map_err(object)?;
+    let (train, _) = record_many(arm, &scenario, args.train, args.seed).map_err(object)?;
+    let (test, truth) = record_many(arm, &scenario, args.test, args.seed + 100_000).map_err(object)?;
     pb.finish_and_clear();
     // The recorded stamps are measurement times; the predictor at t₀ has only what the
     // sensor delivered by then, i.e. what was measured by t₀ − latency.

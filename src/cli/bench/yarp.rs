@@ -9,6 +9,7 @@
 //! arrives and the state latency is measured from that stamp: the board-to-adapter leg
 //! (loopback TCP) is not in it.
 
+use catchds_robot::Robot;
 use std::io::{BufRead as _, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -106,11 +107,13 @@ struct Adapter {
 }
 
 impl Adapter {
-    fn spawn(ns: &str, config: &std::path::Path) -> anyhow::Result<Self> {
+    fn spawn(ns: &str, config: &std::path::Path, robot: &std::path::Path) -> anyhow::Result<Self> {
         let exe = std::env::current_exe().context("finding this binary")?;
         let mut child = Command::new(exe)
             .args(["yarp", "--yarp-name-server", ns, "--zenoh-config"])
             .arg(config)
+            .arg("--robot-description")
+            .arg(robot)
             .env("RUST_LOG", "info,zenoh=warn")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -201,7 +204,7 @@ fn latest(states: &States) -> Option<JointState> {
 }
 
 /// Runs `catchds bench yarp`.
-pub fn bench_yarp(a: BenchYarpArgs) -> anyhow::Result<()> {
+pub fn bench_yarp(a: BenchYarpArgs, arm: &Robot) -> anyhow::Result<()> {
     if !(a.duration.is_finite() && a.duration >= 1.0) {
         bail!("--duration {}: give at least 1 s", a.duration);
     }
@@ -221,8 +224,11 @@ pub fn bench_yarp(a: BenchYarpArgs) -> anyhow::Result<()> {
             "{{ mode: \"peer\", listen: {{ endpoints: [\"{endpoint}\"] }}, scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }} }}"
         ),
     )?;
+    // The adapter clamps into the same robot's limits as this benchmark's home posture.
+    let description = work.join("robot.json");
+    std::fs::write(&description, serde_json::to_string(arm.description())?)?;
     let ns = robot.name_server_addr().to_string();
-    let adapter = Adapter::spawn(&ns, &config)?;
+    let adapter = Adapter::spawn(&ns, &config, &description)?;
     adapter.wait_line("board reached", 0, Duration::from_secs(20))?;
     let mut zc = zenoh::Config::default();
     for (k, v) in [
@@ -261,7 +267,7 @@ pub fn bench_yarp(a: BenchYarpArgs) -> anyhow::Result<()> {
             .map_err(catchds::net::zenoh_error)?;
         Ok(())
     };
-    let limits = catchds_robot::RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();
+    let limits = arm.board_limits();
     let home: [f64; 16] = std::array::from_fn(|i| 0.5 * (limits[i].min_rad + limits[i].max_rad));
 
     // 1. State rate and latency, 10 s at rest.

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use catchds_robot::{ARM_DOF, BOARD_DOF};
+use catchds_robot::{ARM_DOF, BOARD_DOF, JointLimit};
 use catchds_schemas::messages::JointCommand;
 use catchds_schemas::throttle::logged;
 
@@ -160,7 +160,12 @@ impl Driver {
 
     fn connect_board(&mut self) {
         let arm = self.arm();
-        match setup(&self.ns, &arm, self.cfg.max_speed_deg_s) {
+        match setup(
+            &self.ns,
+            &arm,
+            self.cfg.arm.board_limits(),
+            self.cfg.max_speed_deg_s,
+        ) {
             Ok(c) => {
                 let n = self.stats.board_connects.fetch_add(1, Ordering::Relaxed);
                 tracing::info!(
@@ -300,7 +305,12 @@ impl Driver {
     }
 }
 
-fn setup(ns: &NameServer, arm: &str, max_speed_deg_s: f64) -> Result<Connected, BoardError> {
+fn setup(
+    ns: &NameServer,
+    arm: &str,
+    robot_limits: &[JointLimit; BOARD_DOF],
+    max_speed_deg_s: f64,
+) -> Result<Connected, BoardError> {
     let mut board = Board::connect(ns, arm, &format!("{LOCAL_PREFIX}/right_arm"))?;
     if board.axes() != BOARD_DOF {
         return Err(BoardError::Refused {
@@ -313,7 +323,7 @@ fn setup(ns: &NameServer, arm: &str, max_speed_deg_s: f64) -> Result<Connected, 
     let reported = limits.iter().filter(|l| l.is_some()).count();
     if reported < BOARD_DOF {
         tracing::info!(
-            "the board reports limits for {reported} of {BOARD_DOF} joints; the iCub's own limits apply to the rest"
+            "the board reports limits for {reported} of {BOARD_DOF} joints; the robot's own limits apply to the rest"
         );
     }
     let restore = board.control_modes()?;
@@ -325,7 +335,7 @@ fn setup(ns: &NameServer, arm: &str, max_speed_deg_s: f64) -> Result<Connected, 
     }
     Ok(Connected {
         board,
-        guard: Guard::new(&limits, max_speed_deg_s),
+        guard: Guard::new(robot_limits, &limits, max_speed_deg_s),
         restore,
         sent_deg: [f64::NAN; BOARD_DOF],
         sent_at: None,

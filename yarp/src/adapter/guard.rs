@@ -1,8 +1,8 @@
 //! The checks every command goes through on its way to the board: finite, inside the
-//! limits (the board's where it reports them, always the iCub's), and each arm joint's step
+//! limits (the board's where it reports them, always the robot's own), and each arm joint's step
 //! no faster than the speed limit.
 
-use catchds_robot::{ARM_DOF, BOARD_DOF, JointLimit, RobotDescription};
+use catchds_robot::{ARM_DOF, BOARD_DOF, JointLimit};
 
 /// The checks every command goes through, in degrees.
 #[derive(Debug, Clone)]
@@ -23,11 +23,13 @@ pub struct Applied {
 }
 
 impl Guard {
-    /// The iCub's limits (`catchds_robot`), intersected with what the board reports
-    /// (`None` where it reports nothing).
-    pub fn new(board_deg: &[Option<(f64, f64)>], max_speed_deg_s: f64) -> Self {
-        let robot: [JointLimit; BOARD_DOF] =
-            RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();
+    /// The robot's own limits (`robot`, from its description), intersected with what the
+    /// board reports (`None` where it reports nothing).
+    pub fn new(
+        robot: &[JointLimit; BOARD_DOF],
+        board_deg: &[Option<(f64, f64)>],
+        max_speed_deg_s: f64,
+    ) -> Self {
         let limits_deg = std::array::from_fn(|i| {
             let (lo, hi) = (robot[i].min_rad.to_degrees(), robot[i].max_rad.to_degrees());
             match board_deg.get(i).copied().flatten() {
@@ -72,9 +74,10 @@ impl Guard {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use catchds_robot::Robot;
 
     fn guard() -> Guard {
-        Guard::new(&[Some((-20.0, 5.0))], 100.0)
+        Guard::new(Robot::default().board_limits(), &[Some((-20.0, 5.0))], 100.0)
     }
 
     #[test]
@@ -85,7 +88,7 @@ mod tests {
             (-20.0, 5.0),
             "the board's limits, inside the iCub's"
         );
-        let robot = RobotDescription::icub(catchds_robot::ArmVersion::V2).board_limits();
+        let robot = *Robot::default().board_limits();
         assert!(
             (g.limits_deg[1].1 - robot[1].max_rad.to_degrees()).abs() < 1e-9,
             "the iCub's where the board says nothing"

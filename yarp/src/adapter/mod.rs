@@ -24,8 +24,8 @@
 //!   envelope (or on arrival): see [`BallFormat`].
 //! - **Safety**, whatever the controller sends: a non-finite or wrong-sized command is
 //!   refused (the last good one stays in force); each target is clamped to the board's own
-//!   limits (`[get] [llim] j`) where the board reports them, and always to the iCub's limits
-//!   of `catchds_robot`; each arm joint moves at most `max_speed` per second from the last
+//!   limits (`[get] [llim] j`) where the board reports them, and always to the robot's own
+//!   ([`AdapterConfig::arm`]); each arm joint moves at most `max_speed` per second from the last
 //!   reference; and when no command has come for the watchdog period (100 ms) the arm is
 //!   held where its encoders are (the hold is sent [`HOLD_MARGIN`] before the period
 //!   ends, so it is on the board within it), logged once per hold.
@@ -39,7 +39,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use catchds_robot::{BOARD_DOF, TORSO_DOF};
+use catchds_robot::{BOARD_DOF, Robot, TORSO_DOF};
 use catchds_schemas::codec::{self, ENCODING};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{BallObservation, JointCommand, JointState};
@@ -119,6 +119,9 @@ impl BallFormat {
 pub struct AdapterConfig {
     /// The `{robot}` key segment (default `icub`).
     pub robot: RobotName,
+    /// The arm and hand on the board: their limits bound every command (default: the
+    /// iCub v2).
+    pub arm: Robot,
     /// The robot's YARP prefix (default `/icub`).
     pub prefix: String,
     /// The ball port, if any (e.g. `/pf3dTracker/data:o`).
@@ -139,6 +142,7 @@ impl AdapterConfig {
     pub fn icub() -> Self {
         Self {
             robot: RobotName::hardware(),
+            arm: Robot::default(),
             prefix: "/icub".into(),
             ball_port: None,
             ball_format: BallFormat::default(),
@@ -408,7 +412,7 @@ pub fn run(
     // Torso: only watched.
     let torso_port = if cfg.torso {
         let warned = AtomicBool::new(false);
-        let lock = catchds_robot::TorsoLock::default();
+        let lock = cfg.arm.description().arm.torso;
         Some(InputPort::open(
             ns,
             &format!("{LOCAL_PREFIX}/torso/state:i"),

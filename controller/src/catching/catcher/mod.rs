@@ -73,7 +73,7 @@
 //! [`Catcher::tick`] allocates nothing: the path buffer, the planner's scratch and the
 //! filter's window are sized at construction.
 
-use catchds_robot::{ArmVersion, BOARD_DOF, JointLimit, RobotDescription};
+use catchds_robot::{BOARD_DOF, JointLimit, Robot};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::messages::{BallObservation, CatchPlan, JointState, Phase, XI_DIM};
 use nalgebra::{SVector, Vector3};
@@ -86,7 +86,7 @@ use crate::object::{
     ObservationError, PathPoint, SurfaceBall, Surfaces,
 };
 use crate::timing::{TimedDs, TimingController, TimingLaw, TimingParams};
-use catchds_robot::hand::{ClosedPreset, Hand};
+use catchds_robot::hand::Hand;
 use catchds_robot::kinematics::{ArmKinematics, JointVector};
 
 mod config;
@@ -223,25 +223,29 @@ pub struct Catcher {
 }
 
 impl Catcher {
-    /// Builds a catcher for the iCub v2 right arm (reach model: 200k FK samples, ~65 ms).
+    /// Builds a catcher for `robot`'s right arm (reach model: 200k FK samples, ~65 ms).
     ///
     /// Refuses a DS whose stability certificate fails ([`CatcherError::Uncertified`]),
     /// whatever its file's `method` says: every path that commands an arm builds its catcher
     /// here. [`Catcher::new_uncertified`] is the way round it, for experiments.
-    pub fn new(models: CatcherModels, cfg: CatcherConfig) -> Result<Self, CatcherError> {
+    pub fn new(robot: &Robot, models: CatcherModels, cfg: CatcherConfig) -> Result<Self, CatcherError> {
         models
             .ds
             .certified()
             .map_err(|e| CatcherError::Uncertified(e.clone()))?;
-        Self::new_uncertified(models, cfg)
+        Self::new_uncertified(robot, models, cfg)
     }
 
     /// As [`Catcher::new`], but runs a DS without a stability certificate (an unconstrained
     /// `gmr` model, say). For experiments in simulation only: such a DS can drive the arm
     /// anywhere, and never on the real robot.
-    pub fn new_uncertified(models: CatcherModels, cfg: CatcherConfig) -> Result<Self, CatcherError> {
+    pub fn new_uncertified(
+        robot: &Robot,
+        models: CatcherModels,
+        cfg: CatcherConfig,
+    ) -> Result<Self, CatcherError> {
         cfg.validate()?;
-        let kin = ArmKinematics::icub(ArmVersion::V2);
+        let kin = robot.kinematics().clone();
         let reach = ReachModel::build(&kin, &ReachConfig::default())
             .map_err(|e| CatcherError::Build(e.to_string()))?;
         // The tracking solver: warm-started from the last command, no restarts. A restart
@@ -254,9 +258,8 @@ impl Catcher {
             ..IkConfig::default()
         };
         let ik = IkSolver::new(kin.clone(), tracking).map_err(|e| CatcherError::Build(e.to_string()))?;
-        let robot = RobotDescription::icub(ArmVersion::V2);
-        let limits = robot.board_limits();
-        let hand = Hand::icub(ClosedPreset::Real);
+        let limits = *robot.board_limits();
+        let hand = robot.hand().clone();
         let rest = kin.rest();
         let timing = TimingController::new(cfg.timing).map_err(|e| CatcherError::Build(e.to_string()))?;
         let planner = CatchPlanner::new(cfg.catch).map_err(|e| CatcherError::Build(e.to_string()))?;
