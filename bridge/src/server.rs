@@ -443,7 +443,10 @@ pub(crate) fn build_spec(p: &SpecParts<'_>, ctx: &EnvContext, status: EnvStatus)
         control_dt_s: catchds_physics::world::CONTROL_DT_S,
         max_episode_steps: p.max_episode_steps,
         observation: ctx.obs.spec(),
-        actions: ActionMode::ALL.iter().map(|&m| action_spec(m)).collect(),
+        actions: ActionMode::ALL
+            .iter()
+            .map(|&m| action_spec(ctx.robot(), m))
+            .collect(),
         reward: ctx.reward.spec(),
         expert_available: ctx.expert_available(),
         idle_timeout_s: p.idle_timeout_s,

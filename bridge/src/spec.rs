@@ -31,7 +31,7 @@
 //! in force \[rad\] (the effort term penalises jerky commands in every action mode).
 
 use catchds_physics::scenario::Scenario;
-use catchds_robot::{BOARD_DOF, RIGHT_ARM_BOARD_ORDER, Robot};
+use catchds_robot::{BOARD_DOF, Robot};
 
 use catchds_schemas::gym::{ActionMode, ActionSpec, BoxSpec, RewardSpec};
 
@@ -107,6 +107,8 @@ pub struct ObsSpace {
     pub high: [f64; OBS_DIM],
     /// The longest episode time any scenario allows + 1 s \[s\].
     pub t_max_s: f64,
+    /// Entry names (`q/<joint>`, `qd/<joint>` with the robot's joint names, `ball/x`, …).
+    pub names: Vec<String>,
 }
 
 impl ObsSpace {
@@ -138,7 +140,12 @@ impl ObsSpace {
         high[OBS_DETECTED] = 1.0;
         high[OBS_AGE] = t_max_s;
         high[OBS_TIME] = t_max_s;
-        Self { low, high, t_max_s }
+        Self {
+            low,
+            high,
+            t_max_s,
+            names: Self::names(robot),
+        }
     }
 
     /// Clips `obs` into the bounds (NaN becomes the lower bound).
@@ -153,10 +160,10 @@ impl ObsSpace {
         }
     }
 
-    /// Entry names (`q/<joint>`, `qd/<joint>`, `ball/x`, …).
-    pub fn names() -> Vec<String> {
-        let mut n: Vec<String> = RIGHT_ARM_BOARD_ORDER.iter().map(|j| format!("q/{j}")).collect();
-        n.extend(RIGHT_ARM_BOARD_ORDER.iter().map(|j| format!("qd/{j}")));
+    fn names(robot: &Robot) -> Vec<String> {
+        let joints = robot.description().board_joint_names();
+        let mut n: Vec<String> = joints.iter().map(|j| format!("q/{j}")).collect();
+        n.extend(joints.iter().map(|j| format!("qd/{j}")));
         for s in [
             "ball/x",
             "ball/y",
@@ -173,7 +180,7 @@ impl ObsSpace {
     /// The spec's observation space.
     pub fn spec(&self) -> BoxSpec {
         BoxSpec {
-            names: Self::names(),
+            names: self.names.clone(),
             low: self.low.to_vec(),
             high: self.high.to_vec(),
             dtype: "float32".into(),
@@ -186,22 +193,17 @@ impl ObsSpace {
     }
 }
 
-/// The action space of `mode`.
-pub fn action_spec(mode: ActionMode) -> ActionSpec {
+/// The action space of `mode` for `robot`'s joints.
+pub fn action_spec(robot: &Robot, mode: ActionMode) -> ActionSpec {
+    let joints = robot.description().board_joint_names();
     let n = mode.dim();
     let (names, doc): (Vec<String>, &str) = match mode {
         ActionMode::Joint => (
-            RIGHT_ARM_BOARD_ORDER
-                .iter()
-                .map(|j| format!("target/{j}"))
-                .collect(),
+            joints.iter().map(|j| format!("target/{j}")).collect(),
             "16 joint position targets, -1..1 mapped linearly onto each joint's board limits",
         ),
         ActionMode::Residual => (
-            RIGHT_ARM_BOARD_ORDER
-                .iter()
-                .map(|j| format!("residual/{j}"))
-                .collect(),
+            joints.iter().map(|j| format!("residual/{j}")).collect(),
             "16 offsets added to the catcher's command: a * 0.25 * (max - min) / 2 [rad], clamped into the limits",
         ),
         ActionMode::Task => (
@@ -245,7 +247,7 @@ mod tests {
         for k in 0..3 {
             assert!(space.low[OBS_BALL + k] <= 0.0 && space.high[OBS_BALL + k] >= 0.0);
         }
-        assert_eq!(ObsSpace::names().len(), OBS_DIM);
+        assert_eq!(space.names.len(), OBS_DIM);
         assert!(space.t_max_s >= 9.0, "the wire scene runs 8 s");
         let mut o = [f64::NAN; OBS_DIM];
         o[OBS_TIME] = 1e9;
@@ -255,9 +257,26 @@ mod tests {
     }
 
     #[test]
+    fn observation_and_action_names_are_the_described_robots() {
+        let mut description = catchds_robot::RobotDescription::icub(catchds_robot::ArmVersion::V2);
+        description.arm.joint_names[catchds_robot::TORSO_DOF + 3] = "elbow".into();
+        let robot = Robot::new(description).unwrap();
+        let scenes = [Scenario::builtin("throw").unwrap()];
+        let names = ObsSpace::new(&robot, &scenes).spec().names;
+        assert_eq!(
+            (names[3].as_str(), names[16 + 3].as_str()),
+            ("q/elbow", "qd/elbow")
+        );
+        let joint = action_spec(&robot, ActionMode::Joint);
+        assert_eq!(joint.space.names[3], "target/elbow");
+        let default = ObsSpace::new(&Robot::default(), &scenes).spec().names;
+        assert_eq!(default[3], "q/r_elbow");
+    }
+
+    #[test]
     fn action_spaces_are_normalised() {
         for m in ActionMode::ALL {
-            let s = action_spec(m);
+            let s = action_spec(&Robot::default(), m);
             assert_eq!(s.space.names.len(), m.dim());
             assert!(s.space.low.iter().all(|&v| v == -1.0));
             assert!(s.space.high.iter().all(|&v| v == 1.0));

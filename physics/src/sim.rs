@@ -43,11 +43,10 @@
 //! bits give identical bytes.
 
 use std::fmt::Write as _;
-use std::sync::LazyLock;
 
 use catchds_robot::hand::Hand;
 use catchds_robot::rng::Rng;
-use catchds_robot::{BOARD_DOF, RIGHT_ARM_BOARD_ORDER, Robot};
+use catchds_robot::{BOARD_DOF, Robot};
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::messages::{BallObservation, EpisodeEvent, JointState, Outcome};
 use nalgebra::Vector3;
@@ -301,22 +300,19 @@ impl Sim {
     }
 
     /// The header of [`Sim::write_trace_row`]'s CSV (no trailing newline): `t_s`, `q_<joint>`
-    /// and `qd_<joint>` for the 16 board joints, `ball_x..z`, `ball_vx..vz`, `palm_x..z`.
-    pub fn trace_header() -> &'static str {
-        static HEADER: LazyLock<String> = LazyLock::new(|| {
-            let mut h = String::from("t_s");
-            for n in RIGHT_ARM_BOARD_ORDER {
-                h.push_str(",q_");
+    /// and `qd_<joint>` for the 16 board joints (the robot description's names), `ball_x..z`,
+    /// `ball_vx..vz`, `palm_x..z`.
+    pub fn trace_header(&self) -> String {
+        let names = self.world.robot().description().board_joint_names();
+        let mut h = String::from("t_s");
+        for prefix in [",q_", ",qd_"] {
+            for n in names {
+                h.push_str(prefix);
                 h.push_str(n);
             }
-            for n in RIGHT_ARM_BOARD_ORDER {
-                h.push_str(",qd_");
-                h.push_str(n);
-            }
-            h.push_str(",ball_x,ball_y,ball_z,ball_vx,ball_vy,ball_vz,palm_x,palm_y,palm_z");
-            h
-        });
-        HEADER.as_str()
+        }
+        h.push_str(",ball_x,ball_y,ball_z,ball_vx,ball_vy,ball_vz,palm_x,palm_y,palm_z");
+        h
     }
 
     /// Appends one CSV row for the current state, newline included: t, 16 q, 16 q̇, ball

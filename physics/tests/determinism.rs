@@ -10,7 +10,7 @@ use catchds_robot::Robot;
 fn trace(scenario: &Scenario, seed: u64) -> String {
     let mut sim = Sim::new(&Robot::default(), scenario, seed).unwrap();
     let hold = sim.hold_command();
-    let mut out = String::from(Sim::trace_header());
+    let mut out = sim.trace_header();
     out.push('\n');
     let mut obs = Vec::new();
     for _ in 0..75 {
@@ -52,7 +52,7 @@ fn ten_seeds_of_every_scene_give_byte_identical_traces() {
 fn the_trace_row_matches_its_header() {
     let s = Scenario::builtin("throw").unwrap();
     let mut sim = Sim::new(&Robot::default(), &s, 3).unwrap();
-    let header = Sim::trace_header();
+    let header = sim.trace_header();
     assert!(!header.ends_with('\n'));
     let cols = header.split(',').count();
     assert_eq!(cols, 1 + 16 + 16 + 3 + 3 + 3);
@@ -68,4 +68,26 @@ fn the_trace_row_matches_its_header() {
     let b = sim.true_ball();
     assert_eq!(values[33].to_bits(), b.position_m.x.to_bits());
     assert_eq!(values[38].to_bits(), b.velocity_m_s.z.to_bits());
+}
+
+#[test]
+fn the_trace_header_names_the_described_robots_joints() {
+    let mut description = catchds_robot::RobotDescription::icub(catchds_robot::ArmVersion::V2);
+    description.arm.joint_names[catchds_robot::TORSO_DOF + 3] = "elbow".into();
+    description.hand.joint_names[8] = "little_finger".into();
+    let robot = Robot::new(description).unwrap();
+    let sim = Sim::new(&robot, &Scenario::builtin("throw").unwrap(), 1).unwrap();
+    let header = sim.trace_header();
+    let cols: Vec<&str> = header.split(',').collect();
+    assert_eq!(cols[1 + 3], "q_elbow", "{header}");
+    assert_eq!(cols[1 + 15], "q_little_finger", "{header}");
+    assert_eq!(cols[1 + 16 + 3], "qd_elbow", "{header}");
+    let default = Sim::new(&Robot::default(), &Scenario::builtin("throw").unwrap(), 1).unwrap();
+    assert_eq!(
+        default
+            .trace_header()
+            .replace("r_elbow", "elbow")
+            .replace("r_pinky", "little_finger"),
+        header
+    );
 }

@@ -215,12 +215,8 @@ fn a_nan_command_is_refused_and_the_last_good_one_stays_in_force() {
     let err = w.step_control(&bad).unwrap_err();
     assert!(
         matches!(
-            err,
-            PhysicsError::NonFiniteCommand {
-                index: 3,
-                name: "r_elbow",
-                ..
-            }
+            &err,
+            PhysicsError::NonFiniteCommand { index: 3, name, .. } if name == "r_elbow"
         ),
         "{err:?}"
     );

@@ -198,7 +198,7 @@ pub fn sim(args: SimArgs, arm: &Robot) -> anyhow::Result<()> {
     let mut command = sim.hold_command();
     let periods = (args.duration / catchds_physics::CONTROL_DT_S).round() as usize;
     let mut out = String::with_capacity(periods * 600);
-    out.push_str(Sim::trace_header());
+    out.push_str(&sim.trace_header());
     out.push('\n');
     sim.write_trace_row(&mut out);
     out.push('\n');

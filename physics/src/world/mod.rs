@@ -71,7 +71,7 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use catchds_robot::kinematics::PalmPose;
-use catchds_robot::{ARM_DOF, BOARD_DOF, HAND_DOF, JointLimit, RIGHT_ARM_BOARD_ORDER, Robot, TORSO_DOF};
+use catchds_robot::{ARM_DOF, BOARD_DOF, HAND_DOF, JointLimit, Robot, TORSO_DOF};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::dynamics::{
     CCDSolver, CoefficientCombineRule, GenericJointBuilder, ImpulseJointHandle, ImpulseJointSet,
@@ -120,8 +120,8 @@ pub enum PhysicsError {
     NonFiniteCommand {
         /// Board index of the joint (0–15).
         index: usize,
-        /// Joint name.
-        name: &'static str,
+        /// Joint name (the robot description's).
+        name: String,
         /// Value found.
         value: f64,
     },
@@ -371,7 +371,7 @@ impl World {
         if let Some((index, &value)) = command.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(PhysicsError::NonFiniteCommand {
                 index,
-                name: RIGHT_ARM_BOARD_ORDER[index],
+                name: self.robot.description().board_joint_names()[index].to_owned(),
                 value,
             });
         }
