@@ -162,21 +162,10 @@ pub async fn run(
     let robot = cfg.robot.clone();
     let mut catcher = crate::models::catcher(&cfg.arm, cfg.models, cfg.catcher, cfg.uncertified)?;
     let z = crate::net::zenoh_error::<zenoh::Error>;
-    let commands = session
-        .declare_publisher(keys::joint_command(&robot))
-        .encoding(ENCODING)
-        .await
-        .map_err(z)?;
-    let plans = session
-        .declare_publisher(keys::catch_plan(&robot))
-        .encoding(ENCODING)
-        .await
-        .map_err(z)?;
-    let predictions = session
-        .declare_publisher(keys::catch_prediction(&robot))
-        .encoding(ENCODING)
-        .await
-        .map_err(z)?;
+    let publisher = |key| session.declare_publisher(key).encoding(ENCODING);
+    let commands = publisher(keys::joint_command(&robot)).await.map_err(z)?;
+    let plans = publisher(keys::catch_plan(&robot)).await.map_err(z)?;
+    let predictions = publisher(keys::catch_prediction(&robot)).await.map_err(z)?;
     let balls = session
         .declare_subscriber(keys::ball_observation(&robot))
         .await

@@ -792,5 +792,4 @@ fn every_role_gets_exactly_its_keys_whatever_the_wildcards() {
             .any(|l| l.contains("access denied") && l.contains(WITNESS)),
         "the witness, allowed everything, was denied something"
     );
-    let _ = std::fs::remove_dir_all(&work);
 }

@@ -19,12 +19,9 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A fresh, empty directory of this test's own.
-fn scratch(name: &str) -> PathBuf {
-    let dir = common::scratch(&format!("cli-{name}"));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh, empty directory of this test's own, removed when the test passes.
+fn scratch(name: &str) -> common::Scratch {
+    common::scratch(&format!("cli-{name}"))
 }
 
 /// Runs `catchds ARGS` from the repository root and expects it to fail with `want` in its
@@ -60,7 +57,6 @@ fn a_demo_run_outside_the_repository_says_where_the_data_is_and_creates_nothing(
     );
     let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
     assert!(left.is_empty(), "the failed run left {left:?} behind");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -74,7 +70,6 @@ fn a_timing_run_outside_the_repository_says_where_to_run_it() {
     );
     assert!(err.contains(&dir.display().to_string()), "{err}");
     assert!(err.contains("repository root"), "{err}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -144,7 +139,6 @@ fn a_missing_input_file_is_named_and_its_cause_said_once() {
         1,
         "the cause should be said once: {err}"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -195,7 +189,6 @@ fn an_output_path_of_the_wrong_kind_is_refused_before_the_work() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(dir.join("new").join("ball.json").is_file());
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -232,7 +225,6 @@ fn a_model_of_the_wrong_kind_or_dimension_in_the_model_directory_is_named() {
         err.contains("\"ball_dynamics\", expected \"dynamical_system\""),
         "{err}"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -339,7 +331,6 @@ fn an_unstable_ds_relabelled_gmr_drives_no_arm_unless_allowed_and_never_the_real
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("running the uncertified DS"), "no warning: {err}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -374,7 +365,6 @@ fn a_model_file_that_is_not_a_regular_file_is_refused_without_reading_it() {
         err.contains("more than the 67108864-byte limit of a model file (64 MiB)"),
         "{err}"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -597,5 +587,4 @@ fn a_robot_description_file_is_the_robot_of_the_run_and_a_bad_one_is_refused_by_
         assert!(err.contains(says), "{name}: {err}");
         assert!(err.contains(name), "{name}: the file is not named: {err}");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -8,7 +8,6 @@ mod common;
 #[test]
 fn demo_out_writes_the_trials_the_summary_and_plots_with_the_predicted_ball_paths() {
     let dir = common::scratch("demo-out");
-    let _ = std::fs::remove_dir_all(&dir);
     let out = common::catchds()
         .args([
             "demo",
@@ -58,5 +57,4 @@ fn demo_out_writes_the_trials_the_summary_and_plots_with_the_predicted_ball_path
         orange >= 3,
         "{orange} orange strokes: the legend's and at least one per view"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -9,7 +9,7 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 const INSTALLED_BIN: &str = "/opt/catchds/target/release/catchds";
 
@@ -137,7 +137,7 @@ fn systemd_analyze_finds_nothing_to_say_about_the_units() {
     let out = std::process::Command::new("systemd-analyze")
         .args(["verify", "--man=no"])
         .args(&files)
-        .current_dir(Path::new(&dir))
+        .current_dir(&dir)
         .output()
         .unwrap();
     let said = String::from_utf8_lossy(&out.stderr);
@@ -145,5 +145,4 @@ fn systemd_analyze_finds_nothing_to_say_about_the_units() {
         out.status.success() && said.trim().is_empty(),
         "systemd-analyze verify: {said}"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }

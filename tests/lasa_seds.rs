@@ -3,6 +3,8 @@
 //! around them, converges; the model is certified; its accuracy stays near the
 //! unconstrained GMR of the same K; a saved model loads back with identical predictions.
 
+mod common;
+
 use std::path::PathBuf;
 
 use catchds_controller::learning::Demos;
@@ -59,8 +61,7 @@ fn seds_converges_everywhere_on_lasa_shapes() {
 fn trained_lasa_model_survives_save_and_load() {
     let demos = shape("GShape");
     let (ds, rep) = fit(&demos, &SedsParams::default()).expect("fits");
-    let dir = std::env::temp_dir().join(format!("catchds-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let dir = common::scratch("lasa-seds");
     let path = dir.join("gshape.json");
     save_ds(&ds, Some(rep), &path).expect("saves");
     let back = load_ds(&path).expect("loads");
@@ -69,5 +70,4 @@ fn trained_lasa_model_survives_save_and_load() {
             assert_eq!(ds.velocity(x), back.velocity(x));
         }
     }
-    std::fs::remove_dir_all(&dir).ok();
 }

@@ -172,6 +172,25 @@ fn client_args(endpoint: &str) -> Vec<&str> {
     vec!["--zenoh-config", "deploy/client.json5", "--connect", endpoint]
 }
 
+/// `catchds demo --attach` of `trials` throws over the router at `endpoint`, with `extra`.
+fn attached_throws(endpoint: &str, trials: &str, extra: &[&str]) -> Vec<String> {
+    let head = [
+        "demo",
+        "--scenario",
+        "throw",
+        "--trials",
+        trials,
+        "--log",
+        "warn",
+        "--attach",
+    ];
+    head.iter()
+        .chain(extra)
+        .chain(&client_args(endpoint))
+        .map(|s| s.to_string())
+        .collect()
+}
+
 fn spawn_router(test: &str, port: u16) -> Proc {
     let listen = format!("tcp/127.0.0.1:{port}");
     let router = Proc::spawn(
@@ -391,20 +410,7 @@ fn the_controller_service_survives_the_physics_service_restarting() {
     let mut d = Deployment::start("restart");
     // A long attached run, killed (SIGKILL: a crash, no goodbye) in the middle of its
     // fourth trial or so.
-    let mut args: Vec<String> = [
-        "demo",
-        "--scenario",
-        "throw",
-        "--trials",
-        "1000",
-        "--log",
-        "warn",
-        "--attach",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    args.extend(client_args(&d.endpoint).iter().map(|s| s.to_string()));
+    let args = attached_throws(&d.endpoint, "1000", &[]);
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     let first = Proc::spawn("restart", "demo-1", &args);
     let physics = d.physics.as_mut().unwrap();
@@ -447,26 +453,8 @@ fn a_demo_that_loses_the_physics_runs_the_trial_again_or_keeps_what_it_completed
     let dir = PathBuf::from(TMP).join(format!("recover-{}", std::process::id()));
     let demo = |d: &Deployment, name: &str, trials: &str, recover: &str| {
         let out = dir.join(name);
-        let mut args: Vec<String> = [
-            "demo",
-            "--scenario",
-            "throw",
-            "--trials",
-            trials,
-            "--log",
-            "warn",
-            "--attach",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        args.extend([
-            "--recover-s".into(),
-            recover.into(),
-            "--out".into(),
-            out.display().to_string(),
-        ]);
-        args.extend(client_args(&d.endpoint).iter().map(|s| s.to_string()));
+        let out_dir = out.display().to_string();
+        let args = attached_throws(&d.endpoint, trials, &["--recover-s", recover, "--out", &out_dir]);
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         (Proc::spawn("recover", name, &args), out)
     };

@@ -4,6 +4,8 @@
 //! do (throws partly out of reach, a ball rolling off a slope through the workspace, a
 //! ball bouncing on a wire that never reaches the ground).
 
+mod common;
+
 use catchds_controller::arm::{ReachConfig, ReachModel};
 use catchds_physics::ball::{BallState, rk4_flight};
 use catchds_physics::{
@@ -145,8 +147,7 @@ fn out_of_range_values_are_refused_naming_the_field() {
 
 #[test]
 fn load_names_the_scenario_after_the_file_and_errors_name_the_file() {
-    let dir = std::env::temp_dir().join(format!("catchds-scenario-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("scenario-test");
     let good = dir.join("gentle_wire.toml");
     std::fs::write(&good, "[scene]\nkind = \"wire\"\namplitude_m = [0.01, 0.02]\n").unwrap();
     let s = Scenario::load(&good).unwrap();
@@ -164,7 +165,6 @@ fn load_names_the_scenario_after_the_file_and_errors_name_the_file() {
         Err(e @ ScenarioError::File { .. }) => assert!(e.to_string().contains("missing.toml"), "{e}"),
         other => panic!("{other:?}"),
     }
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -39,7 +39,6 @@ fn shipped_throws_are_reproducible_from_their_seed() {
         std::fs::read(&out).expect("written") == shipped,
         "data/throws.csv differs from `record throws --seed 2010`"
     );
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -83,7 +82,6 @@ fn slope_and_wire_motions_are_recorded_with_their_scene_contacts() {
         );
         assert!(model.exists());
     }
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -135,5 +133,4 @@ fn the_shipped_rolls_reproduce_and_train_the_slopes_surface_and_free_flight_has_
         "{said}"
     );
     assert!(!none.exists());
-    std::fs::remove_dir_all(&dir).ok();
 }

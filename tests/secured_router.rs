@@ -167,5 +167,4 @@ fn the_secured_router_admits_listed_users_and_keeps_observers_from_driving_the_a
             "the observer posed as a service: {names:?}"
         );
     });
-    std::fs::remove_dir_all(&work).unwrap();
 }

@@ -25,7 +25,6 @@ fn shipped_demonstrations_are_reproducible_from_their_seed() {
         made == shipped,
         "data/catch_demos.csv differs from `record demos --seed 2010`"
     );
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -67,7 +66,6 @@ fn fig3_arrives_on_time_with_timing_and_late_without() {
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let svg = std::fs::read_to_string(dir.join("fig3.svg")).expect("fig3.svg");
     assert!(svg.contains("<svg") && svg.matches("<polyline").count() >= 7 * 4);
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -90,5 +88,4 @@ fn bad_input_is_refused_with_a_clear_message() {
         .expect("runs");
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--count"));
-    std::fs::remove_dir_all(&dir).ok();
 }

@@ -95,9 +95,10 @@ struct Rig {
     session: zenoh::Session,
     endpoint: String,
     listen: String,
-    dir: PathBuf,
     states: Arc<Mutex<Vec<(Instant, JointState)>>>,
     _states_sub: zenoh::pubsub::Subscriber<()>,
+    /// Last: removed after the processes that write into it are gone.
+    dir: common::Scratch,
 }
 
 impl Rig {
@@ -516,7 +517,7 @@ fn the_catcher_tracks_reaches_and_closes_over_yarp() {
     let (balls, _balls_sub) =
         record::<BallObservation>(&rig.session, keys::ball_observation(&RobotName::hardware()));
     let (endpoint, listen) = (rig.endpoint.clone(), rig.listen.clone());
-    let dir = rig.dir.clone();
+    let dir = rig.dir.to_path_buf();
     let mut controller = Proc::spawn(
         &dir,
         "controller",

@@ -397,10 +397,14 @@ mod tests {
         assert!((p.rotation - r).abs().max() < 1e-6, "{}", p.rotation);
     }
 
+    /// The default arm with its three torso joints free.
+    fn free_torso() -> ArmKinematics {
+        ArmKinematics::new(&ArmDescription::default().with_torso(TorsoLock::free())).expect("valid")
+    }
+
     #[test]
     fn fk_rotation_is_orthonormal_and_matches_jacobian_pose() {
-        let kin =
-            ArmKinematics::new(&ArmDescription::default().with_torso(TorsoLock::free())).expect("valid");
+        let kin = free_torso();
         let mut rng = Rng::new(3);
         let mut jac = Jacobian::zeros();
         for _ in 0..100 {
@@ -415,8 +419,7 @@ mod tests {
 
     #[test]
     fn jacobian_matches_finite_differences() {
-        let kin =
-            ArmKinematics::new(&ArmDescription::default().with_torso(TorsoLock::free())).expect("valid");
+        let kin = free_torso();
         let mut rng = Rng::new(11);
         let mut jac = Jacobian::zeros();
         let h = 1e-6;

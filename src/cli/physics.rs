@@ -180,15 +180,18 @@ fn read_commands(path: &Path) -> anyhow::Result<Vec<(f64, [f64; BOARD_DOF])>> {
 /// time, whose trace (about 600 bytes per control period) is about 100 MB.
 const MAX_SIMULATED_S: f64 = 3600.0;
 
+/// Checks a simulated duration given as `flag`: positive, finite, at most [`MAX_SIMULATED_S`].
+fn simulated_seconds(flag: &str, s: f64) -> anyhow::Result<()> {
+    if !(s.is_finite() && s > 0.0 && s <= MAX_SIMULATED_S) {
+        bail!("{flag} {s}: give a positive number of seconds, at most {MAX_SIMULATED_S}");
+    }
+    Ok(())
+}
+
 /// Runs `catchds sim`.
 pub fn sim(args: SimArgs, arm: &Robot) -> anyhow::Result<()> {
     let scenario = load_scenario(&args.scenario)?;
-    if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= MAX_SIMULATED_S) {
-        bail!(
-            "--duration {}: give a positive number of seconds, at most {MAX_SIMULATED_S}",
-            args.duration
-        );
-    }
+    simulated_seconds("--duration", args.duration)?;
     let commands = match &args.command_file {
         Some(p) => read_commands(p)?,
         None => Vec::new(),
@@ -283,12 +286,7 @@ struct BenchPhysicsReport {
 /// Runs `catchds bench physics`.
 pub fn bench_physics(args: BenchPhysicsArgs, arm: &Robot) -> anyhow::Result<()> {
     let scenario = load_scenario(&args.scenario)?;
-    if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= MAX_SIMULATED_S) {
-        bail!(
-            "--seconds {}: give a positive number of seconds, at most {MAX_SIMULATED_S}",
-            args.seconds
-        );
-    }
+    simulated_seconds("--seconds", args.seconds)?;
     let report = catchds_physics::bench::bench_scenario(arm, &scenario, args.seed, args.seconds)?;
     let parts = if args.breakdown {
         catchds_physics::bench::bench_breakdown(arm, args.seconds)?

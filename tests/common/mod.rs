@@ -14,11 +14,48 @@ pub fn catchds() -> Command {
     c
 }
 
-/// A fresh scratch directory under the system temp dir, unique to this process.
-pub fn scratch(name: &str) -> PathBuf {
+/// A fresh, empty scratch directory under the system temp dir, unique to this process.
+///
+/// It is removed when the value is dropped, unless the test is failing: then it stays for a
+/// look, and its path is on stderr.
+pub fn scratch(name: &str) -> Scratch {
     let dir = std::env::temp_dir().join(format!("catchds-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
+    Scratch(dir)
+}
+
+/// A test's scratch directory (see [`scratch`]); it derefs to its path.
+#[derive(Debug)]
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::path::Path> for Scratch {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for Scratch {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for a look: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 /// A TCP port of 127.0.0.1 that is free right now.
