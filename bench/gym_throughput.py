@@ -1,7 +1,10 @@
-"""Throughput of the gym bridge from a separate Python process.
+"""Throughput of the gym env: in this process (the native module), and from a separate
+Python process to a `catchds gym` server.
 
-Starts `catchds gym` (release binary preferred; or use --connect to measure a running
-server), then measures, on the same server in the same run:
+First the in-process rows: 1 env and the vector env at each size, with the Rust env's own
+time beside (the same `timing` the server reports) and the overhead per step beyond it.
+Then starts `catchds gym` (release binary preferred; or use --connect to measure a running
+server; --no-zenoh skips this part) and measures, on the same server in the same run:
 
 - **1 env** (`CatchEnv.step` one query per step): Python steps/s, the Rust-side time per
   step that the server reports (`physics_us`: the 20 physics steps; `env_us`: everything
@@ -18,8 +21,8 @@ server), then measures, on the same server in the same run:
   env-step − `env_us` / (threads the server used) (what is left after perfectly parallel
   env work).
 
-Steps and resets are timed apart: a reset builds a new physics world (several ms), so the
-"with resets" column depends on how long episodes last (zero actions: the throw scene's
+Steps and resets are timed apart (a reset copies a settled world and sets the scene up), so
+the "with resets" column depends on how long episodes last (zero actions: the throw scene's
 ball lands after ~1.4 s = 70 steps).
 
     python bench/gym_throughput.py                 # starts target/release/catchds gym
@@ -46,9 +49,8 @@ import catchds.testing  # noqa: E402
 from catchds.testing import GymServer  # noqa: E402
 
 
-def single(endpoint: str, steps: int, env_id: str) -> dict[str, Any]:
-    """One env, one query per step."""
-    env = catchds.CatchEnv(connect=endpoint, env_id=env_id)
+def single(env: catchds.CatchEnv, steps: int) -> dict[str, Any]:
+    """One env, one request per step (a query to a server, or a call in this process)."""
     action = np.zeros(16, np.float32)
     env.reset(seed=1)
     for _ in range(50):  # warm up (queriers, caches)
@@ -184,9 +186,9 @@ def os_floor(n: int = 5000) -> dict[str, Any]:
     return {"pingpong_us": pingpong(False), "pingpong_us_one_cpu": pingpong(True)}
 
 
-def vector(endpoint: str, n: int, batches: int, threads: int) -> dict[str, Any]:
-    """n envs, one batch query per step (autoreset inside the batch)."""
-    vec = catchds.CatchVectorEnv(num_envs=n, connect=endpoint)
+def vector(vec: catchds.CatchVectorEnv, batches: int, threads: int) -> dict[str, Any]:
+    """n envs, one batch per step (autoreset inside the batch)."""
+    n = vec.num_envs
     actions = np.zeros((n, 16), np.float32)
     vec.reset(seed=1)
     for _ in range(10):
@@ -224,64 +226,85 @@ def main() -> None:
     p.add_argument("--env-steps", type=int, default=6400, help="env-steps per vector size")
     p.add_argument("--threads", type=int, default=2, help="the server's --threads")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--no-zenoh", action="store_true", help="only the in-process rows")
     a = p.parse_args()
     sizes = [int(s) for s in a.envs.split(",")]
-    server = None
-    if a.connect:
-        endpoint = a.connect
-    else:
-        server = GymServer(
-            envs=max(sizes + [1]) + 1,
-            args=["--no-expert", "--threads", str(a.threads), "--idle-timeout", "600"],
-            prefer="release",
-        ).start()
-        endpoint = server.endpoint
-    try:
-        one = single(endpoint, a.steps, str(max(sizes + [1])))
-        floor = zenoh_floor(one["env_us_per_step"], min(a.steps, 2000))
-        floor.update(os_floor())
-        rows = []
-        for n in sizes:
-            r = vector(endpoint, n, max(20, a.env_steps // n), a.threads)
-            # Both include the resets (autoreset inside the batch; reset() for the single env).
-            r["ratio_to_single"] = r["env_steps_per_s"] / one["steps_per_s_with_resets"]
-            rows.append(r)
-    finally:
-        if server is not None:
-            server.stop()
-    out = {
-        "binary": str(server.binary) if server else None,
+    # In this process: the native module, no server.
+    local = single(catchds.CatchEnv(), a.steps)
+    local_rows = []
+    for n in sizes:
+        r = vector(catchds.CatchVectorEnv(num_envs=n, threads=a.threads), max(20, a.env_steps // n), a.threads)
+        r["ratio_to_single"] = r["env_steps_per_s"] / local["steps_per_s_with_resets"]
+        local_rows.append(r)
+    out: dict[str, Any] = {
         "cpus": os.cpu_count(),
         "load_avg": os.getloadavg(),
-        "single": one,
-        "zenoh_floor": floor,
-        "vector": rows,
+        "in_process": {"single": local, "vector": local_rows},
     }
+    if not a.no_zenoh:
+        server = None
+        if a.connect:
+            endpoint = a.connect
+        else:
+            server = GymServer(
+                envs=max(sizes + [1]) + 1,
+                args=["--no-expert", "--threads", str(a.threads), "--idle-timeout", "600"],
+                prefer="release",
+            ).start()
+            endpoint = server.endpoint
+        try:
+            one = single(catchds.CatchEnv(connect=endpoint, env_id=str(max(sizes + [1]))), a.steps)
+            floor = zenoh_floor(one["env_us_per_step"], min(a.steps, 2000))
+            floor.update(os_floor())
+            rows = []
+            for n in sizes:
+                r = vector(catchds.CatchVectorEnv(num_envs=n, connect=endpoint), max(20, a.env_steps // n), a.threads)
+                # Both include the resets (autoreset inside the batch; reset() for the single env).
+                r["ratio_to_single"] = r["env_steps_per_s"] / one["steps_per_s_with_resets"]
+                rows.append(r)
+        finally:
+            if server is not None:
+                server.stop()
+        one["overhead_to_floor"] = one["overhead_us_per_step"] / floor["overhead_us_per_query"]
+        out.update(
+            {
+                "binary": str(server.binary) if server else None,
+                "zenoh": {"single": one, "vector": rows},
+                "zenoh_floor": floor,
+            }
+        )
     if a.json:
         print(json.dumps(out, indent=2))
         return
-    print(
-        f"1 env: {one['steps_per_s']:.0f} steps/s ({one['steps_per_s_with_resets']:.0f} with resets, "
-        f"{one['reset_ms']:.1f} ms per reset); per step {one['wall_us_per_step']:.0f} us wall = "
-        f"{one['env_us_per_step']:.0f} us Rust env ({one['physics_us_per_step']:.0f} physics) + "
-        f"{one['overhead_us_per_step']:.0f} us bridge overhead"
-    )
-    print(
-        f"peer (plain Python zenoh queryable busy {floor['busy_us']:.0f} us): {floor['wall_us_per_query']:.0f} us "
-        f"per query = {floor['overhead_us_per_query']:.0f} us Zenoh + OS floor on this machine"
-    )
-    print(
-        f"OS floor: a 1-byte ping-pong between two processes takes {floor['pingpong_us']:.0f} us "
-        f"({floor['pingpong_us_one_cpu']:.0f} us with both on one CPU)"
-    )
-    print(f"{'envs':>5} {'env-steps/s':>12} {'x 1 env':>9} {'wall us/es':>11} {'rust us/es':>11} {'overhead us/es':>15}")
-    for r in rows:
+
+    def table(one: dict[str, Any], rows: list[dict[str, Any]], what: str) -> None:
         print(
-            f"{r['envs']:>5} {r['env_steps_per_s']:>12.0f} {r['ratio_to_single']:>9.2f} "
-            f"{r['wall_us_per_env_step']:>11.1f} {r['env_us_per_env_step']:>11.1f} {r['overhead_us_per_env_step']:>15.1f}"
+            f"{what}, 1 env: {one['steps_per_s']:.0f} steps/s ({one['steps_per_s_with_resets']:.0f} with resets, "
+            f"{one['reset_ms']:.2f} ms per reset); per step {one['wall_us_per_step']:.1f} us wall = "
+            f"{one['env_us_per_step']:.1f} us Rust env ({one['physics_us_per_step']:.1f} physics) + "
+            f"{one['overhead_us_per_step']:.1f} us overhead"
+        )
+        print(f"{'envs':>5} {'env-steps/s':>12} {'x 1 env':>9} {'wall us/es':>11} {'rust us/es':>11} {'overhead us/es':>15}")
+        for r in rows:
+            print(
+                f"{r['envs']:>5} {r['env_steps_per_s']:>12.0f} {r['ratio_to_single']:>9.2f} "
+                f"{r['wall_us_per_env_step']:>11.1f} {r['env_us_per_env_step']:>11.1f} {r['overhead_us_per_env_step']:>15.1f}"
+            )
+
+    table(out["in_process"]["single"], out["in_process"]["vector"], "in process")
+    if "zenoh" in out:
+        one, floor = out["zenoh"]["single"], out["zenoh_floor"]
+        table(one, out["zenoh"]["vector"], "over Zenoh")
+        print(
+            f"peer (plain Python zenoh queryable busy {floor['busy_us']:.0f} us): {floor['wall_us_per_query']:.0f} us "
+            f"per query = {floor['overhead_us_per_query']:.0f} us Zenoh + OS floor on this machine; the bridge's "
+            f"overhead is {one['overhead_to_floor']:.2f}x that floor"
+        )
+        print(
+            f"OS floor: a 1-byte ping-pong between two processes takes {floor['pingpong_us']:.0f} us "
+            f"({floor['pingpong_us_one_cpu']:.0f} us with both on one CPU)"
         )
     print(f"(load average {out['load_avg'][0]:.2f} on {out['cpus']} cpus)")
-
 
 if __name__ == "__main__":
     main()

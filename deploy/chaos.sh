@@ -14,5 +14,5 @@
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 PY=$ROOT/target/venv/bin/python
-[[ -x $PY ]] || { echo "chaos.sh: no venv at $ROOT/target/venv: run \`make venv\` first" >&2; exit 2; }
+[[ -x $PY ]] || { echo "chaos.sh: no venv at $ROOT/target/venv: run \`make venv native\` first" >&2; exit 2; }
 exec "$PY" "$ROOT/deploy/chaos.py" "$@"

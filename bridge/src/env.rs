@@ -25,7 +25,7 @@ use std::time::Instant;
 
 use catchds_controller::catching::Catcher;
 use catchds_physics::scenario::Scenario;
-use catchds_physics::sim::Sim;
+use catchds_physics::sim::{SettledWorlds, Sim};
 use catchds_physics::world::{CONTROL_DT_S, PhysicsError, panic_message};
 use catchds_robot::{BOARD_DOF, Robot};
 use catchds_schemas::PROTOCOL_VERSION;
@@ -163,12 +163,14 @@ impl EnvContext {
         &self.robot
     }
 
-    /// The catcher every env's expert copies.
+    /// The catcher every env's expert copies (the `keys` backend's).
+    #[cfg(feature = "zenoh")]
     pub(crate) fn expert_prototype(&self) -> Option<&Catcher> {
         self.expert.as_ref()
     }
 
-    /// The action mapper every env copies.
+    /// The action mapper every env copies (the `keys` backend's).
+    #[cfg(feature = "zenoh")]
     pub(crate) fn mapper(&self) -> &ActionMapper {
         &self.mapper
     }
@@ -252,6 +254,9 @@ pub struct CatchEnv {
     expert: Option<Expert>,
     balls: Vec<BallObservation>,
     states: Vec<JointState>,
+    /// The settled worlds each reset copies (a reset builds no world but the first of its
+    /// world configuration).
+    worlds: SettledWorlds,
     /// The next step panics (tests of the panic paths).
     #[cfg(test)]
     panic_next_step: bool,
@@ -271,6 +276,7 @@ impl CatchEnv {
             next_seed,
             balls: Vec::with_capacity(16),
             states: Vec::with_capacity(16),
+            worlds: SettledWorlds::new(&ctx.robot),
             ctx,
 
             #[cfg(test)]
@@ -398,7 +404,7 @@ impl CatchEnv {
             return Err(EnvError::NoExpert);
         }
         let seed = params.seed.unwrap_or(self.next_seed);
-        let sim = Sim::new(&self.ctx.robot, scenario, seed)?;
+        let sim = Sim::from_settled(&mut self.worlds, scenario, seed)?;
         let physics_us = started.elapsed().as_secs_f64() * 1e6;
         self.next_seed = seed.wrapping_add(1);
         self.scenario = name.clone();

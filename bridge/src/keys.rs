@@ -41,7 +41,8 @@ use zenoh::query::Query;
 use crate::action::ActionMapper;
 use crate::env::{EnvContext, EnvError};
 use crate::expert::Expert;
-use crate::server::{ServerStats, SpecParts, StartError, build_spec, payload};
+use crate::host::{ServerStats, SpecParts, StartError, build_spec};
+use crate::server::payload;
 use catchds_schemas::gym::{
     ActionMode, EnvStatus, GymInfo, GymReset, GymStep, Released, ResetParams, Timing, Transition,
 };
@@ -423,7 +424,7 @@ pub async fn run(
     cfg: KeysConfig,
     shutdown: impl Future<Output = ()>,
 ) -> Result<ServerStats, StartError> {
-    crate::server::check_idle_timeout(cfg.idle_timeout_s)?;
+    crate::host::check_idle_timeout(cfg.idle_timeout_s)?;
     let robot = cfg.robot.clone();
     tokio::pin!(shutdown);
     let (inputs, mut commands) = declare_robot_keys(session, &robot).await?;

@@ -50,6 +50,7 @@ pub mod hand;
 pub mod scenario;
 pub mod scene;
 pub mod sensors;
+#[cfg(feature = "zenoh")]
 pub mod service;
 pub mod sim;
 pub mod world;
@@ -60,7 +61,7 @@ pub use config::{BallConfig, ConfigError, HandConfig, MotorConfig, WorldConfig};
 pub use scenario::{EpisodeConfig, Scenario, ScenarioError, Scene, SlopeScene, ThrowScene, WireScene};
 pub use scene::{SceneInit, SlopeLayout, ThrowInit, WireMotion};
 pub use sensors::SensorConfig;
-pub use sim::{EpisodeEnd, SCENE_STREAM, SENSOR_STREAM, Sim};
+pub use sim::{EpisodeEnd, SCENE_STREAM, SENSOR_STREAM, SettledWorlds, Sim};
 pub use world::{
     CONTROL_DT_S, HandContact, HandPart, JointReading, PHYSICS_DT_S, PhysicsError, STEPS_PER_CONTROL,
     TOUCH_DISTANCE_M, World,

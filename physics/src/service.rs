@@ -69,7 +69,7 @@ use zenoh::Session;
 use zenoh::query::Query;
 
 use crate::scenario::Scenario;
-use crate::sim::Sim;
+use crate::sim::{SettledWorlds, Sim};
 use crate::world::PhysicsError;
 
 /// How simulated time advances.
@@ -244,6 +244,8 @@ struct PendingStep {
 struct Node {
     cfg: ServiceConfig,
     scenarios: BTreeMap<String, Scenario>,
+    /// The settled worlds each reset copies.
+    worlds: SettledWorlds,
     sim: Sim,
     episode: u64,
     /// The command in force (what the arm is driven to).
@@ -276,11 +278,13 @@ impl Node {
             scenarios.insert(s.name.clone(), s.clone());
         }
         scenarios.insert(cfg.scenario.name.clone(), cfg.scenario.clone());
-        let sim = Sim::new(&cfg.arm, &cfg.scenario, cfg.seed)?;
+        let mut worlds = SettledWorlds::new(&cfg.arm);
+        let sim = Sim::from_settled(&mut worlds, &cfg.scenario, cfg.seed)?;
         let command = sim.hold_command();
         Ok(Self {
             cfg,
             scenarios,
+            worlds,
             sim,
             episode: 1,
             command,
@@ -314,7 +318,7 @@ impl Node {
                 ),
             ));
         };
-        let sim = Sim::new(&self.cfg.arm, s, seed)
+        let sim = Sim::from_settled(&mut self.worlds, s, seed)
             .map_err(|e| ServiceError::new(ErrorKind::Fault, e.to_string()))?;
         self.sim = sim;
         self.episode += 1;

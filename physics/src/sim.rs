@@ -39,6 +39,14 @@
 //! A `Sim` is a pure function of its scenario, its seed and the commands it is given: the
 //! world is built fresh, the scene draws from stream 1 of `Rng::new(seed)`
 //! ([`SCENE_STREAM`]) and the sensors from stream 2 ([`SENSOR_STREAM`]).
+//!
+//! # Resets without a rebuild
+//! Most of a fresh world's cost is its settle (the arm holding its rest posture for
+//! [`crate::WorldConfig::settle_s`], 500 steps by default), and the settled world does not
+//! depend on the seed or the scene. [`SettledWorlds`] keeps one settled world per world
+//! configuration and [`Sim::from_settled`] starts each episode from a copy of it: the same
+//! episode, bit for bit, as [`Sim::new`]'s (a test compares their traces), for the cost of a
+//! copy and the scene's set-up.
 //! [`Sim::write_trace_row`] prints floats with Rust's shortest round-trip `{}`, so identical
 //! bits give identical bytes.
 
@@ -157,12 +165,78 @@ pub struct Sim {
     outcome: Option<EpisodeEnd>,
 }
 
+/// Settled worlds of one robot, one per world configuration (at most [`SettledWorlds::KEPT`],
+/// the oldest dropped first), from which [`Sim::from_settled`] copies each episode's world.
+///
+/// ```
+/// use catchds_physics::{Scenario, SettledWorlds, Sim};
+/// let robot = catchds_robot::Robot::default();
+/// let throw = Scenario::builtin("throw").unwrap();
+/// let mut worlds = SettledWorlds::new(&robot);
+/// let fresh = Sim::new(&robot, &throw, 7).unwrap();
+/// let copied = Sim::from_settled(&mut worlds, &throw, 7).unwrap();
+/// assert_eq!(fresh.true_ball(), copied.true_ball());
+/// ```
+#[derive(Clone)]
+pub struct SettledWorlds {
+    robot: Robot,
+    worlds: Vec<World>,
+}
+
+impl SettledWorlds {
+    /// How many world configurations are kept.
+    pub const KEPT: usize = 8;
+
+    /// None yet, for `robot`.
+    pub fn new(robot: &Robot) -> Self {
+        SettledWorlds {
+            robot: robot.clone(),
+            worlds: Vec::new(),
+        }
+    }
+
+    /// The robot of the worlds.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// A copy of the settled world for `config`, built with [`World::new`] on first use.
+    pub fn world(&mut self, config: crate::WorldConfig) -> Result<World, PhysicsError> {
+        if let Some(w) = self.worlds.iter().find(|w| *w.config() == config) {
+            return Ok(w.clone());
+        }
+        let world = World::new(&self.robot, config)?;
+        if self.worlds.len() == Self::KEPT {
+            self.worlds.remove(0);
+        }
+        self.worlds.push(world.clone());
+        Ok(world)
+    }
+}
+
 impl Sim {
     /// Validates `scenario`, builds a fresh world for `robot` from it, draws the scene from
     /// `seed` and places the ball; the episode clock starts at 0.
     pub fn new(robot: &Robot, scenario: &Scenario, seed: u64) -> Result<Sim, PhysicsError> {
         scenario.validate()?;
-        let mut world = World::new(robot, scenario.world)?;
+        Self::in_world(World::new(robot, scenario.world)?, scenario, seed)
+    }
+
+    /// [`Sim::new`] for `worlds`' robot, in a copy of the settled world `worlds` keeps for
+    /// the scenario's world configuration (built on its first use): the same episode, without
+    /// the settle.
+    pub fn from_settled(
+        worlds: &mut SettledWorlds,
+        scenario: &Scenario,
+        seed: u64,
+    ) -> Result<Sim, PhysicsError> {
+        scenario.validate()?;
+        Self::in_world(worlds.world(scenario.world)?, scenario, seed)
+    }
+
+    /// The episode of `scenario` and `seed` in `world`, a settled world at t = 0.
+    fn in_world(mut world: World, scenario: &Scenario, seed: u64) -> Result<Sim, PhysicsError> {
+        let robot = world.robot().clone();
         let root = Rng::new(seed);
         let mut scene_rng = root.fork(SCENE_STREAM);
         let scene = SceneRuntime::build(&scenario.scene, &mut world, &mut scene_rng)?;

@@ -2,21 +2,32 @@
 //! Determinism: the same scenario, seed and commands give
 //! byte-identical traces, over 10 seeds of every built-in scene.
 
-use catchds_physics::{Scenario, Sim};
+use catchds_physics::{Scenario, SettledWorlds, Sim};
 use catchds_robot::Robot;
 
 /// 1.5 s of `scenario` from `seed` with the hold command, the CSV trace of every period,
 /// plus the observations and the outcome, as text.
 fn trace(scenario: &Scenario, seed: u64) -> String {
-    let mut sim = Sim::new(&Robot::default(), scenario, seed).unwrap();
+    let sim = Sim::new(&Robot::default(), scenario, seed).unwrap();
     let hold = sim.hold_command();
+    run(sim, 75, |_| hold)
+}
+
+/// `periods` control periods of `sim` with `command(period)`: the CSV trace of every period,
+/// the joint states and ball observations, and the outcome, as text.
+fn run(mut sim: Sim, periods: usize, command: impl Fn(usize) -> [f64; 16]) -> String {
     let mut out = sim.trace_header();
     out.push('\n');
     let mut obs = Vec::new();
-    for _ in 0..75 {
-        sim.step_control(&hold).unwrap();
+    let mut states = Vec::new();
+    for k in 0..periods {
+        sim.step_control(&command(k)).unwrap();
         sim.write_trace_row(&mut out);
         sim.drain_ball_observations(&mut obs);
+        sim.drain_joint_states(&mut states);
+    }
+    for j in &states {
+        out.push_str(&format!("state,{},{:?},{:?}\n", j.stamp_s, j.q, j.qdot));
     }
     for o in &obs {
         out.push_str(&format!(
@@ -46,6 +57,61 @@ fn ten_seeds_of_every_scene_give_byte_identical_traces() {
             );
         }
     }
+}
+
+/// The arm swinging through ±0.3 rad on four joints around the hold posture, the hand
+/// closing from 1 s on: contacts, a moving multibody and waking fingers, not a still arm.
+fn swing(hold: [f64; 16]) -> impl Fn(usize) -> [f64; 16] {
+    move |k| {
+        let t = k as f64 * 0.02;
+        let mut c = hold;
+        for (i, phase) in [(0, 0.0), (1, 1.0), (3, 2.0), (4, 3.0)] {
+            c[i] += 0.3 * (2.0 * t + phase).sin();
+        }
+        if t >= 1.0 {
+            for q in &mut c[8..] {
+                *q += 0.8;
+            }
+        }
+        c
+    }
+}
+
+#[test]
+fn an_episode_in_a_copied_settled_world_is_the_fresh_worlds_bit_for_bit() {
+    let robot = Robot::default();
+    // One cache across scenes and seeds: the copies must not change what is kept.
+    let mut worlds = SettledWorlds::new(&robot);
+    for round in 0..2 {
+        for name in Scenario::builtin_names() {
+            let s = Scenario::builtin(name).unwrap();
+            for seed in [0, 1, 7] {
+                let fresh = Sim::new(&robot, &s, seed).unwrap();
+                let hold = fresh.hold_command();
+                let want = run(fresh, 150, swing(hold));
+                let copied = Sim::from_settled(&mut worlds, &s, seed).unwrap();
+                let got = run(copied, 150, swing(hold));
+                assert!(
+                    got == want,
+                    "{name}, seed {seed}, round {round}: the copied world's episode differs"
+                );
+            }
+        }
+    }
+    // A scenario with another world configuration gets its own settled world.
+    let mut heavy = Scenario::builtin("throw").unwrap();
+    heavy.world.gravity_m_s2 = 12.0;
+    let fresh = Sim::new(&robot, &heavy, 3).unwrap();
+    let hold = fresh.hold_command();
+    let want = run(fresh, 50, swing(hold));
+    assert_eq!(
+        run(
+            Sim::from_settled(&mut worlds, &heavy, 3).unwrap(),
+            50,
+            swing(hold)
+        ),
+        want
+    );
 }
 
 #[test]

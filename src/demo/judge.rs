@@ -5,7 +5,7 @@ use catchds_controller::arm::{IkConfig, IkSolver, ReachConfig, ReachModel};
 use catchds_controller::catching::{CatchConfig, CatchPlanner};
 use catchds_controller::object::PathPoint;
 use catchds_physics::scenario::Scenario;
-use catchds_physics::sim::Sim;
+use catchds_physics::sim::{SettledWorlds, Sim};
 use catchds_robot::Robot;
 use catchds_robot::kinematics::ArmKinematics;
 
@@ -29,7 +29,8 @@ const JUDGE_IK_ATTEMPTS: usize = 200;
 
 /// Judges catchability on the true path.
 pub struct Judge {
-    robot: Robot,
+    /// The settled worlds each replay copies (shared by the threads that judge).
+    worlds: std::sync::Mutex<SettledWorlds>,
     kin: ArmKinematics,
     reach: ReachModel,
     ik: IkSolver,
@@ -43,7 +44,7 @@ impl Judge {
         let reach = ReachModel::build(&kin, &ReachConfig::default())?;
         let ik = IkSolver::new(kin.clone(), IkConfig::default())?;
         Ok(Self {
-            robot: robot.clone(),
+            worlds: std::sync::Mutex::new(SettledWorlds::new(robot)),
             kin,
             reach,
             ik,
@@ -53,7 +54,10 @@ impl Judge {
 
     /// Replays `scenario` with `seed` at rest and judges the true path.
     pub fn truth(&self, scenario: &Scenario, seed: u64) -> anyhow::Result<Truth> {
-        let mut sim = Sim::new(&self.robot, scenario, seed)?;
+        let mut sim = {
+            let mut worlds = self.worlds.lock().unwrap_or_else(|e| e.into_inner());
+            Sim::from_settled(&mut worlds, scenario, seed)?
+        };
         let hold = sim.hold_command();
         let periods = (scenario.max_duration_s() / catchds_physics::CONTROL_DT_S).ceil() as usize;
         let ground = scenario.world.ground_z_m + scenario.world.ball.radius_m + 0.005;

@@ -1,21 +1,23 @@
-"""catchds: the Python client of ``catchds gym`` (an iCub learns to catch a ball; the env
-server runs the physics over Zenoh, on this machine or another).
+"""catchds: the gymnasium env of catchds (an iCub learns to catch a ball). The envs run in
+this process (the Rust envs, through the native module ``catchds._native``), or on a
+``catchds gym`` server on this machine or another, over Zenoh.
 
 Importing the package registers ``catchds/ICubCatch-v0`` with gymnasium::
 
     import gymnasium as gym
     import catchds
 
-    env = gym.make("catchds/ICubCatch-v0", connect="tcp/127.0.0.1:7447")
-    vec = gym.make_vec("catchds/ICubCatch-v0", num_envs=8, vectorization_mode="vector_entry_point",
-                       connect="tcp/127.0.0.1:7447")
+    env = gym.make("catchds/ICubCatch-v0")                                # in this process
+    vec = gym.make_vec("catchds/ICubCatch-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    remote = gym.make("catchds/ICubCatch-v0", connect="tcp/127.0.0.1:7447")  # a server
 """
 
 from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from ._client import PROTOCOL_VERSION, Client, client
+from ._client import PROTOCOL_VERSION, Client, InProcess, client
+from ._native import __version__
 from .env import ACTION_MODES, CatchEnv, CheckedEnv
 from .errors import (
     BadRequestError,
@@ -58,6 +60,7 @@ __all__ = [
     "CatchVectorEnv",
     "CatchdsError",
     "Client",
+    "InProcess",
     "EnvInUseError",
     "InvalidActionError",
     "InvalidArgumentError",
@@ -69,5 +72,6 @@ __all__ = [
     "UnknownEnvError",
     "UnknownScenarioError",
     "WrongModeError",
+    "__version__",
     "client",
 ]

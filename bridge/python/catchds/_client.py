@@ -1,5 +1,8 @@
-"""The wire side of the client: one Zenoh session per process and endpoint, the catchds gym
-keys, MessagePack encoding, and typed errors.
+"""The wire side of the client: the catchds gym keys, MessagePack encoding, typed errors, and
+the two transports that answer them: one Zenoh session per process and endpoint to a
+``catchds gym`` server (:class:`Client`), or the envs inside this process
+(:class:`InProcess`, the native module ``catchds._native``), which answer a request with the
+same bytes a server would.
 
 Keys (the same as the Rust ``catchds_schemas::keys``):
 
@@ -245,6 +248,95 @@ class Client:
         if self.alive_envs(0.5):
             raise UnknownEnvError(f"{key}: nothing answers this key on {self.where}; check the env id")
         raise ServerNotFoundError(f"{key}: no catchds gym server answers on {self.where}")
+
+
+class InProcess:
+    """The envs of one in-process host (``catchds._native.Host``: the Rust envs of
+    ``catchds gym``, no server, no network), behind the same ``query`` as :class:`Client`.
+
+    Args:
+        envs: How many envs (ids ``"0"`` .. ``str(envs - 1)``).
+        scenario: Scenario of resets that name none (``throw``, ``slope``, ``wire`` or a TOML
+            file), as ``catchds gym --scenario``.
+        threads: OS threads a batch is spread over (default: the CPUs of this machine).
+        models: A model directory (as ``catchds gym --models``): the envs get the catcher
+            as their expert. Without one, ``expert`` and the ``residual`` mode are refused.
+    """
+
+    where = "this process"
+
+    def __init__(
+        self,
+        envs: int = 1,
+        scenario: str | None = None,
+        threads: int | None = None,
+        models: str | os.PathLike[str] | None = None,
+    ) -> None:
+        from . import _native
+
+        try:
+            self.host = _native.Host(
+                envs=int(envs),
+                scenario=scenario or "throw",
+                threads=int(threads or os.cpu_count() or 1),
+                models=None if models is None else str(models),
+            )
+        except ValueError as e:
+            raise InvalidArgumentError(str(e)) from e
+        self.endpoints: list[str] = []
+        self.closed = False
+        self._verbs = {"reset": self.host.reset, "step": self.host.step}
+
+    def close(self) -> None:
+        """Drops nothing: the envs go with this object."""
+        self.closed = True
+
+    def alive_envs(self, timeout: float = 1.0) -> list[str]:
+        """The env ids."""
+        return list(self.host.env_ids())
+
+    def wait_for_env(self, env: str, timeout: float) -> None:
+        """Raises :class:`UnknownEnvError` unless ``env`` is one of this host's envs."""
+        ids = self.host.env_ids()
+        if env not in ids:
+            raise UnknownEnvError(f"the in-process envs are {', '.join(ids)}: there is no env {env!r}")
+
+    def release(self, env: str, client_id: int, timeout: float) -> None:
+        """Gives env ``env`` back (errors are swallowed, as :meth:`Client.release` does)."""
+        msg = reset_message(client_id, reset_params(None, None, "joint", False), release=True)
+        try:
+            self.query(key_reset(env), pack(msg), timeout)
+        except Exception:  # noqa: BLE001 - see the docstring
+            pass
+
+    def query(self, key: str, payload: bytes | None, timeout: float) -> Any:
+        """Answers the request a server would answer on ``key``: the decoded reply, or the
+        typed error."""
+        if key == KEY_BATCH:
+            ok, body = self.host.batch(payload or b"")
+        else:
+            _, _, env, verb = key.split("/", 3)
+            if verb == "spec":
+                ok, body = self.host.spec(env)
+            else:
+                ok, body = self._verbs[verb](env, payload or b"")
+        if ok:
+            return unpack(body)
+        err = unpack(body)
+        raise service_error(str(err["kind"]), str(err["message"]))
+
+
+def transport(
+    connect: str | Sequence[str] | None,
+    zenoh_config: str | os.PathLike[str] | None,
+    **in_process: Any,
+) -> Client | InProcess:
+    """The server at ``connect`` and/or ``zenoh_config`` (the process's shared
+    :class:`Client`), or, with neither, envs of their own in this process
+    (:class:`InProcess` with ``in_process``)."""
+    if connect is None and zenoh_config is None:
+        return InProcess(**in_process)
+    return client(connect, zenoh_config)
 
 
 _CLIENTS: dict[tuple[tuple[str, ...], str | None], Client] = {}

@@ -78,7 +78,9 @@ def info_of(raw: dict[str, Any]) -> dict[str, Any]:
 
 
 class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
-    """The iCub catching a ball, served by ``catchds gym`` (any machine, over Zenoh).
+    """The iCub catching a ball: in this process (the default), or served by ``catchds gym``
+    on any machine, over Zenoh (with ``connect`` or ``zenoh_config``). Both give the same
+    spaces, observations, rewards and infos for the same seeds and actions.
 
     One step is one 20 ms control period of the server's physics (20 physics steps at
     1 kHz). Observation: 16 joint positions and 16 velocities, the latest ball observation,
@@ -88,9 +90,10 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
     limit.
 
     Args:
-        connect: Zenoh endpoint(s) of the server, e.g. ``"tcp/127.0.0.1:7447"``.
+        connect: Zenoh endpoint(s) of the server, e.g. ``"tcp/127.0.0.1:7447"``; with
+            neither this nor ``zenoh_config`` the env runs in this process.
         zenoh_config: A zenoh json5 configuration file (``connect`` adds to it).
-        env_id: Which env of the server (``"0"`` .. ``"N-1"``).
+        env_id: Which env of the server (``"0"`` .. ``"N-1"``; in-process: ``"0"``).
         action_mode: ``"joint"``, ``"task"`` or ``"residual"``.
         render_mode: ``None`` or ``"ansi"`` (a one-line text status).
         scenario: Scenario of the resets (``throw``, ``slope``, ``wire``); ``None`` keeps the
@@ -98,6 +101,8 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         expert: Put the catcher's action for the next step in ``info["expert_action"]``.
         timeout: Seconds to wait for the server and for each reply.
         client_id: The id the server knows this client by (default: one per process).
+        models: In-process only: a model directory (as ``catchds gym --models``) whose
+            catcher is the env's expert (``expert=True``, the ``residual`` mode).
     """
 
     metadata = {"render_modes": ["ansi"], "render_fps": 50}
@@ -113,6 +118,7 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         expert: bool = False,
         timeout: float = 10.0,
         client_id: int | None = None,
+        models: str | os.PathLike[str] | None = None,
     ) -> None:
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode {action_mode!r}: use one of {', '.join(ACTION_MODES)}")
@@ -125,7 +131,7 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         self.expert = bool(expert)
         self.timeout = float(timeout)
         self.client_id = _client.PROCESS_CLIENT_ID if client_id is None else int(client_id)
-        self._client = _client.client(connect, zenoh_config)
+        self._client = _client.transport(connect, zenoh_config, envs=1, scenario=scenario, models=models)
         self._client.wait_for_env(self.env_id, self.timeout)
         self.server_spec: dict[str, Any] = self.spec_query()
         self.observation_space = box(self.server_spec["observation"])

@@ -66,7 +66,9 @@ def batch_infos(n: int, idx: np.ndarray, cols: dict[str, list[Any]]) -> dict[str
 
 
 class CatchVectorEnv(VectorEnv):
-    """``num_envs`` envs of a ``catchds gym`` server as one ``gymnasium.vector.VectorEnv``.
+    """``num_envs`` envs as one ``gymnasium.vector.VectorEnv``: in this process, stepped in
+    Rust on a thread pool with the GIL released (the default), or those of a ``catchds gym``
+    server (with ``connect`` or ``zenoh_config``), one batch query per step.
 
     Autoreset: ``AutoresetMode.NEXT_STEP`` (gymnasium's default): the step after an env
     terminated or truncated resets it (its action is ignored, its reward is 0) inside the
@@ -75,7 +77,8 @@ class CatchVectorEnv(VectorEnv):
 
     Args:
         num_envs: How many envs (ignored if ``env_ids`` is given).
-        connect: Zenoh endpoint(s) of the server.
+        connect: Zenoh endpoint(s) of the server; with neither this nor ``zenoh_config``
+            the envs run in this process.
         zenoh_config: A zenoh json5 configuration file.
         env_ids: The server's env ids to use (default ``"0"`` .. ``str(num_envs - 1)``).
         action_mode: ``"joint"``, ``"task"`` or ``"residual"``.
@@ -83,6 +86,8 @@ class CatchVectorEnv(VectorEnv):
         expert: Put the catcher's actions in ``infos["expert_action"]``.
         timeout: Seconds to wait for the server and for each reply.
         client_id: The id the server knows this client by (default: one per process).
+        threads: In-process only: OS threads a step is spread over (default: the CPUs).
+        models: In-process only: a model directory whose catcher is the envs' expert.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -99,6 +104,8 @@ class CatchVectorEnv(VectorEnv):
         timeout: float = 30.0,
         client_id: int | None = None,
         render_mode: str | None = None,
+        threads: int | None = None,
+        models: str | os.PathLike[str] | None = None,
     ) -> None:
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode {action_mode!r}: use one of {', '.join(ACTION_MODES)}")
@@ -115,7 +122,14 @@ class CatchVectorEnv(VectorEnv):
         self.timeout = float(timeout)
         self.render_mode = None
         self.client_id = _client.PROCESS_CLIENT_ID if client_id is None else int(client_id)
-        self._client = _client.client(connect, zenoh_config)
+        self._client = _client.transport(
+            connect,
+            zenoh_config,
+            envs=max(int(e) for e in ids) + 1 if all(e.isdigit() for e in ids) else len(ids),
+            scenario=scenario,
+            threads=threads,
+            models=models,
+        )
         for e in ids:
             self._client.wait_for_env(e, self.timeout)
         self.server_spec: dict[str, Any] = self._client.query(_client.key_spec(ids[0]), None, self.timeout)

@@ -353,7 +353,7 @@ impl World {
             drag_k: config.ball.drag_per_mass(),
             config,
             params,
-            pipeline: PhysicsPipeline::new(),
+            pipeline: super::Workspace(PhysicsPipeline::new()),
             islands: IslandManager::new(),
             broad_phase: BroadPhaseBvh::new(),
             narrow_phase: NarrowPhase::new(),

@@ -238,12 +238,13 @@ impl HandContact {
 /// let q = world.joint_state().q_rad;
 /// assert!((q[3] - hold[3]).abs() < 0.01); // the elbow holds its angle under gravity
 /// ```
+#[derive(Clone)]
 pub struct World {
     robot: Robot,
     config: WorldConfig,
     gravity: Vector,
     params: IntegrationParameters,
-    pipeline: PhysicsPipeline,
+    pipeline: Workspace,
     islands: IslandManager,
     broad_phase: BroadPhaseBvh,
     narrow_phase: NarrowPhase,
@@ -278,6 +279,18 @@ pub struct World {
     drag_k: f64,
     steps: u64,
     fault: Option<PhysicsError>,
+}
+
+/// Rapier's pipeline: the buffers a step fills and reads within the step, and the record of
+/// the bodies the last step quarantined. A copy of a world gets a fresh one: nothing of an
+/// earlier step carries into the next through it (a test compares a copied world's steps with
+/// the original's, bit for bit).
+struct Workspace(PhysicsPipeline);
+
+impl Clone for Workspace {
+    fn clone(&self) -> Self {
+        Workspace(PhysicsPipeline::new())
+    }
 }
 
 /// The message of a caught panic (`catch_unwind`'s payload): its text, or "(no message)".
@@ -418,7 +431,7 @@ impl World {
     fn non_finite_state(&self) -> Option<String> {
         // Rapier 0.36 contains non-finite state itself: the body is rolled back, zeroed and
         // disabled ("quarantined"). For us that is a fault all the same.
-        let quarantine = self.pipeline.quarantine();
+        let quarantine = self.pipeline.0.quarantine();
         if !quarantine.is_empty() {
             let names: Vec<String> = quarantine
                 .bodies()
@@ -522,7 +535,7 @@ impl World {
             let f = drag_acceleration(self.drag_k, &v) * self.config.ball.mass_kg;
             ball.add_force(to_vec(&f), true);
         }
-        self.pipeline.step(
+        self.pipeline.0.step(
             self.gravity,
             &self.params,
             &mut self.islands,

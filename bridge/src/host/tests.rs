@@ -2,12 +2,12 @@ use super::*;
 use catchds_physics::scenario::Scenario;
 use catchds_schemas::gym::{BatchItem, GymStep, ResetParams};
 
-fn shared(envs: usize) -> Shared {
+fn shared(envs: usize) -> EnvHost {
     shared_idle(envs, ServerConfig::default().idle_timeout_s)
 }
 
 /// `envs` envs on the throw scene, an idle client's reclaimed after `idle_timeout_s`.
-fn shared_idle(envs: usize, idle_timeout_s: f64) -> Shared {
+fn shared_idle(envs: usize, idle_timeout_s: f64) -> EnvHost {
     let ctx = EnvContext::new(
         &catchds_robot::Robot::default(),
         Scenario::builtin("throw").unwrap(),
@@ -21,10 +21,10 @@ fn shared_idle(envs: usize, idle_timeout_s: f64) -> Shared {
         idle_timeout_s,
         ..ServerConfig::default()
     };
-    Shared::new(Arc::new(ctx), cfg)
+    EnvHost::new(Arc::new(ctx), cfg)
 }
 
-fn batch(s: &Shared, items: Vec<BatchItem>) -> Result<BatchReply, ServiceError> {
+fn batch(s: &EnvHost, items: Vec<BatchItem>) -> Result<BatchReply, ServiceError> {
     let req = BatchStep {
         version: PROTOCOL_VERSION,
         client: 1,

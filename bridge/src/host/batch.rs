@@ -3,8 +3,10 @@
 
 use super::*;
 
-impl Shared {
-    pub(super) fn batch(&self, bytes: &[u8], started: Instant) -> Result<Vec<u8>, ServiceError> {
+impl EnvHost {
+    /// Answers a [`BatchStep`] (encoded in `bytes`): the encoded [`BatchReply`], or why
+    /// the whole batch was refused (then no item ran).
+    pub fn batch(&self, bytes: &[u8], started: Instant) -> Result<Vec<u8>, ServiceError> {
         let req = codec::decode::<BatchStep>(bytes).map_err(|e| self.refused(bad_request(e)))?;
         let order = self.batch_order(&req.items)?;
         let mut guards: Vec<(usize, MutexGuard<'_, SlotState>)> =

@@ -1,0 +1,188 @@
+"""The env in this process (the native module ``catchds._native``) against a real
+``catchds gym`` server: the same spec, and the same observations, rewards, flags and infos
+bit for bit for the same seeds and actions, single and vector, expert included; gymnasium's
+checker with no warnings; typed errors; and ``import catchds`` without the binary."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import warnings
+from collections.abc import Iterator
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import catchds
+from catchds import _client
+from catchds.testing import GymServer, repo_root
+
+MODELS = str(repo_root() / "target" / "models")
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[GymServer]:
+    # The server trains target/models if they are missing: the in-process expert loads them.
+    with GymServer(envs=4, args=["--seed", "0"]) as s:
+        yield s
+
+
+def episode_log(env: Any, seed: int, scenario: str, acts: np.ndarray, expert: bool = False) -> list[Any]:
+    """Every transition of one episode (and the next reset), exactly as the env gave it."""
+    obs, info = env.reset(seed=seed, options={"scenario": scenario, "expert": expert})
+    log: list[Any] = [(obs.tobytes(), info)]
+    for a in acts:
+        if expert:
+            a = info["expert_action"]
+        obs, r, term, trunc, info = env.step(a)
+        log.append((obs.tobytes(), float(r), bool(term), bool(trunc), info))
+        if term or trunc:
+            break
+    return log
+
+
+def same_info(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    if a.keys() != b.keys():
+        return False
+    for k in a:
+        if isinstance(a[k], np.ndarray):
+            if a[k].tobytes() != b[k].tobytes():
+                return False
+        elif a[k] != b[k]:
+            return False
+    return True
+
+
+def same_log(a: list[Any], b: list[Any]) -> bool:
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b):
+        if len(x) != len(y) or not same_info(x[-1], y[-1]) or x[:-1] != y[:-1]:
+            return False
+    return True
+
+
+def test_neither_connect_nor_config_is_the_env_in_this_process(server: GymServer) -> None:
+    local = gym.make(catchds.ENV_ID)
+    remote = gym.make(catchds.ENV_ID, connect=server.endpoint, env_id="1")
+    assert isinstance(local.unwrapped._client, _client.InProcess)
+    assert isinstance(remote.unwrapped._client, _client.Client)
+    a, b = local.unwrapped.server_spec, remote.unwrapped.server_spec
+    for k in ("observation", "actions", "reward", "control_dt_s", "scenarios", "max_episode_steps"):
+        assert a[k] == b[k], k
+    assert local.observation_space == remote.observation_space
+    assert local.action_space == remote.action_space
+    local.close()
+    remote.close()
+
+
+def test_the_same_seeds_and_actions_give_the_same_transitions_bit_for_bit(server: GymServer) -> None:
+    local = catchds.CatchEnv()
+    remote = catchds.CatchEnv(connect=server.endpoint, env_id="0")
+    rng = np.random.default_rng(5)
+    compared = 0
+    for scenario in ("throw", "slope", "wire"):
+        for seed in (1, 2, 9):
+            acts = rng.uniform(-1, 1, size=(120, 16)).astype(np.float32)
+            want = episode_log(remote, seed, scenario, acts)
+            got = episode_log(local, seed, scenario, acts)
+            assert same_log(got, want), f"{scenario} seed {seed}: the in-process episode differs"
+            compared += len(got)
+    assert compared > 9 * 20
+    local.close()
+    remote.close()
+
+
+def test_the_expert_is_the_servers_too(server: GymServer) -> None:
+    local = catchds.CatchEnv(models=MODELS)
+    remote = catchds.CatchEnv(connect=server.endpoint, env_id="2")
+    none = np.zeros((400, 16), np.float32)
+    want = episode_log(remote, 4, "throw", none, expert=True)
+    got = episode_log(local, 4, "throw", none, expert=True)
+    assert "expert_action" in got[0][-1]
+    assert same_log(got, want)
+    local.close()
+    remote.close()
+
+
+def test_the_vector_env_in_this_process_steps_as_its_single_envs() -> None:
+    # The batch, spread over two threads, against one in-process env per seed.
+    n = 4
+    vec = gym.make_vec(catchds.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", threads=2)
+    assert isinstance(vec.unwrapped, catchds.CatchVectorEnv)
+    assert isinstance(vec.unwrapped._client, _client.InProcess)
+    singles = [catchds.CatchEnv() for _ in range(n)]
+    obs, _ = vec.reset(seed=[10 + i for i in range(n)])
+    for i, e in enumerate(singles):
+        o, _ = e.reset(seed=10 + i)
+        assert o.tobytes() == obs[i].tobytes()
+    acts = np.random.default_rng(2).uniform(-1, 1, size=(60, n, 16)).astype(np.float32)
+    live = set(range(n))  # an env that ended autoresets from a drawn seed: compared no further
+    compared = 0
+    for a in acts:
+        obs, rew, term, trunc, _ = vec.step(a)
+        for i in sorted(live):
+            o, r, te, tr, _ = singles[i].step(a[i])
+            assert o.tobytes() == obs[i].tobytes(), f"env {i}"
+            assert (r, te, tr) == (rew[i], term[i], trunc[i]), f"env {i}"
+            compared += 1
+            if te or tr:
+                live.discard(i)
+    assert compared >= n * 20
+    vec.close()
+    for e in singles:
+        e.close()
+
+
+def test_check_env_passes_in_process_with_no_warnings() -> None:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        env = gym.make(catchds.ENV_ID, render_mode="ansi")
+        check_env(env.unwrapped)
+        env.reset(seed=3)
+        text = env.render()
+        env.close()
+    assert [str(w.message) for w in caught] == []
+    assert isinstance(text, str) and "seed 3" in text
+
+
+def test_bad_input_in_process_gets_the_servers_typed_errors() -> None:
+    env = catchds.CatchEnv()
+    with pytest.raises(catchds.WrongModeError):
+        env.step(np.zeros(16, np.float32))
+    env.reset(seed=1)
+    with pytest.raises(catchds.InvalidActionError):
+        env.step(np.full(16, np.nan, np.float32))
+    with pytest.raises(catchds.UnknownScenarioError):
+        env.reset(seed=1, options={"scenario": "moon"})
+    with pytest.raises(catchds.WrongModeError):
+        env.reset(seed=1, options={"expert": True})  # no models given
+    # Nothing already accepted is lost: the episode goes on.
+    obs, _, _, _, info = env.step(np.zeros(16, np.float32))
+    assert obs.shape == (38,) and info["steps"] == 1
+    with pytest.raises(catchds.UnknownEnvError):
+        catchds.CatchEnv(env_id="3")
+    with pytest.raises(catchds.InvalidArgumentError):
+        catchds.CatchEnv(scenario="/nonexistent/scene.toml")
+    with pytest.raises(catchds.InvalidArgumentError):
+        catchds.CatchEnv(models="/nonexistent/models")
+    env.close()
+
+
+def test_import_and_version_need_no_binary(tmp_path: Any) -> None:
+    env = {k: v for k, v in os.environ.items() if k != "CATCHDS_BIN"}
+    env["PATH"] = os.path.dirname(sys.executable)
+    out = subprocess.run(
+        [sys.executable, "-c", "import catchds; print(catchds.__version__); catchds.CatchEnv().reset(seed=1)"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "0.1.0"
