@@ -26,7 +26,7 @@ $(VENV)/.installed: scripts/requirements.txt
 
 # The Python package's native module (bridge/python/native, PyO3 + maturin, release build)
 # into the venv, editable; rebuilt when the Rust it links changes.
-NATIVE_SRC := $(shell find bridge/src bridge/python/native physics/src robot/src schemas/src controller/src -name '*.rs' -o -name Cargo.toml) Cargo.lock bridge/python/pyproject.toml
+NATIVE_SRC := $(shell find bridge physics robot schemas controller -path bridge/python/catchds -prune -o \( -name '*.rs' -o -name '*.toml' \) -print) Cargo.toml Cargo.lock .cargo/config.toml
 native: $(VENV)/.native
 $(VENV)/.native: $(VENV)/.installed $(NATIVE_SRC)
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check --no-deps -e ./bridge/python

@@ -34,6 +34,19 @@ fn refused(args: &[&str], want: &str) {
     assert!(!err.contains(".rs:"), "{args:?}: a source location in: {err}");
 }
 
+/// A scratch directory with an empty `models/` in it, and that directory's path.
+fn with_models(name: &str) -> (common::Scratch, PathBuf) {
+    let dir = scratch(name);
+    let models = dir.join("models");
+    std::fs::create_dir_all(&models).unwrap();
+    (dir, models)
+}
+
+/// Runs `catchds ARGS` in `cwd`, expects it to fail, and returns its error text.
+fn fails_in(cwd: &Path, args: &[&str]) -> String {
+    failed_with(&catchds(cwd).args(args).output().unwrap())
+}
+
 fn failed_with(out: &Output) -> String {
     assert!(!out.status.success(), "expected a failure, got {:?}", out.status);
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
@@ -44,11 +57,7 @@ fn failed_with(out: &Output) -> String {
 #[test]
 fn a_demo_run_outside_the_repository_says_where_the_data_is_and_creates_nothing() {
     let dir = scratch("outside");
-    let out = catchds(&dir)
-        .args(["demo", "--trials", "1", "--log", "error"])
-        .output()
-        .unwrap();
-    let err = failed_with(&out);
+    let err = fails_in(&dir, &["demo", "--trials", "1", "--log", "error"]);
     assert!(err.contains("data/catch_demos.csv"), "{err}");
     assert!(err.contains("repository root"), "{err}");
     assert!(
@@ -116,22 +125,17 @@ fn durations_no_clock_can_hold_are_refused_before_anything_starts() {
 
 #[test]
 fn a_model_directory_that_is_a_file_is_refused() {
-    let out = catchds(&repo())
-        .args(["demo", "--trials", "1", "--log", "error", "--models", "README.md"])
-        .output()
-        .unwrap();
-    let err = failed_with(&out);
+    let err = fails_in(
+        &repo(),
+        &["demo", "--trials", "1", "--log", "error", "--models", "README.md"],
+    );
     assert!(err.contains("--models README.md: not a directory"), "{err}");
 }
 
 #[test]
 fn a_missing_input_file_is_named_and_its_cause_said_once() {
     let dir = scratch("missing");
-    let out = catchds(&dir)
-        .args(["train", "ds", "--demos", "nosuch.csv", "--out", "m.json"])
-        .output()
-        .unwrap();
-    let err = failed_with(&out);
+    let err = fails_in(&dir, &["train", "ds", "--demos", "nosuch.csv", "--out", "m.json"]);
     assert!(err.contains("nosuch.csv"), "{err}");
     let cause = "(os error 2)";
     assert_eq!(
@@ -143,11 +147,7 @@ fn a_missing_input_file_is_named_and_its_cause_said_once() {
 
 #[test]
 fn an_unknown_scene_lists_what_the_demo_takes() {
-    let out = catchds(&repo())
-        .args(["demo", "--scenario", "nosuch", "--trials", "1"])
-        .output()
-        .unwrap();
-    let err = failed_with(&out);
+    let err = fails_in(&repo(), &["demo", "--scenario", "nosuch", "--trials", "1"]);
     for word in ["nosuch", "throw", "slope", "wire", "all", ".toml"] {
         assert!(err.contains(word), "`{word}` missing from: {err}");
     }
@@ -174,11 +174,7 @@ fn an_output_path_of_the_wrong_kind_is_refused_before_the_work() {
         "the demo trained models before refusing its --out"
     );
 
-    let out = catchds(&dir)
-        .args(["sim", "--trace", ".", "--duration", "1"])
-        .output()
-        .unwrap();
-    let err = failed_with(&out);
+    let err = fails_in(&dir, &["sim", "--trace", ".", "--duration", "1"]);
     assert!(err.contains("--trace .: a directory, not a file"), "{err}");
 
     // A fit's missing output directory is made, as `train ds` makes its own.
@@ -193,9 +189,7 @@ fn an_output_path_of_the_wrong_kind_is_refused_before_the_work() {
 
 #[test]
 fn a_model_of_the_wrong_kind_or_dimension_in_the_model_directory_is_named() {
-    let dir = scratch("kinds");
-    let models = dir.join("models");
-    std::fs::create_dir_all(&models).unwrap();
+    let (dir, models) = with_models("kinds");
     // A 2-D DS, trained from the shipped example, where the catcher's 7-D one belongs.
     let ds2 = dir.join("ds2.json");
     let out = catchds(&repo())
@@ -229,14 +223,21 @@ fn a_model_of_the_wrong_kind_or_dimension_in_the_model_directory_is_named() {
 
 #[test]
 fn zenoh_errors_name_the_flag_and_not_zenoh_source_lines() {
-    refused(
-        &["status", "--connect", "notanendpoint"],
-        "--connect notanendpoint: not a zenoh endpoint",
-    );
-    refused(
-        &["status", "--zenoh-config", "/nonexistent/z.json5"],
-        "reading zenoh configuration /nonexistent/z.json5",
-    );
+    let flags = [
+        (
+            "--connect",
+            "notanendpoint",
+            "--connect notanendpoint: not a zenoh endpoint",
+        ),
+        (
+            "--zenoh-config",
+            "/nonexistent/z.json5",
+            "reading zenoh configuration /nonexistent/z.json5",
+        ),
+    ];
+    for (flag, value, want) in flags {
+        refused(&["status", flag, value], want);
+    }
 }
 
 /// A 7-D SEDS DS written by `catchds train ds` into `dir`, then every Aₖ negated (the
@@ -285,9 +286,7 @@ fn unstable_ds_relabelled_gmr(dir: &Path) -> PathBuf {
 
 #[test]
 fn an_unstable_ds_relabelled_gmr_drives_no_arm_unless_allowed_and_never_the_real_one() {
-    let dir = scratch("uncertified");
-    let models = dir.join("models");
-    std::fs::create_dir_all(&models).unwrap();
+    let (dir, models) = with_models("uncertified");
     std::fs::copy(unstable_ds_relabelled_gmr(&dir), models.join("ds.json")).unwrap();
     let run = |args: &[&str]| {
         catchds(&repo())
@@ -335,9 +334,7 @@ fn an_unstable_ds_relabelled_gmr_drives_no_arm_unless_allowed_and_never_the_real
 
 #[test]
 fn a_model_file_that_is_not_a_regular_file_is_refused_without_reading_it() {
-    let dir = scratch("not-a-file");
-    let models = dir.join("models");
-    std::fs::create_dir_all(&models).unwrap();
+    let (_dir, models) = with_models("not-a-file");
     let ds = models.join("ds.json");
     let run = || {
         catchds(&repo())
@@ -391,8 +388,9 @@ fn negative_numbers_reach_the_flag_s_own_check_and_the_flag_is_named() {
 
 #[test]
 fn a_seed_range_past_2_64_is_refused_before_any_trial() {
-    let out = catchds(&repo())
-        .args([
+    let err = fails_in(
+        &repo(),
+        &[
             "demo",
             "--seed",
             "18446744073709551615",
@@ -400,10 +398,8 @@ fn a_seed_range_past_2_64_is_refused_before_any_trial() {
             "3",
             "--models",
             "README.md",
-        ])
-        .output()
-        .unwrap();
-    let err = failed_with(&out);
+        ],
+    );
     assert!(err.contains("the last seed would pass 2^64 - 1"), "{err}");
     assert!(err.contains("at most 18446744073709551613"), "{err}");
 }

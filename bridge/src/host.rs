@@ -7,7 +7,7 @@
 //! An env serves one client at a time: a reset claims it for the request's `client` id,
 //! and requests from other clients are refused (`unavailable`) until the holder releases it
 //! (a reset with `release`, which the Python client sends on `close()`) or sends nothing for
-//! [`ServerConfig::idle_timeout_s`] (default 60 s): then the env is reclaimed (its world is
+//! [`ServerConfig::idle_timeout_s`] (default 60 s): then the env is reclaimed (its episode is
 //! dropped) and any client may reset it. A client that vanishes mid-episode therefore holds
 //! its env for at most the idle timeout.
 //!
@@ -24,7 +24,7 @@
 //! envs have moved on, the item comes back as a truncated transition whose `info.reason`
 //! starts with "physics fault: " ("internal error: " for a panic; reward 0, the last
 //! observation), so that the other items' transitions are not lost with it. Either way the
-//! next reset rebuilds the env's world.
+//! next reset starts afresh from a copy of the settled world (`catchds_physics::SettledWorlds`).
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};

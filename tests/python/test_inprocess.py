@@ -173,6 +173,21 @@ def test_bad_input_in_process_gets_the_servers_typed_errors() -> None:
     env.close()
 
 
+def test_a_scenario_file_runs_in_process_under_its_name(tmp_path: Any) -> None:
+    scene = tmp_path / "gentle_wire.toml"
+    scene.write_text('[scene]\nkind = "wire"\namplitude_m = [0.01, 0.02]\n')
+    env = catchds.CatchEnv(scenario=str(scene))
+    _, info = env.reset(seed=2)
+    assert info["scenario"] == "gentle_wire"
+    _, _, _, _, info = env.step(np.zeros(16, np.float32))
+    assert info["scenario"] == "gentle_wire" and info["steps"] == 1
+    env.close()
+    with pytest.raises(catchds.InvalidArgumentError):
+        catchds.CatchVectorEnv(env_ids=["0", "2"])
+    with pytest.raises(catchds.InvalidArgumentError):
+        catchds.CatchEnv(connect="tcp/127.0.0.1:1", models=MODELS)
+
+
 def test_import_and_version_need_no_binary(tmp_path: Any) -> None:
     env = {k: v for k, v in os.environ.items() if k != "CATCHDS_BIN"}
     env["PATH"] = os.path.dirname(sys.executable)

@@ -136,7 +136,24 @@ def _config(connect: list[str], zenoh_config: str | os.PathLike[str] | None) -> 
     return config
 
 
-class Client:
+class Transport:
+    """What answers the gym keys: :class:`Client` (a server over Zenoh) or
+    :class:`InProcess`. Subclasses give ``query``."""
+
+    def query(self, key: str, payload: bytes | None, timeout: float) -> Any:
+        raise NotImplementedError
+
+    def release(self, env: str, client_id: int, timeout: float) -> None:
+        """Gives env ``env`` back (a ``GymReset`` with ``release``). Errors are swallowed: a
+        server may be gone, and its idle timeout frees the env anyway."""
+        msg = reset_message(client_id, reset_params(None, None, "joint", False), release=True)
+        try:
+            self.query(key_reset(env), pack(msg), timeout)
+        except Exception:  # noqa: BLE001 - see the docstring
+            pass
+
+
+class Client(Transport):
     """A Zenoh session to a catchds gym server, shared by every env of the process that uses
     the same endpoints (see :func:`client`)."""
 
@@ -217,15 +234,6 @@ class Client:
             f"start one with `catchds gym --listen {self.endpoints[0] if self.endpoints else 'tcp/0.0.0.0:7447'}`"
         )
 
-    def release(self, env: str, client_id: int, timeout: float) -> None:
-        """Gives env ``env`` back to the server (a ``GymReset`` with ``release``). Errors are
-        swallowed: the server may be gone, and its idle timeout frees the env anyway."""
-        msg = reset_message(client_id, reset_params(None, None, "joint", False), release=True)
-        try:
-            self.query(key_reset(env), pack(msg), timeout)
-        except Exception:  # noqa: BLE001 - see the docstring
-            pass
-
     def query(self, key: str, payload: bytes | None, timeout: float) -> Any:
         """Sends one query and returns the decoded reply, or raises the typed error."""
         started = time.monotonic()
@@ -250,7 +258,7 @@ class Client:
         raise ServerNotFoundError(f"{key}: no catchds gym server answers on {self.where}")
 
 
-class InProcess:
+class InProcess(Transport):
     """The envs of one in-process host (``catchds._native.Host``: the Rust envs of
     ``catchds gym``, no server, no network), behind the same ``query`` as :class:`Client`.
 
@@ -283,6 +291,8 @@ class InProcess:
             )
         except ValueError as e:
             raise InvalidArgumentError(str(e)) from e
+        #: The name resets go by for ``scenario`` (a TOML file's scenario is named after its stem).
+        self.scenario: str = self.host.scenario()
         self.endpoints: list[str] = []
         self.closed = False
         self._verbs = {"reset": self.host.reset, "step": self.host.step}
@@ -300,14 +310,6 @@ class InProcess:
         ids = self.host.env_ids()
         if env not in ids:
             raise UnknownEnvError(f"the in-process envs are {', '.join(ids)}: there is no env {env!r}")
-
-    def release(self, env: str, client_id: int, timeout: float) -> None:
-        """Gives env ``env`` back (errors are swallowed, as :meth:`Client.release` does)."""
-        msg = reset_message(client_id, reset_params(None, None, "joint", False), release=True)
-        try:
-            self.query(key_reset(env), pack(msg), timeout)
-        except Exception:  # noqa: BLE001 - see the docstring
-            pass
 
     def query(self, key: str, payload: bytes | None, timeout: float) -> Any:
         """Answers the request a server would answer on ``key``: the decoded reply, or the
@@ -336,6 +338,11 @@ def transport(
     (:class:`InProcess` with ``in_process``)."""
     if connect is None and zenoh_config is None:
         return InProcess(**in_process)
+    local = sorted(k for k in ("models", "threads") if in_process.get(k) is not None)
+    if local:
+        raise InvalidArgumentError(
+            f"{', '.join(local)}: in-process settings; a server has its own (catchds gym --models, --threads)"
+        )
     return client(connect, zenoh_config)
 
 

@@ -132,6 +132,8 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         self.timeout = float(timeout)
         self.client_id = _client.PROCESS_CLIENT_ID if client_id is None else int(client_id)
         self._client = _client.transport(connect, zenoh_config, envs=1, scenario=scenario, models=models)
+        if isinstance(self._client, _client.InProcess) and scenario is not None:
+            self.scenario = self._client.scenario  # a file's scenario goes by its name
         self._client.wait_for_env(self.env_id, self.timeout)
         self.server_spec: dict[str, Any] = self.spec_query()
         self.observation_space = box(self.server_spec["observation"])

@@ -122,14 +122,14 @@ class CatchVectorEnv(VectorEnv):
         self.timeout = float(timeout)
         self.render_mode = None
         self.client_id = _client.PROCESS_CLIENT_ID if client_id is None else int(client_id)
+        in_process = connect is None and zenoh_config is None
+        if in_process and env_ids is not None and ids != [str(i) for i in range(len(ids))]:
+            raise InvalidArgumentError(f"env_ids {ids}: the in-process envs are 0 .. N-1, in order")
         self._client = _client.transport(
-            connect,
-            zenoh_config,
-            envs=max(int(e) for e in ids) + 1 if all(e.isdigit() for e in ids) else len(ids),
-            scenario=scenario,
-            threads=threads,
-            models=models,
+            connect, zenoh_config, envs=len(ids), scenario=scenario, threads=threads, models=models
         )
+        if isinstance(self._client, _client.InProcess) and scenario is not None:
+            self.scenario = self._client.scenario  # a file's scenario goes by its name
         for e in ids:
             self._client.wait_for_env(e, self.timeout)
         self.server_spec: dict[str, Any] = self._client.query(_client.key_spec(ids[0]), None, self.timeout)

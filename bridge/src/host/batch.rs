@@ -160,7 +160,7 @@ impl EnvHost {
 
 /// Runs the admitted items on `threads` threads; each env's result at its item's index.
 ///
-/// A work queue: resets (a new world, several ms) first, then steps; each worker takes the
+/// A work queue: resets (a settled world copied and a scene set up, the longest items) first, then steps; each worker takes the
 /// next item, so one long reset does not leave the other core idle.
 fn run_batch(
     items: &[BatchItem],

@@ -80,6 +80,22 @@ impl Host {
     }
 }
 
+impl Host {
+    /// `request(host, index of env, when it arrived)`, run with the GIL released.
+    fn answer<'py>(
+        &self,
+        py: Python<'py>,
+        env: &str,
+        request: impl FnOnce(&EnvHost, usize, Instant) -> Result<Vec<u8>, ServiceError> + Send,
+    ) -> Reply<'py> {
+        let started = Instant::now();
+        let r = self
+            .index(env)
+            .and_then(|i| py.detach(|| request(&self.host, i, started)));
+        reply(py, r)
+    }
+}
+
 #[pymethods]
 impl Host {
     #[new]
@@ -117,26 +133,22 @@ impl Host {
 
     /// The `GymSpec` of env `env`.
     fn spec<'py>(&self, py: Python<'py>, env: &str) -> Reply<'py> {
-        let r = self.index(env).map(|i| self.host.spec(i));
-        reply(py, r)
+        self.answer(py, env, |host, i, _| Ok(host.spec(i)))
+    }
+
+    /// The name of the scenario of resets that name none (a file's is its stem).
+    fn scenario(&self) -> String {
+        self.host.context().default_scenario.clone()
     }
 
     /// Answers a `GymReset` for env `env`.
     fn reset<'py>(&self, py: Python<'py>, env: &str, request: PyBackedBytes) -> Reply<'py> {
-        let started = Instant::now();
-        let r = self
-            .index(env)
-            .and_then(|i| py.detach(|| self.host.reset(i, &request, started)));
-        reply(py, r)
+        self.answer(py, env, |host, i, started| host.reset(i, &request, started))
     }
 
     /// Answers a `GymStep` for env `env`.
     fn step<'py>(&self, py: Python<'py>, env: &str, request: PyBackedBytes) -> Reply<'py> {
-        let started = Instant::now();
-        let r = self
-            .index(env)
-            .and_then(|i| py.detach(|| self.host.step(i, &request, started)));
-        reply(py, r)
+        self.answer(py, env, |host, i, started| host.step(i, &request, started))
     }
 
     /// Answers a `BatchStep`.
