@@ -140,8 +140,17 @@ class Transport:
     """What answers the gym keys: :class:`Client` (a server over Zenoh) or
     :class:`InProcess`. Subclasses give ``query``."""
 
-    def query(self, key: str, payload: bytes | None, timeout: float) -> Any:
+    def send(self, key: str, payload: bytes | None, timeout: float) -> Any:
+        """Sends a request without waiting for its reply; :meth:`receive` takes the reply."""
         raise NotImplementedError
+
+    def receive(self, pending: Any) -> Any:
+        """The decoded reply of a :meth:`send`, or the typed error."""
+        raise NotImplementedError
+
+    def query(self, key: str, payload: bytes | None, timeout: float) -> Any:
+        """One request and its decoded reply, or the typed error."""
+        return self.receive(self.send(key, payload, timeout))
 
     def release(self, env: str, client_id: int, timeout: float) -> None:
         """Gives env ``env`` back (a ``GymReset`` with ``release``). Errors are swallowed: a
@@ -234,11 +243,16 @@ class Client(Transport):
             f"start one with `catchds gym --listen {self.endpoints[0] if self.endpoints else 'tcp/0.0.0.0:7447'}`"
         )
 
-    def query(self, key: str, payload: bytes | None, timeout: float) -> Any:
-        """Sends one query and returns the decoded reply, or raises the typed error."""
+    def send(self, key: str, payload: bytes | None, timeout: float) -> Any:
+        """Sends one query; the replies come in behind it (see :meth:`receive`)."""
         started = time.monotonic()
         querier = self._querier(key, timeout)
         replies = querier.get(payload=payload) if payload is not None else querier.get()
+        return key, timeout, started, replies
+
+    def receive(self, pending: Any) -> Any:
+        """The decoded reply of a :meth:`send`, or the typed error."""
+        key, timeout, started, replies = pending
         for reply in replies:
             ok = reply.ok
             if ok is not None:
@@ -311,9 +325,8 @@ class InProcess(Transport):
         if env not in ids:
             raise UnknownEnvError(f"the in-process envs are {', '.join(ids)}: there is no env {env!r}")
 
-    def query(self, key: str, payload: bytes | None, timeout: float) -> Any:
-        """Answers the request a server would answer on ``key``: the decoded reply, or the
-        typed error."""
+    def send(self, key: str, payload: bytes | None, timeout: float) -> Any:
+        """Answers the request a server would answer on ``key`` (at once, in this thread)."""
         if key == KEY_BATCH:
             ok, body = self.host.batch(payload or b"")
         else:
@@ -322,6 +335,11 @@ class InProcess(Transport):
                 ok, body = self.host.spec(env)
             else:
                 ok, body = self._verbs[verb](env, payload or b"")
+        return ok, body
+
+    def receive(self, pending: Any) -> Any:
+        """The decoded reply of a :meth:`send`, or the typed error."""
+        ok, body = pending
         if ok:
             return unpack(body)
         err = unpack(body)

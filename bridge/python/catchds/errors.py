@@ -21,6 +21,22 @@ class UnknownEnvError(CatchdsError, LookupError):
     """A gym server is reachable, but it has no env with that id."""
 
 
+class ServerLostError(CatchdsError, ConnectionError):
+    """One server of a :class:`catchds.CatchVectorEnv` spread over several stopped answering
+    mid-run. ``server`` names it, ``envs`` are the vector env's indices it held, and
+    ``partial`` is the step's (or reset's) result for every env: the other servers' envs
+    moved on as usual, the lost ones ended truncated with ``infos["reason"]`` starting
+    ``"server lost: "``. The vector env goes on with the other servers' envs; the lost ones
+    stay truncated."""
+
+    def __init__(self, server: str, envs: list[int], cause: str, partial: tuple | None = None) -> None:
+        super().__init__(f"server {server} lost (vector envs {envs}): {cause}")
+        self.server = server
+        self.envs = envs
+        self.cause = cause
+        self.partial = partial
+
+
 class InvalidArgumentError(CatchdsError, ValueError):
     """A bad argument caught before anything is sent: an env id that is not a key segment
     (1 to 64 of ``A-Z a-z 0-9 _ -``, so never ``*``), an unknown reset option."""

@@ -1,5 +1,6 @@
-"""``CatchVectorEnv``: many envs of one ``catchds gym`` server stepped by one batch query per
-step (``catchds/gym/batch/step``); the server spreads the batch over its cores."""
+"""``CatchVectorEnv``: many envs stepped by one batch per step (``catchds/gym/batch/step``):
+in this process, on one ``catchds gym`` server, or spread over several servers (one batch
+to each, all sent at once). Each host spreads its batch over its cores."""
 
 from __future__ import annotations
 
@@ -14,7 +15,30 @@ from gymnasium.vector.utils import batch_space
 
 from . import _client
 from .env import ACTION_MODES, action_box, box, check_action, check_seed
-from .errors import InvalidActionError, InvalidArgumentError, ProtocolError
+from .errors import (
+    InvalidActionError,
+    InvalidArgumentError,
+    ProtocolError,
+    QueryTimeoutError,
+    ServerLostError,
+    ServerNotFoundError,
+    UnknownEnvError,
+)
+
+#: What a lost server looks like from the client: no answer, nothing answering, no env.
+_LOST = (QueryTimeoutError, ServerNotFoundError, UnknownEnvError)
+
+
+class _Host:
+    """One host of a vector env's envs: a server (or this process), the vector indices it
+    holds and its env ids for them, and why it was lost, once it is."""
+
+    def __init__(self, where: str, transport: _client.Transport, index: list[int], env_ids: list[str]) -> None:
+        self.where = where
+        self.transport = transport
+        self.index = index
+        self.env_ids = env_ids
+        self.lost: str | None = None
 
 
 #: ``info`` columns that every item has, with their numpy dtypes (``scenario`` is a string).
@@ -78,7 +102,13 @@ class CatchVectorEnv(VectorEnv):
     Args:
         num_envs: How many envs (ignored if ``env_ids`` is given).
         connect: Zenoh endpoint(s) of the server; with neither this nor ``zenoh_config``
-            the envs run in this process.
+            (nor ``servers``) the envs run in this process.
+        servers: Several ``catchds gym`` servers, one endpoint each (each gets its own Zenoh
+            session, so their env ids may repeat). The envs are found by the servers'
+            liveliness tokens and taken in turn, one from each server, until there are
+            ``num_envs``; or ``env_ids`` lists ``(endpoint, env id)`` pairs. Each step
+            sends every server its batch at once. A server that stops answering raises
+            :class:`catchds.ServerLostError` naming it, and the other servers' envs go on.
         zenoh_config: A zenoh json5 configuration file.
         env_ids: The server's env ids to use (default ``"0"`` .. ``str(num_envs - 1)``).
         action_mode: ``"joint"``, ``"task"`` or ``"residual"``.
@@ -97,7 +127,7 @@ class CatchVectorEnv(VectorEnv):
         num_envs: int = 1,
         connect: str | Sequence[str] | None = None,
         zenoh_config: str | os.PathLike[str] | None = None,
-        env_ids: Sequence[str | int] | None = None,
+        env_ids: Sequence[str | int | tuple[str, str | int]] | None = None,
         action_mode: str = "joint",
         scenario: str | None = None,
         expert: bool = False,
@@ -106,33 +136,44 @@ class CatchVectorEnv(VectorEnv):
         render_mode: str | None = None,
         threads: int | None = None,
         models: str | os.PathLike[str] | None = None,
+        servers: Sequence[str] | None = None,
     ) -> None:
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode {action_mode!r}: use one of {', '.join(ACTION_MODES)}")
         if render_mode is not None:
             raise ValueError("CatchVectorEnv renders nothing: use render_mode=None")
-        ids = [_client.check_env_id(e) for e in env_ids] if env_ids is not None else [str(i) for i in range(num_envs)]
-        if not ids or len(set(ids)) != len(ids):
-            raise ValueError(f"env_ids {ids}: give at least one, each once")
-        self.env_ids = ids
-        self.num_envs = len(ids)
+        self.timeout = float(timeout)
+        if servers is not None:
+            if connect is not None or threads is not None or models is not None:
+                raise InvalidArgumentError("servers: give the endpoints there, not connect, threads or models")
+            self._hosts = self._spread(list(servers), zenoh_config, num_envs, env_ids)
+        else:
+            ids = [_client.check_env_id(e) for e in env_ids] if env_ids is not None else [str(i) for i in range(num_envs)]  # type: ignore[arg-type]
+            if not ids or len(set(ids)) != len(ids):
+                raise ValueError(f"env_ids {ids}: give at least one, each once")
+            in_process = connect is None and zenoh_config is None
+            if in_process and env_ids is not None and ids != [str(i) for i in range(len(ids))]:
+                raise InvalidArgumentError(f"env_ids {ids}: the in-process envs are 0 .. N-1, in order")
+            t = _client.transport(connect, zenoh_config, envs=len(ids), scenario=scenario, threads=threads, models=models)
+            if isinstance(t, _client.InProcess) and scenario is not None:
+                scenario = t.scenario  # a file's scenario goes by its name
+            for e in ids:
+                t.wait_for_env(e, self.timeout)
+            self._hosts = [_Host(t.where, t, list(range(len(ids))), ids)]
+        self.env_ids = [""] * sum(len(h.index) for h in self._hosts)
+        for h in self._hosts:
+            for i, e in zip(h.index, h.env_ids):
+                self.env_ids[i] = e
+        self._client = self._hosts[0].transport
+        self.num_envs = len(self.env_ids)
         self.action_mode = action_mode
         self.scenario = scenario
         self.expert = bool(expert)
-        self.timeout = float(timeout)
         self.render_mode = None
         self.client_id = _client.PROCESS_CLIENT_ID if client_id is None else int(client_id)
-        in_process = connect is None and zenoh_config is None
-        if in_process and env_ids is not None and ids != [str(i) for i in range(len(ids))]:
-            raise InvalidArgumentError(f"env_ids {ids}: the in-process envs are 0 .. N-1, in order")
-        self._client = _client.transport(
-            connect, zenoh_config, envs=len(ids), scenario=scenario, threads=threads, models=models
+        self.server_spec: dict[str, Any] = self._client.query(
+            _client.key_spec(self._hosts[0].env_ids[0]), None, self.timeout
         )
-        if isinstance(self._client, _client.InProcess) and scenario is not None:
-            self.scenario = self._client.scenario  # a file's scenario goes by its name
-        for e in ids:
-            self._client.wait_for_env(e, self.timeout)
-        self.server_spec: dict[str, Any] = self._client.query(_client.key_spec(ids[0]), None, self.timeout)
         self.single_observation_space = box(self.server_spec["observation"])
         self.single_action_space = action_box(self.server_spec, action_mode)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -152,23 +193,112 @@ class CatchVectorEnv(VectorEnv):
     def _draw_seed(self) -> int:
         return int(self.np_random.integers(0, 2**63))
 
-    def _batch(self, items: list[dict[str, Any]]) -> tuple[dict[str, Any], np.ndarray]:
-        """One batch query: the reply's columns and its observations (``len(items) × dim``)."""
-        msg = _client.batch_message(self.client_id, items)
-        reply = self._client.query(_client.KEY_BATCH, _client.pack(msg), self.timeout)
-        try:
-            n, dim = len(reply["env"]), int(reply["obs_dim"])
-            obs = np.frombuffer(reply["obs"], dtype="<f4").reshape(n, dim)
-            timing = {
-                "server_us": float(reply["server_us"]),
-                "threads": int(reply["threads"]),
-                "physics_us": float(sum(reply["physics_us"])),
-                "env_us": float(sum(reply["env_us"])),
-            }
-        except (KeyError, TypeError, ValueError, AttributeError) as e:
-            raise ProtocolError(f"batch step: not a BatchReply ({type(e).__name__}: {e})") from e
+    def _spread(
+        self,
+        servers: list[str],
+        zenoh_config: str | os.PathLike[str] | None,
+        num_envs: int,
+        env_ids: Sequence[Any] | None,
+    ) -> list[_Host]:
+        """The hosts of ``servers``: their envs from ``env_ids`` pairs, or found by their
+        liveliness tokens and taken one from each server in turn."""
+        if not servers or len(set(servers)) != len(servers):
+            raise InvalidArgumentError(f"servers {servers}: give at least one endpoint, each once")
+        transports = {s: _client.client(s, zenoh_config) for s in servers}
+        if env_ids is not None:
+            pairs = []
+            for p in env_ids:
+                if not (isinstance(p, (tuple, list)) and len(p) == 2 and p[0] in transports):
+                    raise InvalidArgumentError(f"env_ids entry {p!r}: give (endpoint, env id) with an endpoint of servers")
+                pairs.append((str(p[0]), _client.check_env_id(p[1])))
+            if not pairs or len(set(pairs)) != len(pairs):
+                raise ValueError(f"env_ids {pairs}: give at least one, each once")
+        else:
+            alive = {}
+            for s, t in transports.items():
+                t.wait_for_env("0", self.timeout)
+                alive[s] = t.alive_envs(min(self.timeout, 2.0))
+            pairs = []
+            depth = 0
+            while len(pairs) < num_envs and any(depth < len(v) for v in alive.values()):
+                pairs.extend((s, alive[s][depth]) for s in servers if depth < len(alive[s]))
+                depth += 1
+            if len(pairs) < num_envs:
+                raise UnknownEnvError(f"{num_envs} envs asked; the servers {', '.join(servers)} have {len(pairs)}")
+            pairs = pairs[:num_envs]
+        hosts = []
+        for s in servers:
+            index = [i for i, p in enumerate(pairs) if p[0] == s]
+            if index:
+                ids = [pairs[i][1] for i in index]
+                for e in ids:
+                    transports[s].wait_for_env(e, self.timeout)
+                hosts.append(_Host(s, transports[s], index, ids))
+        return hosts
+
+    def _batch(self, pos: list[int], items: list[dict[str, Any]]) -> tuple[dict[str, Any], np.ndarray, list[_Host]]:
+        """One batch per host for the envs at vector indices ``pos`` (``items`` in the same
+        order), all sent before any reply is awaited. Returns the reply columns and the
+        observations in that order, and the hosts lost on the way: their envs' entries are
+        a truncated end (reward 0, the last observation, ``reason`` "server lost: …")."""
+        at = {p: j for j, p in enumerate(pos)}
+        sent = []
+        for h in self._hosts:
+            mine = [at[i] for i in h.index if i in at]
+            if not mine or h.lost is not None:
+                continue
+            msg = _client.batch_message(self.client_id, [items[j] for j in mine])
+            try:
+                sent.append((h, mine, h.transport.send(_client.KEY_BATCH, _client.pack(msg), self.timeout)))
+            except _LOST as e:
+                h.lost = str(e)
+                sent.append((h, mine, None))
+        n, dim = len(pos), self.single_observation_space.shape[0]
+        obs = self._obs[pos].copy() if self._is_reset else np.zeros((n, dim), np.float32)
+        cols: dict[str, Any] = {"reward": [0.0] * n, "terminated": [False] * n, "truncated": [True] * n}
+        info: dict[str, list[Any]] = {k: [0] * n for k in _ALWAYS}
+        info.update({k: [None] * n for k in (*_OPTIONAL, "scenario")})
+        timing = {"server_us": 0.0, "threads": 0, "physics_us": 0.0, "env_us": 0.0}
+        newly_lost = []
+        for h, mine, pending in sent:
+            reply = None
+            if pending is not None:
+                try:
+                    reply = h.transport.receive(pending)
+                except _LOST as e:
+                    h.lost = str(e)
+            if reply is None:
+                newly_lost.append(h)
+                continue
+            try:
+                rows = np.frombuffer(reply["obs"], dtype="<f4").reshape(len(reply["env"]), int(reply["obs_dim"]))
+                for k in ("reward", "terminated", "truncated"):
+                    for j, v in zip(mine, reply[k]):
+                        cols[k][j] = v
+                for k, col in reply["info"].items():
+                    if k in info:
+                        for j, v in zip(mine, col):
+                            info[k][j] = v
+                obs[mine] = rows
+                timing["server_us"] = max(timing["server_us"], float(reply["server_us"]))
+                timing["threads"] += int(reply["threads"])
+                timing["physics_us"] += float(sum(reply["physics_us"]))
+                timing["env_us"] += float(sum(reply["env_us"]))
+            except (KeyError, TypeError, ValueError, AttributeError) as e:
+                raise ProtocolError(f"batch step: not a BatchReply from {h.where} ({type(e).__name__}: {e})") from e
+        for h in self._hosts:
+            if h.lost is not None:
+                for i in h.index:
+                    if i in at:
+                        info["reason"][at[i]] = f"server lost: {h.where}: {h.lost}"
+        cols["info"] = info
         self.last_timing = timing
-        return reply, obs
+        return cols, obs, newly_lost
+
+    def _raise_lost(self, lost: list[_Host], partial: tuple) -> None:
+        if lost:
+            h = lost[0]
+            raise ServerLostError(h.where, list(h.index), h.lost or "no reply", partial)
 
     def reset(
         self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
@@ -202,13 +332,15 @@ class CatchVectorEnv(VectorEnv):
         obs = np.zeros(self.observation_space.shape, dtype=np.float32) if not self._is_reset else self._obs.copy()
         idx = np.flatnonzero(mask)
         infos: dict[str, Any] = {}
+        lost: list[_Host] = []
         if items:
-            reply, rows = self._batch(items)
+            reply, rows, lost = self._batch(idx.tolist(), items)
             obs[idx] = rows
             infos = batch_infos(self.num_envs, idx, reply["info"])
         self._autoreset[idx] = False
         self._obs = obs.copy()
         self._is_reset = True
+        self._raise_lost(lost, (obs, infos))
         return obs, infos
 
     def step(
@@ -218,27 +350,38 @@ class CatchVectorEnv(VectorEnv):
         if not self._is_reset:
             raise RuntimeError("call reset() before step()")
         a = check_action(actions, self.action_space.shape, self.action_mode)
+        gone = np.zeros(self.num_envs, dtype=np.bool_)
+        for h in self._hosts:
+            if h.lost is not None:
+                gone[h.index] = True
         items = []
         for i, e in enumerate(self.env_ids):
-            if self._autoreset[i]:
+            if gone[i]:
+                items.append({"env": e, "action": None, "reset": None})  # not sent: no seed drawn
+            elif self._autoreset[i]:
                 items.append({"env": e, "action": None, "reset": self._params(self._draw_seed(), {})})
             else:
                 items.append({"env": e, "action": a[i].tolist(), "reset": None})
-        reply, rows = self._batch(items)
+        reply, rows, lost = self._batch(list(range(self.num_envs)), items)
         obs = rows.copy()
-        stepped = ~self._autoreset
+        for h in lost:
+            gone[h.index] = True
+        stepped = ~self._autoreset | gone
         rewards = np.where(stepped, np.asarray(reply["reward"], dtype=np.float64), 0.0)
         terminations = stepped & np.asarray(reply["terminated"], dtype=np.bool_)
         truncations = stepped & np.asarray(reply["truncated"], dtype=np.bool_)
         infos = batch_infos(self.num_envs, np.arange(self.num_envs), reply["info"])
         self._autoreset = terminations | truncations
         self._obs = obs.copy()
+        self._raise_lost(lost, (obs, rewards, terminations, truncations, infos))
         return obs, rewards, terminations, truncations, infos
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Gives the envs back to the server."""
-        for e in self.env_ids:
-            self._client.release(e, self.client_id, min(self.timeout, 2.0))
+        """Gives the envs back to their servers (those not lost)."""
+        for h in self._hosts:
+            if h.lost is None:
+                for e in h.env_ids:
+                    h.transport.release(e, self.client_id, min(self.timeout, 2.0))
 
 
 __all__ = ["CatchVectorEnv", "InvalidActionError"]
