@@ -138,6 +138,48 @@ def test_the_vector_env_in_this_process_steps_as_its_single_envs() -> None:
         e.close()
 
 
+def same_infos(a: dict[str, Any], b: dict[str, Any]) -> None:
+    assert list(a) == list(b)
+    for k in a:
+        x, y = np.asarray(a[k]), np.asarray(b[k])
+        assert x.dtype == y.dtype and x.shape == y.shape, k
+        if x.dtype == object:
+            assert x.tolist() == y.tolist(), k
+        else:
+            assert x.tobytes() == y.tobytes(), k
+
+
+def test_the_in_process_vector_env_writes_what_a_servers_batch_replies_bit_for_bit(server: GymServer) -> None:
+    n = 3
+    local = catchds.CatchVectorEnv(num_envs=n, models=MODELS, threads=2)
+    remote = catchds.CatchVectorEnv(connect=server.endpoint, env_ids=["1", "2", "3"])
+    assert local._fast and not remote._fast
+    rng = np.random.default_rng(11)
+    ended, saw_expert = 0, False
+    for opts, seed in (({}, 30), ({"expert": True, "scenario": "slope"}, 31)):
+        got, want = local.reset(seed=seed, options=opts), remote.reset(seed=seed, options=opts)
+        assert got[0].tobytes() == want[0].tobytes()
+        same_infos(got[1], want[1])
+        for _ in range(150):
+            a = rng.uniform(-1, 1, size=(n, 16)).astype(np.float32)
+            got, want = local.step(a), remote.step(a)
+            for x, y in zip(got[:4], want[:4]):
+                assert x.dtype == y.dtype and x.tobytes() == y.tobytes()
+            same_infos(got[4], want[4])
+            ended += int(np.sum(got[2] | got[3]))
+            saw_expert = saw_expert or "expert_action" in got[4]
+        # A partial reset, one seed drawn.
+        mask = {"reset_mask": np.array([True, False, True])}
+        got = local.reset(seed=[5, None, None], options=mask)
+        want = remote.reset(seed=[5, None, None], options=mask)
+        assert got[0].tobytes() == want[0].tobytes()
+        same_infos(got[1], want[1])
+    assert ended >= 3  # autoresets were part of it
+    assert saw_expert  # and the expert's columns
+    local.close()
+    remote.close()
+
+
 def test_check_env_passes_in_process_with_no_warnings() -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -201,3 +243,77 @@ def test_import_and_version_need_no_binary(tmp_path: Any) -> None:
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "0.1.0"
+
+
+def test_send_and_recv_of_every_env_are_the_synchronous_step() -> None:
+    n = 4
+    sync = catchds.CatchVectorEnv(num_envs=n, threads=2)
+    pool = catchds.CatchVectorEnv(num_envs=n, threads=2)
+    want, _ = sync.reset(seed=40)
+    pool.async_reset(seed=40)
+    obs, rew, term, trunc, info = pool.recv()
+    order = np.argsort(info["env_id"])
+    assert info["env_id"][order].tolist() == list(range(n))
+    assert obs[order].tobytes() == want.tobytes()
+    rng = np.random.default_rng(4)
+    ended = 0
+    for _ in range(120):
+        a = rng.uniform(-1, 1, size=(n, 16)).astype(np.float32)
+        w = sync.step(a)
+        pool.send(a)
+        obs, rew, term, trunc, info = pool.recv()
+        order = np.argsort(info["env_id"])
+        assert obs[order].tobytes() == w[0].tobytes()
+        assert rew[order].tobytes() == w[1].tobytes()
+        assert (term[order] == w[2]).all() and (trunc[order] == w[3]).all()
+        assert info["steps"][order].tolist() == w[4]["steps"].tolist()
+        ended += int(np.sum(term | trunc))
+    assert ended >= 2  # autoresets in between
+    sync.close()
+    pool.close()
+
+
+def test_recv_returns_a_batch_of_ready_envs_while_the_others_step() -> None:
+    n, batch = 4, 2
+    pool = catchds.CatchVectorEnv(num_envs=n, batch_size=batch, threads=2)
+    singles = [catchds.CatchEnv() for _ in range(n)]
+    firsts = [e.reset(seed=60 + i)[0] for i, e in enumerate(singles)]
+    pool.async_reset(seed=60)
+    # Each env's actions come from its own generator, so its episode does not depend on
+    # which envs were ready with it.
+    rngs = [np.random.default_rng(100 + i) for i in range(n)]
+    steps = [0] * n
+    live = set(range(n))
+    last: dict[int, np.ndarray] = {}  # each env's action in flight
+    seen_batches = compared = 0
+    for _ in range(100):
+        obs, rew, term, trunc, info = pool.recv()
+        ids = info["env_id"]
+        assert len(ids) == batch
+        seen_batches += 1
+        acts = []
+        for j, i in enumerate(ids.tolist()):
+            if steps[i] == 0:
+                assert obs[j].tobytes() == firsts[i].tobytes()
+            elif i in live:
+                o, r, te, tr, _ = singles[i].step(last[i])
+                assert obs[j].tobytes() == o.tobytes() and rew[j] == r and (term[j], trunc[j]) == (te, tr)
+                compared += 1
+                if te or tr:
+                    live.discard(i)
+            steps[i] += 1
+            last[i] = rngs[i].uniform(-1, 1, 16).astype(np.float32)
+            acts.append(last[i])
+        pool.send(np.stack(acts), ids)
+    assert seen_batches == 100 and min(steps) >= 10  # every env took turns
+    assert compared >= 40
+    with pytest.raises(catchds.InvalidArgumentError):
+        pool.send(np.zeros((1, 16), np.float32), [9])
+    with pytest.raises(catchds.InvalidActionError):
+        pool.send(np.full((1, 16), np.nan, np.float32), [0])
+    pool.close()
+    remote_only = catchds.CatchVectorEnv(num_envs=2)
+    remote_only._fast = False  # as a server's vector env is
+    with pytest.raises(catchds.InvalidArgumentError):
+        remote_only.async_reset(seed=1)
+    remote_only.close()

@@ -23,6 +23,7 @@ from .errors import (
     ServerLostError,
     ServerNotFoundError,
     UnknownEnvError,
+    service_error,
 )
 
 #: What a lost server looks like from the client: no answer, nothing answering, no env.
@@ -117,6 +118,9 @@ class CatchVectorEnv(VectorEnv):
         timeout: Seconds to wait for the server and for each reply.
         client_id: The id the server knows this client by (default: one per process).
         threads: In-process only: OS threads a step is spread over (default: the CPUs).
+        batch_size: In-process only: how many envs :meth:`recv` returns (EnvPool's
+            asynchronous interface: :meth:`async_reset`, :meth:`send`, :meth:`recv`;
+            default ``num_envs``).
         models: In-process only: a model directory whose catcher is the envs' expert.
     """
 
@@ -137,6 +141,7 @@ class CatchVectorEnv(VectorEnv):
         threads: int | None = None,
         models: str | os.PathLike[str] | None = None,
         servers: Sequence[str] | None = None,
+        batch_size: int | None = None,
     ) -> None:
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode {action_mode!r}: use one of {', '.join(ACTION_MODES)}")
@@ -180,6 +185,27 @@ class CatchVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         self._is_reset = False
+        # In this process the batch skips the wire: Rust writes its results into these.
+        self._fast = len(self._hosts) == 1 and isinstance(self._client, _client.InProcess)
+        self.batch_size = self.num_envs if batch_size is None else int(batch_size)
+        if not 1 <= self.batch_size <= self.num_envs:
+            raise InvalidArgumentError(f"batch_size {batch_size}: give 1 .. {self.num_envs}")
+        self._sent_reset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._obs = np.zeros((self.num_envs, self.single_observation_space.shape[0]), np.float32)
+        n, dim = self.num_envs, self.single_observation_space.shape[0]
+        self._out = {
+            "obs": np.zeros((n, dim), np.float32),
+            "reward": np.zeros(n),
+            "terminated": np.zeros(n, np.bool_),
+            "truncated": np.zeros(n, np.bool_),
+            "floats": np.zeros((n, 5)),
+            "ints": np.zeros((n, 2), np.uint64),
+            "action_clipped": np.zeros(n, np.bool_),
+            "expert_action": np.zeros((n, 16), np.float32),
+            "expert_command": np.zeros((n, 16)),
+            "has_expert_action": np.zeros(n, np.bool_),
+            "has_expert_command": np.zeros(n, np.bool_),
+        }
         #: Server-side timing of the last batch: ``server_us`` (whole batch), ``threads``,
         #: and per-env sums ``physics_us``, ``env_us``.
         self.last_timing: dict[str, float] = {}
@@ -295,6 +321,162 @@ class CatchVectorEnv(VectorEnv):
         self.last_timing = timing
         return cols, obs, newly_lost
 
+    def _fast_batch(
+        self, run: np.ndarray, resets: np.ndarray, actions: np.ndarray, seeds: np.ndarray, opts: dict[str, Any]
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """The in-process batch: env ``i`` of ``run`` is reset with ``seeds[i]`` where
+        ``resets[i]``, else stepped with ``actions[i]``; the results land in ``self._out``.
+        Returns the observations (a copy) and the infos of the rows run, laid out as
+        :func:`batch_infos` lays out a server's reply."""
+        ok, extra = self._client.host.batch_into(
+            self.client_id,
+            run,
+            resets,
+            actions,
+            seeds,
+            opts.get("scenario", self.scenario),
+            self.action_mode,
+            bool(opts.get("expert", self.expert)),
+            self._out,
+        )
+        if not ok:
+            err = _client.unpack(extra)
+            raise service_error(str(err["kind"]), str(err["message"]))
+        server_us, threads, physics_us, env_us, scenarios, strings = extra
+        self.last_timing = {"server_us": server_us, "threads": threads, "physics_us": physics_us, "env_us": env_us}
+        idx = np.flatnonzero(run)
+        infos = self._out_infos(self.num_envs, idx, scenarios, strings)
+        return self._out["obs"][idx].copy(), infos
+
+    def _out_infos(self, n: int, idx: np.ndarray, scenarios: list[str], strings: list[Any]) -> dict[str, Any]:
+        """The infos of rows ``idx`` of ``self._out`` (``scenarios`` and ``strings`` in the
+        same order) in arrays of ``n``, at the same rows, as :func:`batch_infos` lays out."""
+        o = self._out
+        have = np.zeros(n, dtype=np.bool_)
+        have[idx] = True
+        columns = {
+            "seed": o["ints"][:, 0],
+            "steps": o["ints"][:, 1],
+            "time_s": o["floats"][:, 0],
+            "distance_m": o["floats"][:, 1],
+            "reward_approach": o["floats"][:, 2],
+            "reward_catch": o["floats"][:, 3],
+            "reward_effort": o["floats"][:, 4],
+            "action_clipped": o["action_clipped"],
+        }
+        infos: dict[str, Any] = {}
+        for k, dtype in _ALWAYS.items():
+            arr = np.zeros(n, dtype=dtype)
+            arr[idx] = columns[k][idx]
+            infos[k], infos[f"_{k}"] = arr, have.copy()
+        scen = np.full(n, None, dtype=object)
+        scen[idx] = scenarios
+        infos["scenario"], infos["_scenario"] = scen, have.copy()
+        for c, k in enumerate(("outcome", "reason", "expert_phase")):
+            present = [j for j, v in enumerate(strings) if v[c] is not None]
+            if present:
+                arr, mask = np.full(n, None, dtype=object), np.zeros(n, dtype=np.bool_)
+                for j in present:
+                    arr[idx[j]], mask[idx[j]] = strings[j][c], True
+                infos[k], infos[f"_{k}"] = arr, mask
+        for k in ("expert_action", "expert_command"):
+            mask = np.zeros(n, dtype=np.bool_)
+            mask[idx] = o[f"has_{k}"][idx]
+            if mask.any():
+                arr = np.zeros((n, o[k].shape[1]), dtype=o[k].dtype)
+                arr[mask] = o[k][:n][mask]
+                infos[k], infos[f"_{k}"] = arr, mask
+        return infos
+
+    # EnvPool's asynchronous interface (in this process).
+
+    def _async(self) -> Any:
+        if not self._fast:
+            raise InvalidArgumentError(
+                "send/recv run in this process only: make the vector env without connect, zenoh_config or servers"
+            )
+        return self._client.host
+
+    def async_reset(self, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None) -> None:
+        """Queues a reset of every env (seeds as :meth:`reset` takes them) and returns at
+        once; :meth:`recv` returns the new episodes' first observations as they are ready."""
+        host = self._async()
+        opts = dict(options or {})
+        unknown = set(opts) - {"scenario", "expert"}
+        if unknown:
+            raise InvalidArgumentError(f"unknown reset options {sorted(unknown)}: use scenario, expert")
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            check_seed(seed)
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed) % 2**63)
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        drawn = np.zeros(self.num_envs, dtype=np.uint64)
+        for i, s in enumerate(seeds):
+            check_seed(s)
+            drawn[i] = int(s) if s is not None else self._draw_seed()
+        ids = np.arange(self.num_envs, dtype=np.uint64)
+        every = np.ones(self.num_envs, dtype=np.bool_)
+        none = np.zeros(self.action_space.shape, dtype=np.float64)
+        self._sent_reset[:] = True
+        self._autoreset[:] = False
+        host.send(
+            self.client_id, ids, every, none, drawn,
+            opts.get("scenario", self.scenario), self.action_mode, bool(opts.get("expert", self.expert)),
+        )  # fmt: skip
+        self._is_reset = True
+
+    def send(self, actions: np.ndarray, env_id: np.ndarray | Sequence[int] | None = None) -> None:
+        """Queues a step of the envs ``env_id`` (default: all, in order) with the rows of
+        ``actions`` and returns at once; an env whose episode ended is reset instead (its
+        action ignored), as :meth:`step` autoresets. :meth:`recv` takes the results."""
+        host = self._async()
+        if not self._is_reset:
+            raise RuntimeError("call async_reset() (or reset()) before send()")
+        ids = np.arange(self.num_envs) if env_id is None else np.asarray(env_id, dtype=np.int64).reshape(-1)
+        if ids.size == 0 or len(set(ids.tolist())) != ids.size or ids.min() < 0 or ids.max() >= self.num_envs:
+            raise InvalidArgumentError(f"env_id {ids.tolist()}: give distinct envs of 0 .. {self.num_envs - 1}")
+        a = check_action(actions, (ids.size, *self.single_action_space.shape), self.action_mode)
+        resets = self._autoreset[ids].copy()
+        seeds = np.zeros(ids.size, dtype=np.uint64)
+        for j in np.flatnonzero(resets):
+            seeds[j] = self._draw_seed()
+        self._sent_reset[ids] = resets
+        host.send(self.client_id, ids.astype(np.uint64), resets, a, seeds, self.scenario, self.action_mode, self.expert)
+
+    def recv(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """The first ``batch_size`` envs whose :meth:`send` (or :meth:`async_reset`) is done
+        (fewer if fewer are pending), while the others still step: observations, rewards,
+        terminations, truncations and infos, one row per env, ``infos["env_id"]`` naming
+        them. Waits at most ``timeout`` seconds."""
+        host = self._async()
+        ok, extra = host.recv(self.batch_size, self.timeout, self._out)
+        if not ok:
+            err = _client.unpack(extra)
+            raise service_error(str(err["kind"]), str(err["message"]))
+        indices, physics_us, env_us, scenarios, strings = extra
+        k = len(indices)
+        if k == 0:
+            raise QueryTimeoutError(f"recv: nothing was ready within {self.timeout:g} s (nothing pending?)")
+        idx = np.asarray(indices, dtype=np.int64)
+        rows = np.arange(k)
+        o = self._out
+        stepped = ~self._sent_reset[idx]
+        rewards = np.where(stepped, o["reward"][:k], 0.0)
+        terminations = stepped & o["terminated"][:k]
+        truncations = stepped & o["truncated"][:k]
+        self._autoreset[idx] = terminations | truncations
+        obs = o["obs"][:k].copy()
+        self._obs[idx] = obs
+        infos = self._out_infos(k, rows, scenarios, strings)
+        infos["env_id"] = idx
+        self.last_timing = {"physics_us": physics_us, "env_us": env_us}
+        return obs, rewards, terminations, truncations, infos
+
     def _raise_lost(self, lost: list[_Host], partial: tuple) -> None:
         if lost:
             h = lost[0]
@@ -325,15 +507,20 @@ class CatchVectorEnv(VectorEnv):
         for s in seeds:
             check_seed(s)
         items = []
+        drawn = np.zeros(self.num_envs, dtype=np.uint64)
         for i, e in enumerate(self.env_ids):
             if mask[i]:
                 s = seeds[i] if seeds[i] is not None else self._draw_seed()
+                drawn[i] = int(s)
                 items.append({"env": e, "action": None, "reset": self._params(int(s), opts)})
         obs = np.zeros(self.observation_space.shape, dtype=np.float32) if not self._is_reset else self._obs.copy()
         idx = np.flatnonzero(mask)
         infos: dict[str, Any] = {}
         lost: list[_Host] = []
-        if items:
+        if items and self._fast:
+            none = np.zeros(self.action_space.shape, dtype=np.float64)
+            obs[idx], infos = self._fast_batch(mask, mask, none, drawn, opts)
+        elif items:
             reply, rows, lost = self._batch(idx.tolist(), items)
             obs[idx] = rows
             infos = batch_infos(self.num_envs, idx, reply["info"])
@@ -350,6 +537,8 @@ class CatchVectorEnv(VectorEnv):
         if not self._is_reset:
             raise RuntimeError("call reset() before step()")
         a = check_action(actions, self.action_space.shape, self.action_mode)
+        if self._fast:
+            return self._fast_step(a)
         gone = np.zeros(self.num_envs, dtype=np.bool_)
         for h in self._hosts:
             if h.lost is not None:
@@ -374,6 +563,22 @@ class CatchVectorEnv(VectorEnv):
         self._autoreset = terminations | truncations
         self._obs = obs.copy()
         self._raise_lost(lost, (obs, rewards, terminations, truncations, infos))
+        return obs, rewards, terminations, truncations, infos
+
+    def _fast_step(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """:meth:`step` in this process: the same batch, the results written by Rust."""
+        resets = self._autoreset.copy()
+        seeds = np.zeros(self.num_envs, dtype=np.uint64)
+        for i in np.flatnonzero(resets):
+            seeds[i] = self._draw_seed()
+        run = np.ones(self.num_envs, dtype=np.bool_)
+        obs, infos = self._fast_batch(run, resets, a, seeds, {})
+        o, stepped = self._out, ~resets
+        rewards = np.where(stepped, o["reward"], 0.0)
+        terminations = stepped & o["terminated"]
+        truncations = stepped & o["truncated"]
+        self._autoreset = terminations | truncations
+        self._obs = obs.copy()
         return obs, rewards, terminations, truncations, infos
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -8,11 +8,29 @@ impl EnvHost {
     /// the whole batch was refused (then no item ran).
     pub fn batch(&self, bytes: &[u8], started: Instant) -> Result<Vec<u8>, ServiceError> {
         let req = codec::decode::<BatchStep>(bytes).map_err(|e| self.refused(bad_request(e)))?;
+        let (out, threads) = self.batch_transitions_of(&req, started)?;
+        let server_us = started.elapsed().as_secs_f64() * 1e6;
+        Ok(codec::encode(&BatchReply::from_transitions(
+            out,
+            crate::spec::OBS_DIM,
+            server_us,
+            threads as u32,
+        )))
+    }
+
+    /// Runs a decoded [`BatchStep`]: its transitions in item order and the worker threads
+    /// it was spread over, or why the whole batch was refused (then no item ran). What
+    /// [`EnvHost::batch`] encodes; the in-process vector env writes them into its arrays.
+    pub fn batch_transitions_of(
+        &self,
+        req: &BatchStep,
+        started: Instant,
+    ) -> Result<(Vec<Transition>, usize), ServiceError> {
         let order = self.batch_order(&req.items)?;
         let mut guards: Vec<(usize, MutexGuard<'_, SlotState>)> =
             order.iter().map(|&(i, k)| (k, self.slots[i].lock())).collect();
         let now = Instant::now();
-        self.admit_batch(&req, &order, &mut guards, now)?;
+        self.admit_batch(req, &order, &mut guards, now)?;
         // A helper thread pays for itself only with a few envs each: on a loaded machine a
         // new thread can wait milliseconds for a core, which a 2-env batch would feel.
         let threads = self
@@ -24,13 +42,7 @@ impl EnvHost {
         drop(guards);
         let out = self.batch_transitions(&req.items, by_item)?;
         self.counters.batches.fetch_add(1, Ordering::Relaxed);
-        let server_us = started.elapsed().as_secs_f64() * 1e6;
-        Ok(codec::encode(&BatchReply::from_transitions(
-            out,
-            crate::spec::OBS_DIM,
-            server_us,
-            threads as u32,
-        )))
+        Ok((out, threads))
     }
 
     /// `(slot, item)` per item, in slot order (the order the locks are taken in).
