@@ -97,7 +97,7 @@ c.insert_json5("scouting/multicast/enabled", "false")
 c.insert_json5("listen/endpoints", '["tcp/127.0.0.1:' + sys.argv[1] + '"]')
 s = zenoh.open(c)
 busy = float(sys.argv[2]) * 1e-6
-reply = b"x" * 700  # about a Transition
+reply = b"x" * int(sys.argv[3])  # about a Transition, or a batch reply
 def cb(query):
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < busy:
@@ -109,7 +109,7 @@ sys.stdin.read()
 """
 
 
-def zenoh_floor(busy_us: float, n: int) -> dict[str, Any]:
+def zenoh_floor(busy_us: float, n: int, reply_bytes: int = 700, request_bytes: int = 200) -> dict[str, Any]:
     """The peer of the 1-env figure: a plain Python zenoh queryable that busy-waits as long
     as the env's Rust work and replies ~700 bytes, queried by a plain Python zenoh client in
     the same way. What it measures beyond `busy_us` is the Zenoh + OS floor of a round trip
@@ -120,7 +120,9 @@ def zenoh_floor(busy_us: float, n: int) -> dict[str, Any]:
 
     port = catchds.testing.free_port()
     peer = subprocess.Popen(
-        [sys.executable, "-c", PEER, str(port), str(busy_us)], stdin=subprocess.PIPE, stdout=subprocess.PIPE
+        [sys.executable, "-c", PEER, str(port), str(busy_us), str(reply_bytes)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
     )
     try:
         assert peer.stdout is not None and peer.stdout.readline().strip() == b"up"
@@ -130,7 +132,7 @@ def zenoh_floor(busy_us: float, n: int) -> dict[str, Any]:
         c.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
         s = zenoh.open(c)
         q = s.declare_querier("bench/peer", timeout=5.0)
-        payload = b"y" * 200
+        payload = b"y" * request_bytes
         for _ in range(50):
             for _ in q.get(payload=payload):
                 break
@@ -218,6 +220,26 @@ def vector(vec: catchds.CatchVectorEnv, batches: int, threads: int) -> dict[str,
     }
 
 
+def asynchronous(n: int, batch: int, env_steps: int, threads: int) -> dict[str, Any]:
+    """EnvPool's loop in this process: ``recv`` the first ``batch`` envs that are ready,
+    ``send`` them their actions, while the other envs step."""
+    vec = catchds.CatchVectorEnv(num_envs=n, batch_size=batch, threads=threads)
+    actions = np.zeros((batch, 16), np.float32)
+    vec.async_reset(seed=1)
+    done, t0 = 0, None
+    while done < env_steps:
+        _, _, _, _, info = vec.recv()
+        ids = info["env_id"]
+        vec.send(actions[: len(ids)], ids)
+        if t0 is None:  # the resets' batch is the warm-up
+            t0 = time.perf_counter()
+            continue
+        done += len(ids)
+    wall = time.perf_counter() - t0
+    vec.close()
+    return {"envs": n, "batch_size": batch, "env_steps": done, "env_steps_per_s": done / wall}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--connect", help="measure a running server instead of starting one")
@@ -236,10 +258,12 @@ def main() -> None:
         r = vector(catchds.CatchVectorEnv(num_envs=n, threads=a.threads), max(20, a.env_steps // n), a.threads)
         r["ratio_to_single"] = r["env_steps_per_s"] / local["steps_per_s_with_resets"]
         local_rows.append(r)
+    n_max = max(sizes)
+    pooled = [asynchronous(n_max, b, a.env_steps, a.threads) for b in sorted({max(1, n_max // 4), max(1, n_max // 2)})]
     out: dict[str, Any] = {
         "cpus": os.cpu_count(),
         "load_avg": os.getloadavg(),
-        "in_process": {"single": local, "vector": local_rows},
+        "in_process": {"single": local, "vector": local_rows, "send_recv": pooled},
     }
     if not a.no_zenoh:
         server = None
@@ -261,6 +285,12 @@ def main() -> None:
                 r = vector(catchds.CatchVectorEnv(num_envs=n, connect=endpoint), max(20, a.env_steps // n), a.threads)
                 # Both include the resets (autoreset inside the batch; reset() for the single env).
                 r["ratio_to_single"] = r["env_steps_per_s"] / one["steps_per_s_with_resets"]
+                # The row's floor: a plain peer doing the batch's work spread over its threads
+                # and replying a batch's bytes (about 250 per env), queried as often.
+                f = zenoh_floor(
+                    r["env_us_per_env_step"] * n / r["threads"], min(r["batches"], 400), 250 * n, 60 + 120 * n
+                )
+                r["floor_us_per_env_step"] = f["overhead_us_per_query"] / n
                 rows.append(r)
         finally:
             if server is not None:
@@ -284,14 +314,24 @@ def main() -> None:
             f"{one['env_us_per_step']:.1f} us Rust env ({one['physics_us_per_step']:.1f} physics) + "
             f"{one['overhead_us_per_step']:.1f} us overhead"
         )
-        print(f"{'envs':>5} {'env-steps/s':>12} {'x 1 env':>9} {'wall us/es':>11} {'rust us/es':>11} {'overhead us/es':>15}")
+        floor = "floor" in str(rows[0].keys()) if rows else False
+        print(
+            f"{'envs':>5} {'env-steps/s':>12} {'x 1 env':>9} {'wall us/es':>11} {'rust us/es':>11} {'overhead us/es':>15}"
+            + (f" {'zenoh floor us/es':>18}" if floor else "")
+        )
         for r in rows:
             print(
                 f"{r['envs']:>5} {r['env_steps_per_s']:>12.0f} {r['ratio_to_single']:>9.2f} "
                 f"{r['wall_us_per_env_step']:>11.1f} {r['env_us_per_env_step']:>11.1f} {r['overhead_us_per_env_step']:>15.1f}"
+                + (f" {r['floor_us_per_env_step']:>18.1f}" if floor else "")
             )
 
     table(out["in_process"]["single"], out["in_process"]["vector"], "in process")
+    for r in out["in_process"]["send_recv"]:
+        print(
+            f"in process, send/recv: {r['envs']} envs, batches of {r['batch_size']}: "
+            f"{r['env_steps_per_s']:.0f} env-steps/s"
+        )
     if "zenoh" in out:
         one, floor = out["zenoh"]["single"], out["zenoh_floor"]
         table(one, out["zenoh"]["vector"], "over Zenoh")
