@@ -216,6 +216,20 @@ class CatchVectorEnv(VectorEnv):
             seed, options.get("scenario", self.scenario), self.action_mode, bool(options.get("expert", self.expert))
         )
 
+    def _seeds(self, seed: int | Sequence[int | None] | None) -> list[int | None]:
+        """Each env's seed of a reset: ``s + i`` for ``seed=s`` (which also seeds the
+        generator the unseeded ones draw from), a list's own, or ``None`` (drawn later)."""
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            check_seed(seed)
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed) % 2**63)
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        return seeds
+
     def _draw_seed(self) -> int:
         return int(self.np_random.integers(0, 2**63))
 
@@ -405,16 +419,7 @@ class CatchVectorEnv(VectorEnv):
         unknown = set(opts) - {"scenario", "expert"}
         if unknown:
             raise InvalidArgumentError(f"unknown reset options {sorted(unknown)}: use scenario, expert")
-        if seed is None:
-            seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            check_seed(seed)
-            self._np_random, self._np_random_seed = seeding.np_random(int(seed) % 2**63)
-            seeds = [int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        seeds = self._seeds(seed)
         drawn = np.zeros(self.num_envs, dtype=np.uint64)
         for i, s in enumerate(seeds):
             check_seed(s)
@@ -494,16 +499,7 @@ class CatchVectorEnv(VectorEnv):
             raise InvalidArgumentError(f"unknown reset options {sorted(unknown)}: use scenario, expert, reset_mask")
         if mask.shape != (self.num_envs,):
             raise InvalidArgumentError(f"reset_mask of shape {mask.shape}; expected ({self.num_envs},)")
-        if seed is None:
-            seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            check_seed(seed)
-            self._np_random, self._np_random_seed = seeding.np_random(int(seed) % 2**63)
-            seeds = [int(seed) + i for i in range(self.num_envs)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"{len(seeds)} seeds for {self.num_envs} envs")
+        seeds = self._seeds(seed)
         for s in seeds:
             check_seed(s)
         items = []
