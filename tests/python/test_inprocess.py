@@ -257,8 +257,10 @@ def test_send_and_recv_of_every_env_are_the_synchronous_step() -> None:
     assert obs[order].tobytes() == want.tobytes()
     rng = np.random.default_rng(4)
     ended = 0
-    for _ in range(120):
+    for k in range(120):
         a = rng.uniform(-1, 1, size=(n, 16)).astype(np.float32)
+        if k % 2:
+            a = np.asfortranarray(a.astype(np.float64))  # not C-contiguous: copied, not refused
         w = sync.step(a)
         pool.send(a)
         obs, rew, term, trunc, info = pool.recv()

@@ -346,7 +346,7 @@ class CatchVectorEnv(VectorEnv):
             self.client_id,
             run,
             resets,
-            actions,
+            np.ascontiguousarray(actions, dtype=np.float64),
             seeds,
             opts.get("scenario", self.scenario),
             self.action_mode,
@@ -451,7 +451,10 @@ class CatchVectorEnv(VectorEnv):
         for j in np.flatnonzero(resets):
             seeds[j] = self._draw_seed()
         self._sent_reset[ids] = resets
-        host.send(self.client_id, ids.astype(np.uint64), resets, a, seeds, self.scenario, self.action_mode, self.expert)
+        host.send(
+            self.client_id, ids.astype(np.uint64), resets, np.ascontiguousarray(a), seeds,
+            self.scenario, self.action_mode, self.expert,
+        )  # fmt: skip
 
     def recv(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """The first ``batch_size`` envs whose :meth:`send` (or :meth:`async_reset`) is done
