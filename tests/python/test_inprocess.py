@@ -178,6 +178,20 @@ def test_the_in_process_vector_env_writes_what_a_servers_batch_replies_bit_for_b
     assert saw_expert  # and the expert's columns
     local.close()
     remote.close()
+    # The task mode's expert actions are 7 wide.
+    local = catchds.CatchVectorEnv(num_envs=2, models=MODELS, action_mode="task")
+    remote = catchds.CatchVectorEnv(connect=server.endpoint, env_ids=["1", "2"], action_mode="task")
+    opts = {"expert": True, "scenario": "throw"}  # the server's envs 1 and 2 were on the slope
+    got, want = local.reset(seed=7, options=opts), remote.reset(seed=7, options=opts)
+    same_infos(got[1], want[1])
+    for _ in range(15):
+        a = rng.uniform(-1, 1, size=(2, 7)).astype(np.float32)
+        got, want = local.step(a), remote.step(a)
+        assert got[0].tobytes() == want[0].tobytes()
+        same_infos(got[4], want[4])
+    assert got[4]["expert_action"].shape == (2, 7)
+    local.close()
+    remote.close()
 
 
 def test_check_env_passes_in_process_with_no_warnings() -> None:
@@ -319,3 +333,25 @@ def test_recv_returns_a_batch_of_ready_envs_while_the_others_step() -> None:
     with pytest.raises(catchds.InvalidArgumentError):
         remote_only.async_reset(seed=1)
     remote_only.close()
+
+
+def test_sync_and_async_calls_do_not_mix() -> None:
+    vec = catchds.CatchVectorEnv(num_envs=2, batch_size=1)
+    with pytest.raises(RuntimeError, match="nothing sent"):
+        vec.recv()
+    with pytest.raises(catchds.UnknownScenarioError):
+        vec.async_reset(seed=1, options={"scenario": "moon"})
+    with pytest.raises(catchds.WrongModeError):
+        vec.async_reset(seed=1, options={"expert": True})
+    vec.async_reset(seed=1)
+    with pytest.raises(RuntimeError, match="recv"):
+        vec.step(np.zeros((2, 16), np.float32))
+    with pytest.raises(RuntimeError, match="recv"):
+        vec.reset(seed=2)
+    with pytest.raises(catchds.InvalidArgumentError, match="not received"):
+        vec.send(np.zeros((1, 16), np.float32), [0])
+    got = {int(vec.recv()[4]["env_id"][0]), int(vec.recv()[4]["env_id"][0])}
+    assert got == {0, 1}
+    obs, *_ = vec.step(np.zeros((2, 16), np.float32))  # nothing in flight: fine again
+    assert obs.shape == (2, 38)
+    vec.close()

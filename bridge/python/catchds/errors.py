@@ -22,8 +22,9 @@ class UnknownEnvError(CatchdsError, LookupError):
 
 
 class ServerLostError(CatchdsError, ConnectionError):
-    """One server of a :class:`catchds.CatchVectorEnv` spread over several stopped answering
-    mid-run. ``server`` names it, ``envs`` are the vector env's indices it held, and
+    """A server of a :class:`catchds.CatchVectorEnv` spread over several stopped answering
+    mid-run. ``server`` names it (several, comma-separated, if more went in the same
+    step), ``envs`` are the vector env's indices they held, and
     ``partial`` is the step's (or reset's) result for every env: the other servers' envs
     moved on as usual, the lost ones ended truncated with ``infos["reason"]`` starting
     ``"server lost: "``. The vector env goes on with the other servers' envs; the lost ones

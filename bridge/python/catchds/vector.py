@@ -5,6 +5,7 @@ to each, all sent at once). Each host spreads its batch over its cores."""
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -16,6 +17,7 @@ from gymnasium.vector.utils import batch_space
 from . import _client
 from .env import ACTION_MODES, action_box, box, check_action, check_seed
 from .errors import (
+    CatchdsError,
     InvalidActionError,
     InvalidArgumentError,
     ProtocolError,
@@ -23,6 +25,8 @@ from .errors import (
     ServerLostError,
     ServerNotFoundError,
     UnknownEnvError,
+    UnknownScenarioError,
+    WrongModeError,
     service_error,
 )
 
@@ -191,6 +195,11 @@ class CatchVectorEnv(VectorEnv):
         if not 1 <= self.batch_size <= self.num_envs:
             raise InvalidArgumentError(f"batch_size {batch_size}: give 1 .. {self.num_envs}")
         self._sent_reset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._refused: tuple[_Host, CatchdsError] | None = None
+        #: Envs sent (send/async_reset) and not received yet.
+        self._in_flight = np.zeros(self.num_envs, dtype=np.bool_)
+        # One call at a time writes self._out and the episode bookkeeping.
+        self._lock = threading.RLock()
         self._obs = np.zeros((self.num_envs, self.single_observation_space.shape[0]), np.float32)
         n, dim = self.num_envs, self.single_observation_space.shape[0]
         self._out = {
@@ -201,7 +210,7 @@ class CatchVectorEnv(VectorEnv):
             "floats": np.zeros((n, 5)),
             "ints": np.zeros((n, 2), np.uint64),
             "action_clipped": np.zeros(n, np.bool_),
-            "expert_action": np.zeros((n, 16), np.float32),
+            "expert_action": np.zeros((n, self.single_action_space.shape[0]), np.float32),
             "expert_command": np.zeros((n, 16)),
             "has_expert_action": np.zeros(n, np.bool_),
             "has_expert_command": np.zeros(n, np.bool_),
@@ -307,6 +316,9 @@ class CatchVectorEnv(VectorEnv):
                     reply = h.transport.receive(pending)
                 except _LOST as e:
                     h.lost = str(e)
+                except CatchdsError as e:  # refused: none of its items ran; the others' did
+                    self._refused = self._refused or (h, e)
+                    continue
             if reply is None:
                 newly_lost.append(h)
                 continue
@@ -344,8 +356,8 @@ class CatchVectorEnv(VectorEnv):
         :func:`batch_infos` lays out a server's reply."""
         ok, extra = self._client.host.batch_into(
             self.client_id,
-            run,
-            resets,
+            np.ascontiguousarray(run, dtype=np.bool_),
+            np.ascontiguousarray(resets, dtype=np.bool_),
             np.ascontiguousarray(actions, dtype=np.float64),
             seeds,
             opts.get("scenario", self.scenario),
@@ -411,14 +423,31 @@ class CatchVectorEnv(VectorEnv):
             )
         return self._client.host
 
+    def _none_in_flight(self, what: str) -> None:
+        if self._in_flight.any():
+            raise RuntimeError(
+                f"{what} with envs {np.flatnonzero(self._in_flight).tolist()} sent and not received: recv() them first"
+            )
+
     def async_reset(self, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None) -> None:
         """Queues a reset of every env (seeds as :meth:`reset` takes them) and returns at
         once; :meth:`recv` returns the new episodes' first observations as they are ready."""
         host = self._async()
+        self._none_in_flight("async_reset()")
         opts = dict(options or {})
         unknown = set(opts) - {"scenario", "expert"}
         if unknown:
             raise InvalidArgumentError(f"unknown reset options {sorted(unknown)}: use scenario, expert")
+        # Refused here, not once per env in recv().
+        scenario = opts.get("scenario", self.scenario)
+        if scenario is not None and scenario not in self.server_spec["scenarios"]:
+            raise UnknownScenarioError(
+                "unknown_scenario", f"no scenario {scenario!r}: these envs know {', '.join(self.server_spec['scenarios'])}"
+            )
+        if (bool(opts.get("expert", self.expert)) or self.action_mode == "residual") and not self.server_spec[
+            "expert_available"
+        ]:
+            raise WrongModeError("wrong_mode", "no expert: these envs were made without models")
         seeds = self._seeds(seed)
         drawn = np.zeros(self.num_envs, dtype=np.uint64)
         for i, s in enumerate(seeds):
@@ -427,13 +456,15 @@ class CatchVectorEnv(VectorEnv):
         ids = np.arange(self.num_envs, dtype=np.uint64)
         every = np.ones(self.num_envs, dtype=np.bool_)
         none = np.zeros(self.action_space.shape, dtype=np.float64)
-        self._sent_reset[:] = True
-        self._autoreset[:] = False
-        host.send(
-            self.client_id, ids, every, none, drawn,
-            opts.get("scenario", self.scenario), self.action_mode, bool(opts.get("expert", self.expert)),
-        )  # fmt: skip
-        self._is_reset = True
+        with self._lock:
+            self._sent_reset[:] = True
+            self._autoreset[:] = False
+            self._in_flight[:] = True
+            host.send(
+                self.client_id, ids, every, none, drawn,
+                scenario, self.action_mode, bool(opts.get("expert", self.expert)),
+            )  # fmt: skip
+            self._is_reset = True
 
     def send(self, actions: np.ndarray, env_id: np.ndarray | Sequence[int] | None = None) -> None:
         """Queues a step of the envs ``env_id`` (default: all, in order) with the rows of
@@ -446,15 +477,20 @@ class CatchVectorEnv(VectorEnv):
         if ids.size == 0 or len(set(ids.tolist())) != ids.size or ids.min() < 0 or ids.max() >= self.num_envs:
             raise InvalidArgumentError(f"env_id {ids.tolist()}: give distinct envs of 0 .. {self.num_envs - 1}")
         a = check_action(actions, (ids.size, *self.single_action_space.shape), self.action_mode)
-        resets = self._autoreset[ids].copy()
-        seeds = np.zeros(ids.size, dtype=np.uint64)
-        for j in np.flatnonzero(resets):
-            seeds[j] = self._draw_seed()
-        self._sent_reset[ids] = resets
-        host.send(
-            self.client_id, ids.astype(np.uint64), resets, np.ascontiguousarray(a), seeds,
-            self.scenario, self.action_mode, self.expert,
-        )  # fmt: skip
+        with self._lock:
+            busy = ids[self._in_flight[ids]]
+            if busy.size:
+                raise InvalidArgumentError(f"env_id {busy.tolist()}: sent already and not received yet")
+            resets = self._autoreset[ids].copy()
+            seeds = np.zeros(ids.size, dtype=np.uint64)
+            for j in np.flatnonzero(resets):
+                seeds[j] = self._draw_seed()
+            self._sent_reset[ids] = resets
+            self._in_flight[ids] = True
+            host.send(
+                self.client_id, ids.astype(np.uint64), resets, np.ascontiguousarray(a), seeds,
+                self.scenario, self.action_mode, self.expert,
+            )  # fmt: skip
 
     def recv(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """The first ``batch_size`` envs whose :meth:`send` (or :meth:`async_reset`) is done
@@ -462,15 +498,23 @@ class CatchVectorEnv(VectorEnv):
         terminations, truncations and infos, one row per env, ``infos["env_id"]`` naming
         them. Waits at most ``timeout`` seconds."""
         host = self._async()
-        ok, extra = host.recv(self.batch_size, self.timeout, self._out)
-        if not ok:
-            err = _client.unpack(extra)
-            raise service_error(str(err["kind"]), str(err["message"]))
-        indices, physics_us, env_us, scenarios, strings = extra
+        with self._lock:
+            if not self._in_flight.any():
+                raise RuntimeError("recv() with nothing sent: send() or async_reset() first")
+            ok, extra = host.recv(self.batch_size, self.timeout, self._out)
+            if not ok:
+                err = _client.unpack(extra)
+                raise service_error(str(err["kind"]), str(err["message"]))
+            return self._received(*extra)
+
+    def _received(
+        self, indices: list[int], physics_us: float, env_us: float, scenarios: list[str], strings: list[Any]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         k = len(indices)
         if k == 0:
-            raise QueryTimeoutError(f"recv: nothing was ready within {self.timeout:g} s (nothing pending?)")
+            raise QueryTimeoutError(f"recv: nothing was ready within {self.timeout:g} s")
         idx = np.asarray(indices, dtype=np.int64)
+        self._in_flight[idx] = False
         rows = np.arange(k)
         o = self._out
         stepped = ~self._sent_reset[idx]
@@ -485,10 +529,20 @@ class CatchVectorEnv(VectorEnv):
         self.last_timing = {"physics_us": physics_us, "env_us": env_us}
         return obs, rewards, terminations, truncations, infos
 
-    def _raise_lost(self, lost: list[_Host], partial: tuple) -> None:
+    def _settle(self, lost: list[_Host], partial: tuple, before: tuple[np.ndarray, np.ndarray]) -> None:
+        """After a batch: a host that refused its part leaves its envs as they were (their
+        last observation and autoreset flag) and its error is raised; then hosts lost on
+        the way raise :class:`ServerLostError`, all of them in one."""
+        refused, self._refused = self._refused, None
+        if refused is not None:
+            h, e = refused
+            self._obs[h.index], self._autoreset[h.index] = before[0][h.index], before[1][h.index]
+            raise e
         if lost:
-            h = lost[0]
-            raise ServerLostError(h.where, list(h.index), h.lost or "no reply", partial)
+            envs = sorted(i for h in lost for i in h.index)
+            raise ServerLostError(
+                ", ".join(h.where for h in lost), envs, "; ".join(h.lost or "no reply" for h in lost), partial
+            )
 
     def reset(
         self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
@@ -502,9 +556,14 @@ class CatchVectorEnv(VectorEnv):
             raise InvalidArgumentError(f"unknown reset options {sorted(unknown)}: use scenario, expert, reset_mask")
         if mask.shape != (self.num_envs,):
             raise InvalidArgumentError(f"reset_mask of shape {mask.shape}; expected ({self.num_envs},)")
+        self._none_in_flight("reset()")
         seeds = self._seeds(seed)
         for s in seeds:
             check_seed(s)
+        for h in self._hosts:
+            if h.lost is not None:
+                mask[h.index] = False  # gone: nothing to reset, no seed drawn
+        before = (self._obs.copy(), self._autoreset.copy())
         items = []
         drawn = np.zeros(self.num_envs, dtype=np.uint64)
         for i, e in enumerate(self.env_ids):
@@ -518,7 +577,8 @@ class CatchVectorEnv(VectorEnv):
         lost: list[_Host] = []
         if items and self._fast:
             none = np.zeros(self.action_space.shape, dtype=np.float64)
-            obs[idx], infos = self._fast_batch(mask, mask, none, drawn, opts)
+            with self._lock:
+                obs[idx], infos = self._fast_batch(mask, mask, none, drawn, opts)
         elif items:
             reply, rows, lost = self._batch(idx.tolist(), items)
             obs[idx] = rows
@@ -526,7 +586,7 @@ class CatchVectorEnv(VectorEnv):
         self._autoreset[idx] = False
         self._obs = obs.copy()
         self._is_reset = True
-        self._raise_lost(lost, (obs, infos))
+        self._settle(lost, (obs, infos), before)
         return obs, infos
 
     def step(
@@ -536,8 +596,11 @@ class CatchVectorEnv(VectorEnv):
         if not self._is_reset:
             raise RuntimeError("call reset() before step()")
         a = check_action(actions, self.action_space.shape, self.action_mode)
+        self._none_in_flight("step()")
         if self._fast:
-            return self._fast_step(a)
+            with self._lock:
+                return self._fast_step(a)
+        before = (self._obs.copy(), self._autoreset.copy())
         gone = np.zeros(self.num_envs, dtype=np.bool_)
         for h in self._hosts:
             if h.lost is not None:
@@ -561,7 +624,7 @@ class CatchVectorEnv(VectorEnv):
         infos = batch_infos(self.num_envs, np.arange(self.num_envs), reply["info"])
         self._autoreset = terminations | truncations
         self._obs = obs.copy()
-        self._raise_lost(lost, (obs, rewards, terminations, truncations, infos))
+        self._settle(lost, (obs, rewards, terminations, truncations, infos), before)
         return obs, rewards, terminations, truncations, infos
 
     def _fast_step(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:

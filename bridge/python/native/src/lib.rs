@@ -344,7 +344,12 @@ impl Host {
         let n = self.host.env_ids().len();
         let mut o: BatchOut<'py> = out.extract()?;
         let mut slices = o.slices(n)?;
-        let timeout = Duration::from_secs_f64(timeout_s.clamp(0.0, 1e6));
+        let timeout = Duration::from_secs_f64(if timeout_s.is_finite() {
+            timeout_s.clamp(0.0, 1e6)
+        } else {
+            0.0
+        });
+        let batch_size = batch_size.min(n);
         let result = py.detach(|| {
             let mut done = pool.recv(batch_size, timeout);
             if let Some(bad) = done.iter().position(|(_, r)| r.is_err()) {
@@ -441,9 +446,11 @@ fn write_row(out: &mut OutSlices<'_>, i: usize, t: &Transition) -> (String, [Opt
     out.ints[i * 2 + 1] = info.steps;
     out.action_clipped[i] = info.action_clipped;
     let board = catchds_robot::BOARD_DOF;
+    // As wide as the episode's action mode's actions (16, or 7 in `task` mode).
+    let width = out.expert_action.len() / out.reward.len().max(1);
     out.has_expert_action[i] = match &info.expert_action {
-        Some(a) if a.len() == board => {
-            for (o, &x) in out.expert_action[i * board..(i + 1) * board].iter_mut().zip(a) {
+        Some(a) if a.len() == width => {
+            for (o, &x) in out.expert_action[i * width..(i + 1) * width].iter_mut().zip(a) {
                 *o = x as f32;
             }
             true
@@ -506,7 +513,7 @@ impl<'py> BatchOut<'py> {
             && s.floats.len() == n * 5
             && s.ints.len() == n * 2
             && s.action_clipped.len() == n
-            && s.expert_action.len() == n * board
+            && (s.expert_action.len() == n * board || s.expert_action.len() == n * ActionMode::Task.dim())
             && s.expert_command.len() == n * board
             && s.has_expert_action.len() == n
             && s.has_expert_command.len() == n;

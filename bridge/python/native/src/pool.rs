@@ -85,9 +85,18 @@ impl Pool {
                 client: job.client,
                 items: vec![job.item],
             };
-            let r = host
-                .batch_transitions_of(&req, Instant::now())
-                .map(|(mut ts, _)| ts.remove(0));
+            // The envs catch their own panics; this is for a bug around them, so that the
+            // answer still comes and `running` goes back down.
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                host.batch_transitions_of(&req, Instant::now())
+                    .map(|(mut ts, _)| ts.remove(0))
+            }))
+            .unwrap_or_else(|_| {
+                Err(ServiceError::new(
+                    catchds_schemas::messages::ErrorKind::Fault,
+                    "internal error: the job panicked",
+                ))
+            });
             let mut q = lock(&self.queues);
             q.running -= 1;
             q.done.push_back((job.index, r));
