@@ -3,8 +3,8 @@
 //! [`Host`] wraps the bridge's [`EnvHost`], the same value the Zenoh server answers from, so
 //! a request gets the same reply bytes here as over the network: the Python package decodes
 //! both with one code path (`catchds._client`), and an in-process env gives the spec,
-//! observations, rewards and infos of a server's, bit for bit. Every call releases the GIL
-//! while the envs work; a batch spreads over the host's threads.
+//! observations, rewards and infos of a server's, bit for bit. Every call that runs envs
+//! releases the GIL while they work; a batch spreads over the host's threads.
 //!
 //! Requests and replies are the MessagePack messages of `catchds_schemas::gym`. A refused
 //! request comes back as `(False, ServiceError bytes)`, an answered one as `(True, reply
