@@ -378,33 +378,37 @@ class CatchVectorEnv(VectorEnv):
         """The infos of rows ``idx`` of ``self._out`` (``scenarios`` and ``strings`` in the
         same order) in arrays of ``n``, at the same rows, as :func:`batch_infos` lays out."""
         o = self._out
-        have = np.zeros(n, dtype=np.bool_)
-        have[idx] = True
+        full = len(idx) == n  # every row (a step): slices, not fancy indexing
+        have = np.ones(n, dtype=np.bool_) if full else np.zeros(n, dtype=np.bool_)
+        if not full:
+            have[idx] = True
         columns = {
-            "seed": o["ints"][:, 0],
-            "steps": o["ints"][:, 1],
-            "time_s": o["floats"][:, 0],
-            "distance_m": o["floats"][:, 1],
-            "reward_approach": o["floats"][:, 2],
-            "reward_catch": o["floats"][:, 3],
-            "reward_effort": o["floats"][:, 4],
-            "action_clipped": o["action_clipped"],
+            "seed": o["ints"][:n, 0],
+            "steps": o["ints"][:n, 1],
+            "time_s": o["floats"][:n, 0],
+            "distance_m": o["floats"][:n, 1],
+            "reward_approach": o["floats"][:n, 2],
+            "reward_catch": o["floats"][:n, 3],
+            "reward_effort": o["floats"][:n, 4],
+            "action_clipped": o["action_clipped"][:n],
         }
         infos: dict[str, Any] = {}
         for k, dtype in _ALWAYS.items():
-            arr = np.zeros(n, dtype=dtype)
-            arr[idx] = columns[k][idx]
+            if full:
+                arr = columns[k].astype(dtype)
+            else:
+                arr = np.zeros(n, dtype=dtype)
+                arr[idx] = columns[k][idx]
             infos[k], infos[f"_{k}"] = arr, have.copy()
         scen = np.full(n, None, dtype=object)
         scen[idx] = scenarios
         infos["scenario"], infos["_scenario"] = scen, have.copy()
-        for c, k in enumerate(("outcome", "reason", "expert_phase")):
-            present = [j for j, v in enumerate(strings) if v[c] is not None]
-            if present:
-                arr, mask = np.full(n, None, dtype=object), np.zeros(n, dtype=np.bool_)
-                for j in present:
-                    arr[idx[j]], mask[idx[j]] = strings[j][c], True
-                infos[k], infos[f"_{k}"] = arr, mask
+        if strings:
+            for k, col in zip(("outcome", "reason", "expert_phase"), zip(*strings)):
+                if any(v is not None for v in col):
+                    arr = np.full(n, None, dtype=object)
+                    arr[idx] = col
+                    infos[k], infos[f"_{k}"] = arr, np.not_equal(arr, None)
         for k in ("expert_action", "expert_command"):
             mask = np.zeros(n, dtype=np.bool_)
             mask[idx] = o[f"has_{k}"][idx]
