@@ -147,6 +147,69 @@ pub struct HandConfig {
     /// the palm origin (or grasped); farther away they sleep, costing nothing, and cannot
     /// be touched. 0 keeps them always awake \[m\] (default: `0.4`).
     pub finger_wake_distance_m: f64,
+    /// The tactile skin over the palm and the finger pads (see [`SkinConfig`] and
+    /// `physics/CONTACT.md`).
+    pub skin: SkinConfig,
+}
+
+/// The iCub's tactile skin on the palm and the fingers, as a contact model: a compliant
+/// layer that takes rolling energy from a ball, which a rigid contact keeps. The model and
+/// its limits are in `physics/CONTACT.md`.
+///
+/// Rapier has no rolling friction. Before every 1 ms step, each hand part the ball pressed
+/// on in the last step (normal impulse N·dt) adds a couple to the ball, up to
+/// τ = μ_r r N on the ball's rolling relative to that part (its spin less the part's, less
+/// the spin about the normal; r the ball's radius). The couple asked for is the one that,
+/// under the rolling contact, would stop that rolling within the step and hold the ball
+/// against the tangential pull of gravity and drag. Rapier's contacts then share it out
+/// between the ball's spin and its speed along the surface. A ball resting on a surface
+/// tilted by θ stays put when μ_r ≥ tan θ, and one rolling down it at v stops within
+/// v² / (2 · 5/7 g (μ_r cos θ − sin θ)).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SkinConfig {
+    /// Rolling-resistance coefficient μ_r of the skin, the lever arm of the normal force
+    /// ahead of the contact over the ball's radius; 0 is the rigid palm (default: `0.3`).
+    ///
+    /// No measured figure exists for a ball on the iCub skin. The value comes from the
+    /// layer's geometry: the skin's dielectric is a soft silicone foam about 2 mm thick
+    /// over the taxels (Schmitz et al., IEEE T-RO 27(3), 2011; Maiolino et al., IEEE
+    /// Sensors J. 13(10), 2013, for the later fabric layer). A ball arriving at catching
+    /// speed presses the layer through, and a layer that recovers slowly leaves the ball
+    /// in its own dimple: rolling out means climbing the dimple's rim, a lever arm of the
+    /// contact's half-width a = √(2 r δ), so μ_r ≈ a / r = √(2δ / r) = 0.35 for δ = 2 mm
+    /// and r = 33 mm. 0.3 is under that, the layer not quite pressed through. A fully
+    /// elastic layer with Tabor's hysteresis model (Proc. R. Soc. A 229, 1955) gives
+    /// μ_r = (3/16) α a/r, about 0.05 for a loss fraction α of 0.8. 0.3 also holds a ball
+    /// on a palm tilted 15° (tan 15° = 0.27). `physics/CONTACT.md` gives the catch rates
+    /// from 0.05 to 0.5.
+    pub rolling_resistance: f64,
+    /// The finger segments get the skin's rolling resistance too, not only the palm
+    /// (default: `false`; `physics/CONTACT.md` has the catch rates either way).
+    pub on_fingers: bool,
+    /// The upper bound of issue 6, not a material: the ball's spin is set to the palm's at
+    /// every step it touches the palm, as a skin that stops all rolling would. Replaces
+    /// `rolling_resistance` on the palm (default: `false`).
+    pub no_roll_bound: bool,
+    /// Natural frequency of Rapier's contact softness for the ball's contacts with the
+    /// robot (the palm, the arm links), the only contacts between two moving bodies in this
+    /// world \[Hz\] (default: `30.0`, Rapier's own default, as before the skin was modelled:
+    /// no measured modulus of the skin's foam was found to set it from).
+    pub contact_frequency_hz: f64,
+    /// Damping ratio of that softness (default: `10.0`, Rapier's own default).
+    pub contact_damping_ratio: f64,
+}
+
+impl Default for SkinConfig {
+    fn default() -> Self {
+        Self {
+            rolling_resistance: 0.3,
+            on_fingers: false,
+            no_roll_bound: false,
+            contact_frequency_hz: 30.0,
+            contact_damping_ratio: 10.0,
+        }
+    }
 }
 
 impl Default for HandConfig {
@@ -156,6 +219,7 @@ impl Default for HandConfig {
             friction: 1.0,
             restitution: 0.0,
             finger_wake_distance_m: 0.4,
+            skin: SkinConfig::default(),
         }
     }
 }
@@ -248,6 +312,16 @@ impl WorldConfig {
         non_negative(
             || "hand.finger_wake_distance_m".into(),
             self.hand.finger_wake_distance_m,
+        )?;
+        let skin = &self.hand.skin;
+        non_negative(|| "hand.skin.rolling_resistance".into(), skin.rolling_resistance)?;
+        positive(
+            || "hand.skin.contact_frequency_hz".into(),
+            skin.contact_frequency_hz,
+        )?;
+        positive(
+            || "hand.skin.contact_damping_ratio".into(),
+            skin.contact_damping_ratio,
         )?;
         if !self.ground_z_m.is_finite() {
             return Err(ConfigError::NonFinite {

@@ -57,7 +57,7 @@ pub mod world;
 
 pub use ball::BallState;
 pub use bench::{BenchReport, bench_breakdown, bench_scenario, bench_steps};
-pub use config::{BallConfig, ConfigError, HandConfig, MotorConfig, WorldConfig};
+pub use config::{BallConfig, ConfigError, HandConfig, MotorConfig, SkinConfig, WorldConfig};
 pub use scenario::{EpisodeConfig, Scenario, ScenarioError, Scene, SlopeScene, ThrowScene, WireScene};
 pub use scene::{SceneInit, SlopeLayout, ThrowInit, WireMotion};
 pub use sensors::SensorConfig;

@@ -343,6 +343,10 @@ impl World {
             num_solver_iterations: config.solver_iterations,
             length_unit: LENGTH_UNIT,
             contact_recycling: false,
+            contact_softness: rapier3d::dynamics::SpringCoefficients::new(
+                hc.skin.contact_frequency_hz as f32,
+                hc.skin.contact_damping_ratio as f32,
+            ),
             ..IntegrationParameters::default()
         };
         let command = catchds_robot::kinematics::board_vector(&rest, &hand_q);
@@ -373,6 +377,7 @@ impl World {
             ball_collider,
             ground_collider,
             grasp: None,
+            skin_impulses: Vec::new(),
             offsets: arm.offsets,
             limits,
             hand_speed_rad_s: hand.speed_rad_s,

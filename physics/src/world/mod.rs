@@ -88,6 +88,7 @@ use rapier3d::pipeline::PhysicsPipeline;
 
 mod build;
 mod contacts;
+mod skin;
 
 use crate::ball::{BallState, drag_acceleration};
 use crate::config::{ConfigError, WorldConfig};
@@ -266,6 +267,9 @@ pub struct World {
     ground_collider: ColliderHandle,
     /// Fixed joint holding a grasped ball on the palm body.
     grasp: Option<ImpulseJointHandle>,
+    /// The normal impulse of each hand part the ball pressed on in the step before the
+    /// last (see [`crate::SkinConfig`]).
+    skin_impulses: Vec<(ColliderHandle, f64)>,
     /// DH offsets of the arm links: the multibody coordinate is q + offset.
     offsets: [f64; ARM_DOF],
     limits: [JointLimit; BOARD_DOF],
@@ -530,11 +534,13 @@ impl World {
         }
         let ball = &mut self.bodies[self.ball];
         ball.reset_forces(false);
+        ball.reset_torques(false);
         if self.drag_k > 0.0 {
             let v = from_vec(ball.linvel());
             let f = drag_acceleration(self.drag_k, &v) * self.config.ball.mass_kg;
             ball.add_force(to_vec(&f), true);
         }
+        self.skin_before_step();
         self.pipeline.0.step(
             self.gravity,
             &self.params,
@@ -550,6 +556,7 @@ impl World {
             &(),
             &(),
         );
+        self.skin_after_step();
         self.steps += 1;
     }
 
@@ -622,6 +629,7 @@ impl World {
             return Err(PhysicsError::NonFiniteBall { what: "velocity" });
         }
         self.release_ball();
+        self.skin_impulses.clear();
         let lead = self.acceleration_at(&velocity_m_s)
             * (velocity_lead_steps(self.config.solver_iterations) * PHYSICS_DT_S);
         let ball = &mut self.bodies[self.ball];
