@@ -1,13 +1,20 @@
 //! Diagnostic: runs the catcher on the in-process physics (as the gym's expert does) and
 //! prints, after the first ball–hand contact, the ball in the palm frame every control
 //! period: the palm surface's velocity under the ball, the ball's position and velocity, gravity, the hand closure and every contact
-//! (`*`: touching). `cargo run --release -p catchds-bridge --example catch_trace -- [scenario]
+//! (`*`: touching). `cargo run --release -p catchds-bridge --example catch_trace -- [scenario
+//! name or TOML file]
 //! [seeds] [--ticks | --phases | --exits] [--from S]`: seeds S … S + seeds − 1 (S = 1 unless
 //! given); `--ticks` tick times by phase, `--phases` the catcher's phase every period,
 //! `--exits` one line per seed: how the ball met the palm (the palm's slope from
 //! horizontal, how far the palm and the plan's palm direction were from −v̂, the ball's
 //! velocity along the palm and the palm centre's velocity, palm frame, just before the
 //! touch) and where (palm frame) and when it left the hand, then how many were caught.
+//! `--bound no-roll` runs the upper bound of a palm that stops all rolling
+//! (`SkinConfig::no_roll_bound`), `--bound rigid` the palm without its skin, and
+//! `--bound true-path` plans on the ball's true path instead of the prediction (the same
+//! seed simulated first with the arm held at rest, cut at the ball's first touch of the
+//! hand; the catcher's own prediction takes over from the first touch), as in
+//! `controller/CATCHER.md`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
 use catchds_bridge::expert::Expert;
@@ -17,7 +24,30 @@ use catchds_robot::Robot;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let scen = Scenario::builtin(args.get(1).map_or("throw", String::as_str)).unwrap();
+    let name = args.get(1).map_or("throw", String::as_str);
+    let scen = if name.ends_with(".toml") {
+        Scenario::load(name).unwrap()
+    } else {
+        Scenario::builtin(name).unwrap()
+    };
+    let mut scen = scen;
+    let bound = args
+        .iter()
+        .position(|a| a == "--bound")
+        .map(|i| args.get(i + 1).map_or("", String::as_str));
+    let true_path = match bound {
+        None => false,
+        Some("no-roll") => {
+            scen.world.hand.skin.no_roll_bound = true;
+            false
+        }
+        Some("rigid") => {
+            scen.world.hand.skin.rolling_resistance = 0.0;
+            false
+        }
+        Some("true-path") => true,
+        Some(other) => panic!("--bound takes no-roll, rigid or true-path, not {other:?}"),
+    };
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     let models = catchds_bridge::models::load(std::path::Path::new("target/models")).unwrap();
     let proto = Catcher::new(&Robot::default(), models, CatcherConfig::default()).unwrap();
@@ -37,6 +67,10 @@ fn main() {
     for seed in from..from + seeds {
         let mut sim = Sim::new(&Robot::default(), &scen, seed).unwrap();
         let mut ex = Expert::new(&proto);
+        if true_path {
+            ex.catcher_mut()
+                .set_true_path(Some(truth_at_rest(&scen, seed).into()));
+        }
         let (mut balls, mut states, mut contacts) = (Vec::new(), Vec::new(), Vec::new());
         let mut touched = None;
         // How the ball met the palm, for `--exits`.
@@ -87,6 +121,7 @@ fn main() {
             w.hand_contacts(&mut contacts);
             if touched.is_none() && !contacts.is_empty() {
                 touched = Some(sim.time_s());
+                ex.catcher_mut().set_true_path(None);
                 let palm = w.palm_pose();
                 let normal = palm.rotation.column(2).into_owned();
                 let against = -last_v.normalize();
@@ -247,4 +282,28 @@ fn main() {
             );
         }
     }
+}
+
+/// The ball's true states every 20 ms of `seed`'s episode with the arm held at rest, up to
+/// its first touch of the hand.
+fn truth_at_rest(scen: &Scenario, seed: u64) -> Vec<catchds_controller::object::PathPoint> {
+    let mut sim = Sim::new(&Robot::default(), scen, seed).unwrap();
+    let hold = sim.hold_command();
+    let mut path = Vec::new();
+    let mut contacts = Vec::new();
+    for _ in 0..(scen.max_duration_s() / 0.02) as usize + 1 {
+        let b = sim.true_ball();
+        path.push(catchds_controller::object::PathPoint {
+            t_s: sim.time_s(),
+            position_m: b.position_m,
+            velocity_m_s: b.velocity_m_s,
+        });
+        sim.step_control(&hold).unwrap();
+        contacts.clear();
+        sim.world().hand_contacts(&mut contacts);
+        if contacts.iter().any(|c| c.touching()) || sim.outcome().is_some() {
+            break;
+        }
+    }
+    path
 }

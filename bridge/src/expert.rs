@@ -70,6 +70,11 @@ impl Expert {
         self.last.as_ref()
     }
 
+    /// The catcher itself (for diagnostics such as [`Catcher::set_true_path`]).
+    pub fn catcher_mut(&mut self) -> &mut Catcher {
+        &mut self.catcher
+    }
+
     /// Observations and states the catcher refused since it was built.
     pub fn refused(&self) -> u64 {
         self.refused

@@ -296,6 +296,8 @@ pub struct CatchPlanner {
     /// The planning solver and the fingerprint of the chain it was built for.
     ik: Option<(IkSolver, Fingerprint)>,
     candidates: Vec<Candidate>,
+    /// Candidates only this near (\[s\]) a time, nearest first ([`CatchPlanner::plan_near`]).
+    near: Option<(f64, f64)>,
 }
 
 /// FK of a fixed configuration: tells chains apart without comparing their tables.
@@ -318,6 +320,7 @@ impl CatchPlanner {
             cfg,
             ik: None,
             candidates: Vec::with_capacity(256),
+            near: None,
         })
     }
 
@@ -354,7 +357,11 @@ impl CatchPlanner {
     ) -> Result<Catch, NotCatchable> {
         check_path(path)?;
         self.collect_candidates(path, now_s, hand_position_m, reach)?;
-        if let Some(better) = self.refine(path, &self.candidates[0], now_s, hand_position_m, reach) {
+        // (Near a given time the candidates are ranked by time, which refining by hand
+        // motion would undo.)
+        if self.near.is_none()
+            && let Some(better) = self.refine(path, &self.candidates[0], now_s, hand_position_m, reach)
+        {
             self.candidates[0] = better;
         }
         let ik = match Self::solver(&mut self.ik, &self.cfg.ik, ik) {
@@ -367,6 +374,25 @@ impl CatchPlanner {
             hand_position_m,
         };
         verify(&self.cfg, &self.candidates, &arm, reach, now_s)
+    }
+
+    /// [`CatchPlanner::plan`] with only the candidates within `window_s` of `t_s`, the
+    /// nearest in time first (to keep to an earlier catch).
+    #[allow(clippy::too_many_arguments)]
+    pub fn plan_near(
+        &mut self,
+        path: &[PathPoint],
+        now_s: f64,
+        hand_position_m: &Vector3<f64>,
+        q: &JointVector,
+        reach: &ReachModel,
+        ik: &IkSolver,
+        (t_s, window_s): (f64, f64),
+    ) -> Result<Catch, NotCatchable> {
+        self.near = Some((t_s, window_s));
+        let planned = self.plan(path, now_s, hand_position_m, q, reach, ik);
+        self.near = None;
+        planned
     }
 
     /// The path points in reach, in time and far enough ahead for the hand, best first (or
@@ -427,6 +453,15 @@ impl CatchPlanner {
             } else {
                 NotCatchable::NeverInReach { closest_margin_m }
             });
+        }
+        if let Some((t, window)) = self.near {
+            self.candidates.retain(|c| (c.point.t_s - t).abs() <= window);
+            if self.candidates.is_empty() {
+                return Err(NotCatchable::TooLate { in_reach_from_s: t });
+            }
+            for c in &mut self.candidates {
+                c.cost = (c.point.t_s - t).abs();
+            }
         }
         self.candidates
             .sort_unstable_by(|a, b| a.cost.total_cmp(&b.cost).then(a.index.cmp(&b.index)));

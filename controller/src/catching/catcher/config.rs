@@ -3,6 +3,10 @@
 
 use super::*;
 
+/// How far in time from a faced plan's catch [`CatcherConfig::keep_faced_tilt_rad`] looks
+/// \[s\].
+pub const KEEP_WINDOW_S: f64 = 0.05;
+
 /// Settings of the catcher.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -145,6 +149,14 @@ pub struct CatcherConfig {
     /// against 78 of seeds 1–200), so the default is back to the cheaper three
     /// (default: `3`).
     pub facing_ik_attempts: usize,
+    /// Once a reach follows a plan from the facing search, each re-plan first looks for a
+    /// catch within this angle of −v̂ within [`KEEP_WINDOW_S`] of the plan's catch time,
+    /// the nearest in time first, before the facing and the tilted searches: the reach
+    /// keeps to a catch the palm faces while it stays faceable, instead of moving to a
+    /// more tilted one nearer the hand. Not while the catcher knows a floor (the wire's
+    /// rope moves the ball away from an earlier plan). 0 turns it off \[rad\]
+    /// (default: `0.0`; `controller/CATCHER.md` has the counts).
+    pub keep_faced_tilt_rad: f64,
     /// Whether the catcher keeps predicting in `return` (after it judged the ball not
     /// catchable, gave up a reach, or the ball left the hand) and starts a new reach from
     /// wherever the arm is once [`Self::accept_ticks`] predictions in a row find a catch.
@@ -213,6 +225,7 @@ impl Default for CatcherConfig {
             edge_lift_rad: 0.3,
             facing_tilt_rad: 0.05,
             facing_ik_attempts: 3,
+            keep_faced_tilt_rad: 0.0,
             replan_after_reject: true,
             free_fit_factor: 2.0,
             floor_memory_s: 2.0,
@@ -323,6 +336,12 @@ impl CatcherConfig {
             self.facing_tilt_rad,
             self.facing_tilt_rad > 0.0 && self.facing_tilt_rad.is_finite(),
             "must be a finite angle > 0",
+        )?;
+        check(
+            "keep_faced_tilt_rad",
+            self.keep_faced_tilt_rad,
+            self.keep_faced_tilt_rad >= 0.0 && self.keep_faced_tilt_rad.is_finite(),
+            "must be a finite angle ≥ 0",
         )?;
         check(
             "facing_ik_attempts",

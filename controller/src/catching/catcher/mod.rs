@@ -94,7 +94,7 @@ mod motion;
 mod phases;
 mod prediction;
 
-pub use config::{CatcherConfig, CatcherError};
+pub use config::{CatcherConfig, CatcherError, KEEP_WINDOW_S};
 
 /// The catching state ξ = [x; o; ρ].
 pub type Xi = SVector<f64, XI_DIM>;
@@ -184,9 +184,18 @@ pub struct Catcher {
     planner: CatchPlanner,
     /// The same planner with the palm tilt bound [`CatcherConfig::facing_tilt_rad`].
     facing: CatchPlanner,
+    /// And with [`CatcherConfig::keep_faced_tilt_rad`], near a faced plan's time.
+    keep: CatchPlanner,
+    /// The plan in force came from the facing search, or kept to one.
+    faced: bool,
+    /// The last plan found came from the facing search, or kept to one.
+    planned_faced: bool,
     filter: BallFilter,
     path: Box<[PathPoint; MAX_PATH]>,
     path_len: usize,
+    /// The ball's true path, given for the upper-bound diagnostic in place of the
+    /// prediction ([`Catcher::set_true_path`]).
+    true_path: Option<std::sync::Arc<[PathPoint]>>,
     // State.
     phase: Phase,
     measured_q: Option<JointVector>,
@@ -269,6 +278,17 @@ impl Catcher {
             ..cfg.catch
         })
         .map_err(|e| CatcherError::Build(e.to_string()))?;
+        let keep_tilt = if cfg.keep_faced_tilt_rad > 0.0 {
+            cfg.keep_faced_tilt_rad
+        } else {
+            cfg.facing_tilt_rad
+        };
+        let keep = CatchPlanner::new(CatchConfig {
+            max_tilt_rad: keep_tilt.min(cfg.catch.max_tilt_rad),
+            ik_attempts: cfg.facing_ik_attempts,
+            ..cfg.catch
+        })
+        .map_err(|e| CatcherError::Build(e.to_string()))?;
         let filter = BallFilter::new(cfg.filter).map_err(|e| CatcherError::Build(e.to_string()))?;
         let hand_cmd = *hand.open();
         let command = catchds_robot::kinematics::board_vector(&rest, &hand_cmd);
@@ -285,9 +305,13 @@ impl Catcher {
             timing,
             planner,
             facing,
+            keep,
+            faced: false,
+            planned_faced: false,
             filter,
             path: Box::new([PathPoint::default(); MAX_PATH]),
             path_len: 0,
+            true_path: None,
             phase: Phase::Wait,
             measured_q: None,
             settle: true,
@@ -346,6 +370,16 @@ impl Catcher {
         &self.path[..self.path_len]
     }
 
+    /// An upper-bound diagnostic, not for a robot: plans on `path` (the ball's true states,
+    /// time-ordered, at most 20 ms apart) instead of the prediction, interpolated at
+    /// [`CatcherConfig::path_dt_s`] from each tick on, while the filter still needs its
+    /// [`CatcherConfig::min_observations`] fresh observations before the first plan. `None`
+    /// goes back to the prediction, as [`Catcher::reset`] does. `catch_trace --bound true-path` uses it
+    /// (`controller/CATCHER.md`).
+    pub fn set_true_path(&mut self, path: Option<std::sync::Arc<[PathPoint]>>) {
+        self.true_path = path;
+    }
+
     /// Back to `wait` at rest with no ball history: a new episode. As after [`Catcher::new`],
     /// the first tick that has a measured posture ([`Catcher::observe_joints`]) starts from
     /// it: an arm more than [`SETTLE_RAD`] from rest on any joint goes back to rest in
@@ -363,6 +397,9 @@ impl Catcher {
         self.command = catchds_robot::kinematics::board_vector(&self.rest, &self.hand_cmd);
         self.path_len = 0;
         self.planned_catch_s = None;
+        self.faced = false;
+        self.planned_faced = false;
+        self.true_path = None;
         self.catchable = false;
         self.misses = 0;
         self.hits = 0;

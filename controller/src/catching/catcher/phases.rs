@@ -23,13 +23,33 @@ impl Catcher {
         let q_from = if self.phase == Phase::Reach { self.q_cmd } else { q };
         let hand = self.kin.fk(&q_from).position_m;
         let path = &self.path[..self.path_len];
+        if self.cfg.keep_faced_tilt_rad > 0.0
+            && self.phase == Phase::Reach
+            && self.faced
+            && self.floor.is_none()
+            && let Some(t) = self.planned_catch_s
+            && let Ok(c) = self.keep.plan_near(
+                path,
+                now_s,
+                &hand,
+                &q_from,
+                &self.reach,
+                &self.ik,
+                (t, KEEP_WINDOW_S),
+            )
+        {
+            self.planned_faced = true;
+            return Some(Ok(c));
+        }
         if self.cfg.facing_tilt_rad < self.cfg.catch.max_tilt_rad
             && let Ok(c) = self
                 .facing
                 .plan(path, now_s, &hand, &q_from, &self.reach, &self.ik)
         {
+            self.planned_faced = true;
             return Some(Ok(c));
         }
+        self.planned_faced = false;
         Some(
             self.planner
                 .plan(path, now_s, &hand, &q_from, &self.reach, &self.ik),
@@ -68,6 +88,7 @@ impl Catcher {
         self.ball_v_catch = c.ball_velocity_m_s;
         self.wanted_s = (c.t_catch_s - self.onset_s).max(self.cfg.dt_s);
         self.planned_catch_s = Some(c.t_catch_s);
+        self.faced = self.planned_faced;
         self.catchable = true;
         let _ = now_s;
     }

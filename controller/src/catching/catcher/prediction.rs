@@ -16,10 +16,13 @@ impl Catcher {
         if now_s - last > self.cfg.stale_s {
             return false;
         }
+        let n = ((self.cfg.catch.max_catch_time_s / self.cfg.path_dt_s).ceil() as usize + 1).min(MAX_PATH);
+        if let Some(truth) = self.true_path.clone() {
+            return self.take_true_path(&truth, now_s, n);
+        }
         let Some((est, rolls)) = self.estimate else {
             return false;
         };
-        let n = ((self.cfg.catch.max_catch_time_s / self.cfg.path_dt_s).ceil() as usize + 1).min(MAX_PATH);
         let out = &mut self.path[..n];
         let predicted = if rolls {
             self.ball.predict_into(&est.state, self.cfg.path_dt_s, out)
@@ -36,6 +39,30 @@ impl Catcher {
             }
             Err(_) => false,
         }
+    }
+
+    /// The path from the true states ([`Catcher::set_true_path`]): `n` points from `now_s`
+    /// at the path step, as far as the truth goes.
+    fn take_true_path(&mut self, truth: &[PathPoint], now_s: f64, n: usize) -> bool {
+        let mut j = 0;
+        let mut len = 0;
+        for k in 0..n {
+            let t = now_s + k as f64 * self.cfg.path_dt_s;
+            while j + 1 < truth.len() && truth[j + 1].t_s < t {
+                j += 1;
+            }
+            let (Some(a), Some(b)) = (truth.get(j), truth.get(j + 1)) else {
+                break;
+            };
+            if t < a.t_s {
+                continue;
+            }
+            self.path[len] = a.hermite(b, t);
+            len += 1;
+        }
+        self.path_len = len;
+        self.cut_at_floor(now_s);
+        self.path_len >= 2
     }
 
     /// The ball estimate at `now_s` and whether the ball rolls on a surface: the
