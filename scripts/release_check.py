@@ -9,9 +9,10 @@ not yet, low enough for seed noise but not for a broken build:
 
 * `bench ball`, default ball: the learned model's 0.4 s error <= 2 cm, and below the parabola's;
 * `bench ball`, beach ball: the learned model beats the parabola at 0.4 s by >= 2x;
-* `demo` (seed 1) throw / slope / wire: at least a third of the catchable throws caught, half
-  of the uncatchable ones rejected, a third of the catchable slope balls and one wire ball
-  caught; every trial reported and timing p95 <= 40 ms on the throw scene.
+* `demo` (seed 1, 200 trials per scene, about two minutes) throw / slope / wire: the catch
+  rates of the README's table, and the throw's share of uncatchable throws left alone, less
+  two binomial standard deviations at their counts (the spread a different set of seeds
+  gives); timing p95 <= 40 ms on the throw scene; every trial reported.
 
 Usage: python scripts/release_check.py --bin target/release/catchds [--work target/release-check]
 """
@@ -27,6 +28,16 @@ from pathlib import Path
 
 BEACH = "radius=0.2,mass=0.1,drag=0.47"
 
+# The README's seed-1 rates (200 trials per scene, the palm's skin on): caught of catchable.
+RATES = {"throw": 107 / 140, "slope": 85 / 117, "wire": 122 / 200}
+# And the uncatchable throws left alone.
+REJECTED = 58 / 60
+
+
+def floor(rate: float, n: int) -> float:
+    """The rate less two binomial standard deviations at n trials."""
+    return rate - 2.0 * (rate * (1.0 - rate) / n) ** 0.5
+
 
 def run_json(cmd: list[str]) -> dict:
     print("$", " ".join(cmd), flush=True)
@@ -38,7 +49,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bin", type=Path, default=Path("target/release/catchds"))
     ap.add_argument("--work", type=Path, default=Path("target/release-check"))
-    ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--trials", type=int, default=200)
     args = ap.parse_args()
     if not args.bin.is_file():
         print(f"release_check: no binary at {args.bin}; run `cargo build --release` first", file=sys.stderr)
@@ -70,27 +81,21 @@ def main() -> int:
     for scene in ("throw", "slope", "wire"):
         s = demo[scene]
         check(s["trials"] == args.trials, f"{scene}: {s['trials']} of {args.trials} trials reported")
+    for scene, rate in RATES.items():
+        s = demo[scene]
+        n = s["catchable"]
+        got = s["caught_catchable"] / n if n else 0.0
+        low = floor(rate, n) if n else 1.0
+        check(got >= low, f"{scene}: caught {s['caught_catchable']} of {n} catchable, {got:.1%} (>= {low:.1%})")
     t = demo["throw"]
     uncatchable = t["trials"] - t["catchable"]
-    check(
-        t["caught_catchable"] * 3 >= t["catchable"],
-        f"throw: caught {t['caught_catchable']} of {t['catchable']} catchable (>= 1/3)",
-    )
-    check(
-        t["rejected_correctly"] * 2 >= uncatchable,
-        f"throw: rejected {t['rejected_correctly']} of {uncatchable} uncatchable (>= 1/2)",
-    )
+    left = t["rejected_correctly"] / uncatchable if uncatchable else 0.0
+    low = floor(REJECTED, uncatchable) if uncatchable else 1.0
+    check(left >= low, f"throw: rejected {t['rejected_correctly']} of {uncatchable} uncatchable, {left:.1%} (>= {low:.1%})")
     check(
         t["timing_error_ms_p95"] is not None and t["timing_error_ms_p95"] <= 40.0,
         f"throw: timing error p95 {t['timing_error_ms_p95']} ms <= 40 ms",
     )
-    s = demo["slope"]
-    check(
-        s["caught_catchable"] * 3 >= s["catchable"],
-        f"slope: caught {s['caught_catchable']} of {s['catchable']} catchable (>= 1/3)",
-    )
-    w = demo["wire"]
-    check(w["caught_catchable"] >= 1, f"wire: caught {w['caught_catchable']} of {w['catchable']} catchable (>= 1)")
 
     if failures:
         print(f"release_check: {len(failures)} check(s) failed", file=sys.stderr)
