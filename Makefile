@@ -41,11 +41,15 @@ $(LASA)/.exported: $(VENV)/.installed scripts/lasa_export.py
 fmt-check:
 	$(CARGO) fmt --all --check
 
+# The tests build the `rerun` feature (recordings, `catchds view`; off in a plain build) so
+# that tests/python/test_record.py has a binary that records; clippy checks both ways.
+FEATURES := --features catchds/rerun
 clippy:
-	$(CARGO) clippy --workspace --all-targets --locked -- -D warnings
+	$(CARGO) clippy --workspace --all-targets --locked $(FEATURES) -- -D warnings
+	$(CARGO) clippy -p catchds --bins --locked -- -D warnings
 
 rust-test: lasa openssl
-	$(CARGO) test --workspace --locked
+	$(CARGO) test --workspace --locked $(FEATURES)
 
 # tests/secured_tls.rs makes its certificates with the openssl CLI (Debian's `openssl`,
 # installed if missing: root only).
@@ -75,7 +79,7 @@ netns:
 ifeq ($(NETNS_PROFILE),release)
 	$(CARGO) build --release --locked
 else
-	$(CARGO) test --workspace --locked --no-run
+	$(CARGO) test --workspace --locked $(FEATURES) --no-run
 endif
 	deploy/netns_demo.sh --bin target/$(NETNS_PROFILE)/catchds --trials $(NETNS_TRIALS)
 
@@ -93,9 +97,9 @@ $(YARP_DIR)/bin/yarpserver:
 # CATCHDS_NETNS_OPTIONAL=1 skips them where neither is available.
 YARP_NETNS := unshare --net --fork sh -c 'ip link set lo up && exec "$$0" "$$@"'
 yarp-test: yarp
-	$(CARGO) test --workspace --locked --no-run
+	$(CARGO) test --workspace --locked $(FEATURES) --no-run
 	@if unshare --net true 2>/dev/null; then \
-	  CATCHDS_YARP=$(YARP_DIR) $(YARP_NETNS) $(CARGO) test --workspace --locked --offline --test yarp_live -- --ignored --test-threads 1; \
+	  CATCHDS_YARP=$(YARP_DIR) $(YARP_NETNS) $(CARGO) test --workspace --locked $(FEATURES) --offline --test yarp_live -- --ignored --test-threads 1; \
 	elif [ -n "$$CATCHDS_NETNS_OPTIONAL" ]; then echo "yarp-test: no network namespace here; skipped (CATCHDS_NETNS_OPTIONAL)"; \
 	else echo "yarp-test: needs a network namespace (root or user namespaces); CATCHDS_NETNS_OPTIONAL=1 skips it" >&2; exit 1; fi
 

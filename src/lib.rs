@@ -24,3 +24,5 @@ pub mod progress;
 pub mod record;
 pub mod scenes;
 pub mod throws;
+#[cfg(feature = "rerun")]
+pub mod viz;

@@ -58,6 +58,9 @@ enum Command {
     Gym(cli::gym::GymArgs),
     /// The real iCub: its YARP control board and ball tracker behind the robot's Zenoh keys.
     Yarp(cli::yarp::YarpArgs),
+    /// Watch a running system in 3-D: its keys, live, into a Rerun viewer or file (cargo
+    /// feature `rerun`).
+    View(cli::view::ViewArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -204,6 +207,7 @@ fn main() -> std::process::ExitCode {
         Command::Status(a) => cli::status::status(a),
         Command::Gym(a) => cli::gym::gym(a, robot),
         Command::Yarp(a) => cli::yarp::yarp(a, robot),
+        Command::View(a) => cli::view::view(a, robot),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -63,6 +63,6 @@ pub use scene::{SceneInit, SlopeLayout, ThrowInit, WireMotion};
 pub use sensors::SensorConfig;
 pub use sim::{EpisodeEnd, SCENE_STREAM, SENSOR_STREAM, SettledWorlds, Sim};
 pub use world::{
-    CONTROL_DT_S, HandContact, HandPart, JointReading, PHYSICS_DT_S, PhysicsError, STEPS_PER_CONTROL,
-    TOUCH_DISTANCE_M, World,
+    Attach, CONTROL_DT_S, HandContact, HandPart, JointReading, PHYSICS_DT_S, Part, PhysicsError,
+    STEPS_PER_CONTROL, Shape, TOUCH_DISTANCE_M, World,
 };

@@ -222,6 +222,28 @@ impl ArmKinematics {
         }
     }
 
+    /// The frame before each chain link and after the last (root frame): frame 0 is the
+    /// base, frame k + 1 the frame after link k, frame [`DOF`] the palm's ([`Self::fk`]).
+    /// What a drawing of the arm poses its links with.
+    pub fn link_frames(&self, q: &JointVector) -> [PalmPose; DOF + 1] {
+        let mut r = self.base_rot;
+        let mut p = self.base_pos;
+        let mut frames = [PalmPose {
+            position_m: p,
+            rotation: r,
+        }; DOF + 1];
+        for (k, (link, &qi)) in self.links.iter().zip(q.iter()).enumerate() {
+            let (st, ct) = (qi + link.offset).sin_cos();
+            p += r * Vector3::new(link.a * ct, link.a * st, link.d);
+            r *= link_rotation(link, ct, st);
+            frames[k + 1] = PalmPose {
+                position_m: p,
+                rotation: r,
+            };
+        }
+        frames
+    }
+
     /// Forward kinematics plus the geometric Jacobian of the palm frame (all 10 columns,
     /// blocked joints included): column i is [z_{i−1} × (p − p_{i−1}); z_{i−1}] where z_{i−1},
     /// p_{i−1} are the axis and origin of the frame before link i.

@@ -31,6 +31,16 @@ pub struct DemoArgs {
     /// written).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Record every trial in 3-D for Rerun (`rerun FILE.rrd` opens it; cargo feature
+    /// `rerun`): one entity tree per trial, written by a thread of its own while the
+    /// trials run.
+    #[arg(long, value_name = "FILE.rrd")]
+    record: Option<PathBuf>,
+    /// With `--record`: log at most this many joint states, ball positions, plans and
+    /// predictions a second (default: every one, 50 Hz, the ball at 100 Hz); events and
+    /// phase changes are always logged.
+    #[arg(long, value_name = "HZ", requires = "record", allow_negative_numbers = true)]
+    record_rate: Option<f64>,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -68,6 +78,36 @@ pub struct DemoArgs {
     uncertified: super::UncertifiedArgs,
 }
 
+/// The writer of `--record`: the hook the trials call, and its thread.
+type Recording = (demo::TrialHook, std::thread::JoinHandle<anyhow::Result<u64>>);
+
+#[cfg(feature = "rerun")]
+fn record(
+    path: Option<&std::path::Path>,
+    rate_hz: Option<f64>,
+    arm: &Robot,
+    scenes: &[catchds_physics::Scenario],
+) -> anyhow::Result<Option<Recording>> {
+    let Some(path) = path else { return Ok(None) };
+    let world = scenes.first().map(|s| s.world).unwrap_or_default();
+    let recorder = catchds::viz::recorder(&catchds::viz::Sink::File(path.to_path_buf()), false, arm, &world)?
+        .with_rate(rate_hz);
+    Ok(Some(demo::recording::writer(recorder)))
+}
+
+#[cfg(not(feature = "rerun"))]
+fn record(
+    path: Option<&std::path::Path>,
+    _rate_hz: Option<f64>,
+    _arm: &Robot,
+    _scenes: &[catchds_physics::Scenario],
+) -> anyhow::Result<Option<Recording>> {
+    match path {
+        Some(_) => Err(super::rerun_unavailable("demo --record")),
+        None => Ok(None),
+    }
+}
+
 /// Runs `catchds demo`.
 pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
     if args.trials == 0 || args.trials > 100_000 {
@@ -85,6 +125,15 @@ pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
     if let Some(dir) = &args.out {
         catchds::outputs::dir("--out", dir)?;
     }
+    if let Some(path) = &args.record {
+        catchds::outputs::file("--record", path)?;
+    }
+    if let Some(hz) = args.record_rate
+        && !(hz.is_finite() && (0.1..=1000.0).contains(&hz))
+    {
+        bail!("--record-rate {hz}: give samples a second, 0.1 to 1000");
+    }
+    let recording = record(args.record.as_deref(), args.record_rate, arm, &scenes)?;
     if !(args.recover_s.is_finite() && (0.0..=3600.0).contains(&args.recover_s)) {
         bail!("--recover-s {}: give seconds, 0 to 3600", args.recover_s);
     }
@@ -114,6 +163,7 @@ pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
             uncertified,
         }
     };
+    let (on_trial, writer) = recording.unzip();
     let cfg = DemoConfig {
         scenes,
         trials: args.trials,
@@ -126,6 +176,7 @@ pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
         },
         realtime: args.realtime,
         keep_for_plots: args.out.is_some(),
+        on_trial,
     };
     let rt = catchds::net::runtime()?;
     let run = rt.block_on(async {
@@ -141,6 +192,20 @@ pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
         session.close().await.map_err(catchds::net::zenoh_error)?;
         anyhow::Ok(run)
     })?;
+
+    // The hook's sender goes with the config: the writer finishes the file and ends.
+    drop(cfg);
+    if let (Some(writer), Some(path)) = (writer, &args.record) {
+        let logged = writer
+            .join()
+            .map_err(|_| anyhow::anyhow!("the recording thread panicked"))??;
+        let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        eprintln!(
+            "recorded {} ({logged} messages, {:.2} MB)",
+            path.display(),
+            bytes as f64 / 1e6
+        );
+    }
 
     // The table on stdout, unless stdout carries the JSON.
     if args.json {

@@ -12,6 +12,7 @@ pub mod repro;
 pub mod router;
 pub mod status;
 pub mod train;
+pub mod view;
 pub mod yarp;
 pub mod zenoh_flags;
 
@@ -76,4 +77,14 @@ impl UncertifiedArgs {
         }
         Ok(Uncertified::Allowed)
     }
+}
+
+/// The error of a recording (`--record`, `catchds view`) asked of a binary built without
+/// the `rerun` feature.
+#[cfg_attr(feature = "rerun", allow(dead_code))]
+pub fn rerun_unavailable(what: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{what}: this catchds was built without Rerun; build it with `cargo build --release --features rerun` \
+         (README, \"Seeing a catch\")"
+    )
 }

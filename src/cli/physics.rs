@@ -118,8 +118,12 @@ pub struct SimArgs {
     #[arg(long, value_name = "FILE")]
     command_file: Option<PathBuf>,
     /// Where to write the trace (one row per 20 ms period, floats printed exactly).
-    #[arg(long, value_name = "FILE")]
-    trace: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "record")]
+    trace: Option<PathBuf>,
+    /// Also record the episode in 3-D for Rerun (`rerun FILE.rrd` opens it; cargo feature
+    /// `rerun`): the arm, the ball and the scene every 20 ms period.
+    #[arg(long, value_name = "FILE.rrd")]
+    record: Option<PathBuf>,
 }
 
 fn read_commands(path: &Path) -> anyhow::Result<Vec<(f64, [f64; BOARD_DOF])>> {
@@ -196,8 +200,14 @@ pub fn sim(args: SimArgs, arm: &Robot) -> anyhow::Result<()> {
         Some(p) => read_commands(p)?,
         None => Vec::new(),
     };
-    catchds::outputs::file("--trace", &args.trace)?;
+    if let Some(trace) = &args.trace {
+        catchds::outputs::file("--trace", trace)?;
+    }
     let mut sim = Sim::new(arm, &scenario, args.seed)?;
+    let mut recording = match &args.record {
+        Some(path) => Some(SimRecording::new(path, arm, &sim)?),
+        None => None,
+    };
     let mut command = sim.hold_command();
     let periods = (args.duration / catchds_physics::CONTROL_DT_S).round() as usize;
     let mut out = String::with_capacity(periods * 600);
@@ -205,6 +215,9 @@ pub fn sim(args: SimArgs, arm: &Robot) -> anyhow::Result<()> {
     out.push('\n');
     sim.write_trace_row(&mut out);
     out.push('\n');
+    if let Some(r) = &mut recording {
+        r.period(&sim)?;
+    }
     let mut next = 0;
     for _ in 0..periods {
         while next < commands.len() && commands[next].0 <= sim.time_s() + 1e-9 {
@@ -214,10 +227,18 @@ pub fn sim(args: SimArgs, arm: &Robot) -> anyhow::Result<()> {
         sim.step_control(&command)?;
         sim.write_trace_row(&mut out);
         out.push('\n');
+        if let Some(r) = &mut recording {
+            r.period(&sim)?;
+        }
     }
-    let mut file =
-        std::fs::File::create(&args.trace).with_context(|| format!("creating {}", args.trace.display()))?;
-    file.write_all(out.as_bytes())?;
+    if let Some(trace) = &args.trace {
+        let mut file =
+            std::fs::File::create(trace).with_context(|| format!("creating {}", trace.display()))?;
+        file.write_all(out.as_bytes())?;
+    }
+    if let Some(r) = recording {
+        r.finish(&sim)?;
+    }
     let outcome = sim.outcome().map_or_else(
         || "episode still running".to_string(),
         |e| format!("{:?} at {:.3} s: {}", e.outcome, e.time_s, e.reason),
@@ -227,9 +248,85 @@ pub fn sim(args: SimArgs, arm: &Robot) -> anyhow::Result<()> {
         scenario.name,
         args.seed,
         periods,
-        args.trace.display()
+        [args.trace.as_ref(), args.record.as_ref()]
+            .into_iter()
+            .flatten()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" and ")
     );
     Ok(())
+}
+
+/// `sim --record`: the episode, every control period, into a Rerun recording.
+#[cfg(feature = "rerun")]
+struct SimRecording {
+    recorder: catchds::viz::Recorder,
+    path: PathBuf,
+}
+
+#[cfg(feature = "rerun")]
+impl SimRecording {
+    fn new(path: &Path, arm: &Robot, sim: &Sim) -> anyhow::Result<Self> {
+        use catchds::viz::{Recorder, Sink};
+        catchds::outputs::file("--record", path)?;
+        let rec = catchds::viz::open(&Sink::File(path.to_path_buf()), false)?;
+        let world = sim.world();
+        let parts = world.parts();
+        let mut recorder = Recorder::new(rec, arm, &parts, world.config().ball.radius_m)?;
+        let root = format!("sim/{}/seed_{}", sim.scenario().name, sim.seed());
+        recorder.begin_trial(&root, &parts, &[])?;
+        Ok(Self {
+            recorder,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// The state at the end of a period: joints, the true ball, the wire's anchor.
+    fn period(&mut self, sim: &Sim) -> anyhow::Result<()> {
+        let t = sim.time_s();
+        let js = sim.world().joint_state();
+        self.recorder
+            .joint_state(&catchds_schemas::messages::JointState::new(
+                t,
+                js.q_rad,
+                js.qd_rad_s,
+            ))?;
+        let b = sim.true_ball().position_m;
+        self.recorder.ball(t, &[b.x, b.y, b.z])?;
+        if let Some(a) = sim.anchor_position() {
+            self.recorder.anchor(t, &[a.x, a.y, a.z])?;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self, sim: &Sim) -> anyhow::Result<()> {
+        if let Some(end) = sim.outcome() {
+            self.recorder.event(&end.to_event(0))?;
+        }
+        self.recorder.finish()?;
+        tracing::info!("recorded {}", self.path.display());
+        Ok(())
+    }
+}
+
+/// `sim --record` without Rerun: refused before the episode runs.
+#[cfg(not(feature = "rerun"))]
+struct SimRecording;
+
+#[cfg(not(feature = "rerun"))]
+impl SimRecording {
+    fn new(_path: &Path, _arm: &Robot, _sim: &Sim) -> anyhow::Result<Self> {
+        Err(super::rerun_unavailable("sim --record"))
+    }
+
+    fn period(&mut self, _sim: &Sim) -> anyhow::Result<()> {
+        Ok(())
+    }
+
+    fn finish(self, _sim: &Sim) -> anyhow::Result<()> {
+        Ok(())
+    }
 }
 
 /// `catchds bench physics`.

@@ -18,6 +18,11 @@ pub struct Truth {
     pub path: Vec<PathPoint>,
     /// Catchable from rest.
     pub catchable: bool,
+    /// The replay world's fixed parts (the ground, the scene's own), for drawing.
+    pub parts: Vec<catchds_physics::Part>,
+    /// The wire scene's anchor every 20 ms of the replay (empty in other scenes): the
+    /// anchor of the trial until the hand touches the ball.
+    pub anchor: Vec<[f64; 3]>,
 }
 
 /// Step of the true path the judge plans on \[s\] (the simulated path, every control
@@ -68,8 +73,18 @@ impl Judge {
         // not be where it is during a trial); from there on, free flight by the flight law.
         // Scene contacts before that (slope, obstacles, wire) are part of the truth.
         let mut free: Option<catchds_physics::BallState> = None;
+        let parts = sim
+            .world()
+            .parts()
+            .into_iter()
+            .filter(|p| p.attach == catchds_physics::Attach::Fixed)
+            .collect();
+        let mut anchor = Vec::new();
         let mut t = 0.0;
         for _ in 0..periods {
+            if let Some(a) = sim.anchor_position() {
+                anchor.push([a.x, a.y, a.z]);
+            }
             let b = free.unwrap_or_else(|| sim.true_ball());
             path.push(PathPoint {
                 t_s: t,
@@ -123,7 +138,12 @@ impl Judge {
                 &self.ik,
             )
             .is_ok();
-        Ok(Truth { path, catchable })
+        Ok(Truth {
+            path,
+            catchable,
+            parts,
+            anchor,
+        })
     }
 }
 

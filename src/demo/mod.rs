@@ -41,6 +41,9 @@ pub use output::{SummaryReport, TrialView, views, write};
 pub use summary::{Misses, SceneSummary, Trial, percentiles, summarise, table};
 pub use trial::Seen;
 
+#[cfg(feature = "rerun")]
+pub mod recording;
+
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -94,7 +97,14 @@ pub struct DemoConfig {
     /// Keep what the plots draw (the predictions of the first [`plot::SHOWN`] trials of
     /// each scene).
     pub keep_for_plots: bool,
+    /// Called with each trial as it completes, its predictions and ball observations kept
+    /// (a recording's writer, `demo --record`); they are dropped after the call unless the
+    /// plots draw them.
+    pub on_trial: Option<TrialHook>,
 }
+
+/// What [`DemoConfig::on_trial`] is called with: the scene and the trial.
+pub type TrialHook = Box<dyn Fn(&Scenario, &TrialRecord) + Send + Sync>;
 
 /// A trial, its ground truth, and what crossed the network during it.
 pub type TrialRecord = (Trial, Truth, Seen);
@@ -198,7 +208,7 @@ pub async fn run(session: &Session, cfg: &DemoConfig, services: Services) -> any
         }
         return Err(e);
     }
-    let wire = Wire::declare(session, &cfg.robot).await?;
+    let wire = Wire::declare(session, &cfg.robot, cfg.on_trial.is_some()).await?;
     let mut results: BTreeMap<String, Vec<TrialRecord>> = BTreeMap::new();
     let mut summaries = BTreeMap::new();
     // A trial that could not be run, even after waiting for the services (`--attach`):
@@ -275,7 +285,8 @@ impl Scene<'_> {
         for i in 0..cfg.trials {
             let seed = cfg.seed + i as u64;
             let truth = self.judge.truth(scenario, seed)?;
-            let keep = cfg.keep_for_plots && i < plot::SHOWN;
+            let plotted = cfg.keep_for_plots && i < plot::SHOWN;
+            let keep = plotted || cfg.on_trial.is_some();
             let what = || format!("trial {} of `{}` (seed {seed})", i + 1, scenario.name);
             let mut attempt = 0;
             let ran = loop {
@@ -304,7 +315,15 @@ impl Scene<'_> {
             };
             let Some((seen, end)) = ran else { break };
             let trial = trial_metrics(&scenario.name, seed, &truth, &seen, end);
-            rows.push((trial, truth, seen));
+            let mut record = (trial, truth, seen);
+            if let Some(hook) = &cfg.on_trial {
+                hook(scenario, &record);
+                record.2.balls = Vec::new();
+                if !plotted {
+                    record.2.predictions = Vec::new();
+                }
+            }
+            rows.push(record);
             pb.inc(1);
         }
         pb.finish_and_clear();

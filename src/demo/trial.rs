@@ -10,8 +10,8 @@ use catchds_physics::scenario::Scenario;
 use catchds_schemas::codec::{self, Message};
 use catchds_schemas::keys::{self, RobotName, ServiceName};
 use catchds_schemas::messages::{
-    BallPrediction, CatchPlan, EpisodeEvent, JointCommand, JointState, Outcome, Phase, ResetReply,
-    ResetRequest, ServiceError, StepReply, StepRequest,
+    BallObservation, BallPrediction, CatchPlan, EpisodeEvent, JointCommand, JointState, Outcome, Phase,
+    ResetReply, ResetRequest, ServiceError, StepReply, StepRequest,
 };
 use zenoh::Session;
 
@@ -101,6 +101,9 @@ pub struct Seen {
     pub event: Option<EpisodeEvent>,
     /// The joint states.
     pub states: Vec<JointState>,
+    /// The ball observations, kept for a recording ([`super::DemoConfig::on_trial`]), else
+    /// empty.
+    pub balls: Vec<BallObservation>,
     /// Whether the trial can be had again from its seed ([`Trial::reproducible`]).
     pub reproducible: bool,
 }
@@ -169,13 +172,15 @@ pub(crate) struct Wire {
     pub(crate) predictions: Fifo,
     pub(crate) states: Fifo,
     pub(crate) commands: Fifo,
+    /// `ball/observation`, declared for a recording only.
+    pub(crate) balls: Option<Fifo>,
 }
 
 impl Wire {
     /// Subscribes to what a trial watches on `robot`'s keys. Deep queues: they are drained
     /// once per trial, and a full FIFO would block the publisher (the physics service)
     /// until it is drained.
-    pub(crate) async fn declare(session: &Session, robot: &RobotName) -> anyhow::Result<Self> {
+    pub(crate) async fn declare(session: &Session, robot: &RobotName, balls: bool) -> anyhow::Result<Self> {
         let sub = |key: String| async move {
             session
                 .declare_subscriber(key)
@@ -189,6 +194,10 @@ impl Wire {
             predictions: sub(keys::catch_prediction(robot)).await?,
             states: sub(keys::joint_state(robot)).await?,
             commands: sub(keys::joint_command(robot)).await?,
+            balls: match balls {
+                true => Some(sub(keys::ball_observation(robot)).await?),
+                false => None,
+            },
         })
     }
 }
@@ -223,6 +232,9 @@ pub(crate) async fn run_trial(
     let _ = drain::<EpisodeEvent>(&wire.events);
     let _ = drain::<JointState>(&wire.states);
     let _ = drain::<JointCommand>(&wire.commands);
+    if let Some(balls) = &wire.balls {
+        discard(balls);
+    }
     let reset: ResetReply = ask(
         session,
         &keys::sim_reset(robot),
@@ -298,12 +310,17 @@ pub(crate) async fn run_trial(
         Vec::new()
     };
     let states = drain::<JointState>(&wire.states);
+    let balls = wire
+        .balls
+        .as_ref()
+        .map_or_else(Vec::new, drain::<BallObservation>);
     Ok((
         Seen {
             plans,
             predictions,
             event,
             states,
+            balls,
             reproducible: !realtime && late == 0,
         },
         end,

@@ -277,6 +277,34 @@ impl ReachModel {
         v - outside2.sqrt()
     }
 
+    /// The workspace's boundary as points \[m\]: the centres of the voxels inside
+    /// (margin > 0) with a face neighbour outside, for drawing.
+    pub fn boundary(&self) -> Vec<Vector3<f64>> {
+        let d = self.dims;
+        let mut out = Vec::new();
+        for z in 1..d[2] - 1 {
+            for y in 1..d[1] - 1 {
+                for x in 1..d[0] - 1 {
+                    let c = [x, y, z];
+                    if self.sdf[self.cell(c)] <= 0.0 {
+                        continue;
+                    }
+                    let outside = (0..3).any(|k| {
+                        [c[k] - 1, c[k] + 1].into_iter().any(|v| {
+                            let mut n = c;
+                            n[k] = v;
+                            self.sdf[self.cell(n)] <= 0.0
+                        })
+                    });
+                    if outside {
+                        out.push(self.origin + Vector3::new(x as f64, y as f64, z as f64) * self.cfg.voxel_m);
+                    }
+                }
+            }
+        }
+        out
+    }
+
     fn cell(&self, c: [usize; 3]) -> usize {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
@@ -404,6 +432,23 @@ mod tests {
             },
         )
         .expect("valid config")
+    }
+
+    #[test]
+    fn boundary_points_lie_on_the_boundary() {
+        let m = small(7);
+        let shell = m.boundary();
+        let (_, occupied) = m.voxels();
+        assert!(
+            shell.len() > 100 && shell.len() < occupied,
+            "{} of {occupied}",
+            shell.len()
+        );
+        let h = m.cfg.voxel_m;
+        for p in &shell {
+            let margin = m.margin(p);
+            assert!(margin > 0.0 && margin <= 1.5 * h, "margin {margin} at {p}");
+        }
     }
 
     #[test]

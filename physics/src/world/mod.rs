@@ -88,6 +88,8 @@ use rapier3d::pipeline::PhysicsPipeline;
 
 mod build;
 mod contacts;
+mod parts;
+pub use parts::{Attach, Part, Shape};
 mod skin;
 
 use crate::ball::{BallState, drag_acceleration};
