@@ -133,7 +133,6 @@ pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
     {
         bail!("--record-rate {hz}: give samples a second, 0.1 to 1000");
     }
-    let recording = record(args.record.as_deref(), args.record_rate, arm, &scenes)?;
     if !(args.recover_s.is_finite() && (0.0..=3600.0).contains(&args.recover_s)) {
         bail!("--recover-s {}: give seconds, 0 to 3600", args.recover_s);
     }
@@ -163,7 +162,8 @@ pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
             uncertified,
         }
     };
-    let (on_trial, writer) = recording.unzip();
+    // Opened once the models are in hand: a run refused before has written no file.
+    let (on_trial, writer) = record(args.record.as_deref(), args.record_rate, arm, &scenes)?.unzip();
     let cfg = DemoConfig {
         scenes,
         trials: args.trials,

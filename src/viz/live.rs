@@ -58,13 +58,7 @@ pub struct ViewStats {
     pub undecodable: u64,
     /// Episodes seen.
     pub episodes: u64,
-    /// Joint-state stamps logged, in order (the first [`STAMPS_KEPT`]).
-    #[serde(skip)]
-    pub state_stamps: Vec<f64>,
 }
-
-/// Joint-state stamps [`ViewStats::state_stamps`] keeps.
-pub const STAMPS_KEPT: usize = 1 << 16;
 
 fn key_name(robot: &RobotName, k: Key) -> String {
     match k {
@@ -108,12 +102,7 @@ impl Writer {
         }
         let result = match key {
             Key::State => match state {
-                Some(s) => {
-                    if self.stats.state_stamps.len() < STAMPS_KEPT {
-                        self.stats.state_stamps.push(s.stamp_s);
-                    }
-                    self.recorder.joint_state(&s)
-                }
+                Some(s) => self.recorder.joint_state(&s),
                 None => Ok(()),
             },
             Key::Command => match codec::decode::<JointCommand>(bytes) {

@@ -216,8 +216,8 @@ impl Recorder {
         rec.log_static(
             "workspace",
             &rerun::Points3D::new(boundary)
-                .with_radii([0.004])
-                .with_colors([rerun::Color::from_unmultiplied_rgba(120, 160, 255, 60)]),
+                .with_radii([0.002])
+                .with_colors([rerun::Color::from_rgb(150, 185, 245)]),
         )?;
         rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         Ok(Self {
@@ -318,7 +318,7 @@ impl Recorder {
         let scene: Vec<Coloured> = scene
             .iter()
             .filter(|p| !is_robot(p))
-            .map(|p| (Solid::of(p), SCENE_RGB))
+            .map(|p| (Solid::of(&drawn(p)), SCENE_RGB))
             .collect();
         let fixed = vec![Isometry3::identity(); scene.len()];
         log_solids(&self.rec, &format!("{root}/scene"), &scene, &fixed, true)?;
@@ -613,6 +613,28 @@ impl Recorder {
         self.end_trial();
         self.rec.flush_blocking().context("flushing the recording")?;
         Ok(())
+    }
+}
+
+/// Half the side of the ground patch drawn \[m\]: the physics' ground is a 40 m slab, which
+/// would dwarf the robot in the viewer.
+pub const GROUND_HALF_M: f64 = 1.5;
+
+/// `p` as drawn: the ground as a thin patch of [`GROUND_HALF_M`] with the slab's top face.
+fn drawn(p: &Part) -> Part {
+    match p.shape {
+        catchds_physics::Shape::Cuboid { half_m } if p.name == "ground" => {
+            let mut local = p.local;
+            local.translation.vector.z += half_m[2] - 0.005;
+            Part {
+                local,
+                shape: catchds_physics::Shape::Cuboid {
+                    half_m: [GROUND_HALF_M, GROUND_HALF_M, 0.005],
+                },
+                ..p.clone()
+            }
+        }
+        _ => p.clone(),
     }
 }
 
