@@ -57,7 +57,7 @@ openssl:
 	@command -v openssl >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openssl >/dev/null; }
 
 py-test: venv native
-	$(PY) -m pytest -q tests/python
+	CATCHDS_REQUIRE_RERUN=1 $(PY) -m pytest -q tests/python
 
 # The release binary as users run it: models trained afresh, `bench ball` and a 40-trial
 # `demo` per scene checked against floors (the issue's figures where the catcher meets

@@ -385,6 +385,23 @@ mod tests {
     use crate::description::TorsoLock;
     use nalgebra::{matrix, vector};
 
+    #[test]
+    fn link_frames_end_at_the_palm_and_start_at_the_base() {
+        let kin = ArmKinematics::icub(ArmVersion::V2);
+        let q = deg_arm([-40.0, 35.0, 10.0, 60.0, -20.0, 10.0, 5.0]);
+        let frames = kin.link_frames(&q);
+        let palm = kin.fk(&q);
+        assert!((frames[DOF].position_m - palm.position_m).norm() < 1e-12);
+        assert!((frames[DOF].rotation - palm.rotation).norm() < 1e-12);
+        assert!((frames[0].position_m - kin.base_pos).norm() < 1e-12);
+        // Each frame moves with its own joint only: the elbow's frame ignores the wrist.
+        let mut q2 = q;
+        q2[DOF - 1] += 0.5;
+        let moved = kin.link_frames(&q2);
+        assert!((moved[DOF - 1].position_m - frames[DOF - 1].position_m).norm() < 1e-12);
+        assert!((moved[DOF].rotation - frames[DOF].rotation).norm() > 0.1);
+    }
+
     fn deg_arm(arm_deg: [f64; 7]) -> JointVector {
         let mut q = JointVector::zeros();
         for (i, v) in arm_deg.iter().enumerate() {

@@ -191,21 +191,30 @@ pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
         let run = demo::run(&session, &cfg, services).await?;
         session.close().await.map_err(catchds::net::zenoh_error)?;
         anyhow::Ok(run)
-    })?;
+    });
 
-    // The hook's sender goes with the config: the writer finishes the file and ends.
+    // The hook's sender goes with the config: the writer finishes the file and ends. A
+    // recording that failed is said after the trials' own outputs are written.
     drop(cfg);
-    if let (Some(writer), Some(path)) = (writer, &args.record) {
-        let logged = writer
-            .join()
-            .map_err(|_| anyhow::anyhow!("the recording thread panicked"))??;
-        let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-        eprintln!(
-            "recorded {} ({logged} messages, {:.2} MB)",
-            path.display(),
-            bytes as f64 / 1e6
-        );
-    }
+    let recorded = match (writer, &args.record) {
+        (Some(writer), Some(path)) => Some(
+            writer
+                .join()
+                .map_err(|_| anyhow::anyhow!("the recording thread panicked"))
+                .and_then(|r| r)
+                .map(|logged| {
+                    let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+                    eprintln!(
+                        "recorded {} ({logged} messages, {:.2} MB)",
+                        path.display(),
+                        bytes as f64 / 1e6
+                    );
+                })
+                .with_context(|| format!("--record {}", path.display())),
+        ),
+        _ => None,
+    };
+    let run = run?;
 
     // The table on stdout, unless stdout carries the JSON.
     if args.json {
@@ -222,6 +231,9 @@ pub fn run(args: DemoArgs, arm: &Robot) -> anyhow::Result<()> {
             "{}",
             catchds::outputs::json(&demo::SummaryReport::new(&run.summaries))?
         );
+    }
+    if let Some(Err(e)) = recorded {
+        return Err(e);
     }
     if let Some(e) = run.aborted {
         let done: usize = run.results.values().map(Vec::len).sum();

@@ -282,21 +282,19 @@ impl SimRecording {
         })
     }
 
-    /// The state at the end of a period: joints, the true ball, the wire's anchor.
+    /// The state at the end of a period: the true ball, the wire's anchor, the joints.
     fn period(&mut self, sim: &Sim) -> anyhow::Result<()> {
         let t = sim.time_s();
-        let js = sim.world().joint_state();
-        self.recorder
-            .joint_state(&catchds_schemas::messages::JointState::new(
-                t,
-                js.q_rad,
-                js.qd_rad_s,
-            ))?;
+        // The ball first, as the physics service publishes: the state's hand-to-ball
+        // distance is to the ball of its instant.
         let b = sim.true_ball().position_m;
         self.recorder.ball(t, &[b.x, b.y, b.z])?;
         if let Some(a) = sim.anchor_position() {
             self.recorder.anchor(t, &[a.x, a.y, a.z])?;
         }
+        let js = sim.world().joint_state();
+        let state = catchds_schemas::messages::JointState::new(t, js.q_rad, js.qd_rad_s);
+        self.recorder.joint_state(&state)?;
         Ok(())
     }
 

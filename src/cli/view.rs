@@ -1,5 +1,5 @@
-//! `catchds view`, and the `--record` flag of `demo` and `sim`: 3-D recordings and a live
-//! view in Rerun ([`catchds::viz`], cargo feature `rerun`).
+//! `catchds view`: a running system's keys, live, in Rerun ([`catchds::viz::live`], cargo
+//! feature `rerun`). `demo --record` and `sim --record` are flags of their commands.
 
 use std::path::PathBuf;
 

@@ -18,10 +18,10 @@ pub struct Truth {
     pub path: Vec<PathPoint>,
     /// Catchable from rest.
     pub catchable: bool,
-    /// The replay world's fixed parts (the ground, the scene's own), for drawing.
+    /// The replay world's fixed parts (the torso, the ground, the scene's own), for drawing.
     pub parts: Vec<catchds_physics::Part>,
     /// The wire scene's anchor every 20 ms of the replay (empty in other scenes): the
-    /// anchor of the trial until the hand touches the ball.
+    /// anchor of the trial until the hand touches the ball or the replay ends.
     pub anchor: Vec<[f64; 3]>,
 }
 

@@ -27,11 +27,13 @@ struct Job {
     event: Option<EpisodeEvent>,
 }
 
-/// A message of a trial, in the order the writer logs them.
+/// A message of a trial, in the order the writer logs them at one stamp: the ball before
+/// the state (as the physics publishes them), so the hand-to-ball distance of a state is to
+/// the ball of its instant.
 enum Item<'a> {
-    State(&'a JointState),
     Ball(&'a BallObservation),
     Anchor(f64, &'a [f64; 3]),
+    State(&'a JointState),
     Plan(&'a CatchPlan),
     Prediction(&'a BallPrediction),
 }
@@ -58,7 +60,6 @@ fn log(recorder: &mut Recorder, job: &Job) -> anyhow::Result<()> {
     let mut items: Vec<Item> = Vec::with_capacity(
         job.states.len() + job.balls.len() + job.plans.len() + job.predictions.len() + job.anchor.len(),
     );
-    items.extend(job.states.iter().map(Item::State));
     items.extend(job.balls.iter().map(Item::Ball));
     items.extend(
         job.anchor
@@ -66,9 +67,10 @@ fn log(recorder: &mut Recorder, job: &Job) -> anyhow::Result<()> {
             .enumerate()
             .map(|(k, a)| Item::Anchor(k as f64 * catchds_physics::CONTROL_DT_S, a)),
     );
+    items.extend(job.states.iter().map(Item::State));
     items.extend(job.plans.iter().map(Item::Plan));
     items.extend(job.predictions.iter().map(Item::Prediction));
-    // Stable: at one stamp, the state comes before what the controller made of it.
+    // Stable: at one stamp, the ball, the state, then what the controller made of them.
     items.sort_by(|a, b| a.stamp().total_cmp(&b.stamp()));
     let end = job.event.as_ref().map_or(f64::INFINITY, |e| e.stamp_s);
     for item in items.iter().filter(|i| i.stamp() <= end + 1e-9) {
@@ -119,7 +121,7 @@ pub fn writer(mut recorder: Recorder) -> (TrialHook, JoinHandle<anyhow::Result<u
             balls: seen.balls.clone(),
             event: seen.event.clone(),
         };
-        // A writer that failed has said why in its result; the trials go on.
+        // A writer that failed says why in its result, once the trials are done; they go on.
         let _ = tx.send(job);
     });
     (hook, thread)

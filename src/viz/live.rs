@@ -7,9 +7,10 @@
 //! counted as dropped ([`ViewStats::dropped`]), and memory stays bounded whatever the
 //! viewer's speed. It only subscribes: it works as the secured router's `observer`.
 //!
-//! Episodes: a joint state stamped before the last one starts a new episode (the
-//! simulation's reset; the real robot's clock never goes back, so it is one long episode),
-//! each its own tree `live/episode_<n>`.
+//! Episodes: a sample stamped before the last one of its key starts a new episode (the
+//! simulation's reset, whose ball observations arrive first; the real robot's clock never
+//! goes back, so it is one long episode), each its own tree `live/episode_<n>`. A stopping
+//! view writes what is queued; one whose viewer takes nothing gives up after [`END_WAIT`].
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -26,6 +27,8 @@ use super::Recorder;
 
 /// Samples the queue to the writer holds (about 40 s of a 50 Hz system's six keys).
 pub const QUEUE: usize = 1 << 14;
+/// How long a stopping view waits for its queue to take the end marker.
+pub const END_WAIT: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// The keys `view` subscribes to, in [`ViewStats::received`] order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -74,60 +77,70 @@ fn key_name(robot: &RobotName, k: Key) -> String {
 struct Writer {
     recorder: Recorder,
     stats: ViewStats,
-    last_state_s: Option<f64>,
+    /// Each key's latest stamp in the current episode.
+    last_s: [Option<f64>; KEYS.len()],
 }
+
+/// A message's stamp \[s\].
+trait Stamped {
+    fn stamp(&self) -> f64;
+}
+
+macro_rules! stamped {
+    ($($t:ty),*) => {$(impl Stamped for $t { fn stamp(&self) -> f64 { self.stamp_s } })*};
+}
+stamped!(
+    JointState,
+    JointCommand,
+    BallObservation,
+    CatchPlan,
+    BallPrediction,
+    EpisodeEvent
+);
 
 impl Writer {
     fn new_episode(&mut self) -> anyhow::Result<()> {
+        self.last_s = [None; KEYS.len()];
         let root = format!("live/episode_{}", self.stats.episodes);
         self.stats.episodes += 1;
         self.recorder.begin_trial(&root, &[], &[])
     }
 
     fn handle(&mut self, key: Key, bytes: &[u8]) -> anyhow::Result<()> {
-        let logged = match key {
-            Key::State => codec::decode::<JointState>(bytes).map(|s| {
-                let back = self.last_state_s.is_some_and(|l| s.stamp_s < l - 1e-9);
-                self.last_state_s = Some(s.stamp_s);
-                (back, Some(s))
+        match key {
+            Key::State => self.log(key, bytes, |w, s: &JointState| w.recorder.joint_state(s)),
+            Key::Command => self.log(key, bytes, |w, c: &JointCommand| w.recorder.joint_command(c)),
+            Key::Ball => self.log(key, bytes, |w, b: &BallObservation| {
+                w.recorder.ball_observation(b)
             }),
-            _ => Ok((false, None)),
-        };
-        let (back, state) = match logged {
-            Ok(x) => x,
+            Key::Plan => self.log(key, bytes, |w, p: &CatchPlan| w.recorder.plan(p)),
+            Key::Prediction => self.log(key, bytes, |w, p: &BallPrediction| w.recorder.prediction(p)),
+            Key::Event => self.log(key, bytes, |w, e: &EpisodeEvent| w.recorder.event(e)),
+        }
+    }
+
+    /// Decodes a sample of `key` and logs it with `f` (in the first episode if none has
+    /// begun); one that does not decode is counted and skipped.
+    fn log<M: codec::Message + Stamped>(
+        &mut self,
+        key: Key,
+        bytes: &[u8],
+        f: impl FnOnce(&mut Self, &M) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        let m = match codec::decode::<M>(bytes) {
+            Ok(m) => m,
             Err(e) => return self.undecodable(key, &e),
         };
+        // A clock gone back on any key (the ball's observations come first after a reset):
+        // the simulation's reset, a new episode.
+        let stamp = m.stamp();
+        let back = self.last_s[key as usize].is_some_and(|l| stamp < l - 1e-9);
         if back || self.stats.episodes == 0 {
             self.new_episode()?;
         }
-        let result = match key {
-            Key::State => match state {
-                Some(s) => self.recorder.joint_state(&s),
-                None => Ok(()),
-            },
-            Key::Command => match codec::decode::<JointCommand>(bytes) {
-                Ok(c) => self.recorder.joint_command(&c),
-                Err(e) => return self.undecodable(key, &e),
-            },
-            Key::Ball => match codec::decode::<BallObservation>(bytes) {
-                Ok(b) => self.recorder.ball_observation(&b),
-                Err(e) => return self.undecodable(key, &e),
-            },
-            Key::Plan => match codec::decode::<CatchPlan>(bytes) {
-                Ok(p) => self.recorder.plan(&p),
-                Err(e) => return self.undecodable(key, &e),
-            },
-            Key::Prediction => match codec::decode::<BallPrediction>(bytes) {
-                Ok(p) => self.recorder.prediction(&p),
-                Err(e) => return self.undecodable(key, &e),
-            },
-            Key::Event => match codec::decode::<EpisodeEvent>(bytes) {
-                Ok(e) => self.recorder.event(&e),
-                Err(e) => return self.undecodable(key, &e),
-            },
-        };
+        self.last_s[key as usize] = Some(stamp);
         self.stats.received[key as usize] += 1;
-        result
+        f(self, &m)
     }
 
     fn undecodable(&mut self, key: Key, e: &dyn std::fmt::Display) -> anyhow::Result<()> {
@@ -170,7 +183,7 @@ pub async fn run(
             let mut w = Writer {
                 recorder,
                 stats: ViewStats::default(),
-                last_state_s: None,
+                last_s: [None; KEYS.len()],
             };
             // Until the end marker (None) that follows the last sample.
             while let Ok((Some(key), bytes)) = rx.recv() {
@@ -184,13 +197,29 @@ pub async fn run(
     for sub in subscribers {
         sub.undeclare().await.map_err(crate::net::zenoh_error)?;
     }
-    // The end marker, queued after every sample (waiting for room, never dropped).
+    // The end marker, queued after every sample. A writer stuck on a viewer that takes
+    // nothing (Rerun's gRPC client waits for it) is left behind after END_WAIT.
     let mut stats = tokio::task::spawn_blocking(move || {
-        let _ = tx.send((None, Vec::new()));
-        writer.join()
+        let deadline = std::time::Instant::now() + END_WAIT;
+        let mut end = (None, Vec::new());
+        loop {
+            match tx.try_send(end) {
+                Ok(()) => break,
+                Err(mpsc::TrySendError::Full(back)) if std::time::Instant::now() < deadline => {
+                    end = back;
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+                Err(_) => {
+                    return Err(anyhow::anyhow!(
+                        "the recording did not take the last samples within {} s (a viewer that takes nothing?); they are lost",
+                        END_WAIT.as_secs()
+                    ));
+                }
+            }
+        }
+        writer.join().map_err(|_| anyhow::anyhow!("the view's writer thread panicked"))?
     })
-    .await?
-    .map_err(|_| anyhow::anyhow!("the view's writer thread panicked"))??;
+    .await??;
     stats.dropped = dropped.load(Ordering::Relaxed);
     Ok(stats)
 }

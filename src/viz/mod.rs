@@ -22,12 +22,13 @@
 //!   `robot/hand`: the palm's box and the finger segments, in the palm frame (the entity's
 //!   transform, every period; the fingers when the hand joints move); `robot/torso`; all
 //!   drawn as the physics world builds them ([`catchds_physics::World::parts`]);
-//!   `robot/joints`: the 16 joint angles, one named series each;
+//!   `robot/joints`: the 16 joint angles, one named series each; `robot/command`: the 16
+//!   commanded ones (`view` only: the demo does not keep the commands);
 //! - `ball`: the ball and its trail (the last [`TRAIL`] positions, at most one a period);
 //!   `ball/true_path` where the run knows it (the demo's replay of the scene with the arm at
 //!   rest);
 //! - `scene`: the ground, the slope, its rails and obstacles; `scene/wire`: the wire's
-//!   anchor and the wire;
+//!   anchor and the wire (demo and sim: `view` sees no scene on the keys, and draws none);
 //! - `plan`: the path planned on (every other point), the catch point and the palm
 //!   direction while the plan aims; `timing`: λ, the wanted duration T and T̂ at the current
 //!   λ (Eq. 2–6), as three series; `approach`: ρ (the grasp) and the hand's distance to the
@@ -79,17 +80,18 @@ pub enum Sink {
     Connect(String),
 }
 
-/// A recording stream to `sink`. A `live` one (`catchds view`, which runs for as long as
-/// it is left) keeps Rerun's `log_time` timeline (the wall clock) beside the simulation's,
-/// and its file has no footer: a footer's per-chunk index would grow in memory for the
-/// whole run (rerun issue 12623); `rerun rrd optimize` adds one afterwards.
+/// A recording stream to `sink`. A `live` one (`catchds view`) keeps Rerun's `log_time`
+/// timeline (the wall clock) beside the simulation's. Files have no footer: its per-chunk
+/// index grows in memory for the whole run (rerun issue 12623: 217 MB after 10 minutes of
+/// `view`), costs a third of the writer's time and 30 % of a demo file;
+/// `rerun rrd optimize` adds one afterwards.
 pub fn open(sink: &Sink, live: bool) -> anyhow::Result<RecordingStream> {
     let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
     let rec = match sink {
         Sink::File(path) => {
             let what = || format!("opening the recording {}", path.display());
             let rec = builder.buffered().with_context(what)?;
-            let options = rerun::sink::FileSinkOptions { write_footer: !live };
+            let options = rerun::sink::FileSinkOptions { write_footer: false };
             let file = rerun::sink::FileSink::with_options(path, options).with_context(what)?;
             rec.set_sink(Box::new(file));
             rec
@@ -124,8 +126,9 @@ struct TrialState {
     offset_s: f64,
     /// Latest stamp logged \[s\].
     last_s: f64,
-    /// When each stream was last logged, for the rate: state, ball, plan, prediction.
-    logged_at: [f64; 4],
+    /// When each stream was last logged, for the rate: state, ball, plan, prediction,
+    /// command.
+    logged_at: [f64; 5],
     hand: Option<[f64; HAND_DOF]>,
     trail: VecDeque<[f32; 3]>,
     trail_s: f64,
@@ -144,6 +147,7 @@ enum Stream {
     Ball = 1,
     Plan = 2,
     Prediction = 3,
+    Command = 4,
 }
 
 /// Logs trials in the [module](self) layout.
@@ -279,7 +283,7 @@ impl Recorder {
             root: root.trim_matches('/').to_string(),
             offset_s: self.next_offset_s,
             last_s: 0.0,
-            logged_at: [f64::NEG_INFINITY; 4],
+            logged_at: [f64::NEG_INFINITY; 5],
             hand: None,
             trail: VecDeque::with_capacity(TRAIL),
             trail_s: f64::NEG_INFINITY,
@@ -406,7 +410,7 @@ impl Recorder {
 
     /// A command: its 16 targets as a series beside the joint angles.
     pub fn joint_command(&mut self, c: &JointCommand) -> anyhow::Result<()> {
-        if !self.take(Some(Stream::State), c.stamp_s) {
+        if !self.take(Some(Stream::Command), c.stamp_s) {
             return Ok(());
         }
         let root = self.root();

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import tempfile
 import time
@@ -33,6 +34,10 @@ def has_rerun(binary: Path) -> bool:
 
 
 BIN = find_binary()
+# `make test` sets CATCHDS_REQUIRE_RERUN: there a binary without the feature fails the tests
+# instead of skipping them.
+if os.environ.get("CATCHDS_REQUIRE_RERUN") and not has_rerun(BIN):
+    raise RuntimeError(f"{BIN} was built without the rerun feature, and CATCHDS_REQUIRE_RERUN is set")
 needs_rerun = pytest.mark.skipif(not has_rerun(BIN), reason="catchds built without the rerun feature")
 
 
@@ -118,6 +123,9 @@ def test_demo_recording_has_every_trial_and_its_outcome(tmp_path: Path) -> None:
     rrd, out = tmp_path / "demo.rrd", tmp_path / "out"
     p = run("demo", "--scenario", "throw", "--trials", "4", "--seed", "1", "--record", str(rrd), "--out", str(out))
     assert "recorded" in p.stderr
+    # Recording changes no result: the same trials, byte for byte, without it.
+    run("demo", "--scenario", "throw", "--trials", "4", "--seed", "1", "--out", str(tmp_path / "plain"))
+    assert (out / "trials.csv").read_bytes() == (tmp_path / "plain" / "trials.csv").read_bytes()
     with (out / "trials.csv").open() as f:
         trials = list(csv.DictReader(f))
     assert len(trials) == 4

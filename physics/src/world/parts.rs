@@ -212,8 +212,9 @@ mod tests {
         let names: Vec<&str> = parts.iter().map(|p| p.name.as_str()).collect();
         for want in [
             "palm",
+            "torso/0",
             "link0",
-            "link5",
+            "link4",
             "ground",
             "thumb_distal",
             "little_distal",
@@ -240,7 +241,8 @@ mod tests {
                 Attach::Fixed => {}
             }
         }
-        assert!(checked >= ARM_DOF + hand::SEGMENTS, "checked {checked}");
+        // Links shorter than 5 mm (1, 5) carry no collider; the palm rides on link 6.
+        assert!(checked >= 5 + hand::SEGMENTS, "checked {checked}");
     }
 
     /// The collider whose part is called `name` (parts come in collider order).
