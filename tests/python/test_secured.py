@@ -6,6 +6,7 @@ user is refused (its queries are denied), and so is a client without credentials
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import subprocess
@@ -20,7 +21,7 @@ import catchds
 from catchds.testing import find_binary, free_port, repo_root
 
 ROOT = repo_root()
-USERS = {"gym": "g-secret", "agent": "a-secret", "observer": "o-secret"}
+USERS = {"gym": "g-secret", "agent": "a-secret", "observer": "o-secret", "physics": "p-secret"}
 
 
 def login(tmp: Path, user: str, password: str) -> Path:
@@ -112,3 +113,31 @@ def test_a_client_without_a_login_gets_no_session(secured: tuple[Path, str]) -> 
     plain = ROOT / "deploy" / "client.json5"
     with pytest.raises(catchds.CatchdsError):
         catchds.CatchEnv(connect=endpoint, zenoh_config=plain, timeout=3)
+
+
+def test_the_observer_watches_a_running_physics_with_view(secured: tuple[Path, str]) -> None:
+    """`catchds view` only subscribes: as the observer it records what the physics service,
+    logged in as `physics`, publishes through the secured router."""
+    tmp, endpoint = secured
+    binary = str(find_binary())
+    physics = subprocess.Popen(
+        [binary, "physics", "--clock", "realtime", "--auto-reset", "0.2",
+         "--zenoh-config", str(login(tmp, "physics", USERS["physics"])), "--connect", endpoint, "--log", "warn"],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=open(tmp / "physics.log", "wb"),  # noqa: SIM115
+    )
+    try:
+        view = subprocess.run(
+            [binary, "view", "--zenoh-config", str(login(tmp, "observer", USERS["observer"])), "--connect", endpoint,
+             "--record", str(tmp / "observer.rrd"), "--duration", "4", "--log", "warn"],
+            cwd=ROOT, capture_output=True, text=True, timeout=120,
+        )
+    finally:
+        stop(physics)
+    if "--features rerun" in view.stderr and not os.environ.get("CATCHDS_REQUIRE_RERUN"):
+        pytest.skip("catchds built without the rerun feature")
+    assert view.returncode == 0, view.stderr[-2000:]
+    stats = json.loads(view.stdout.strip().splitlines()[-1])
+    states, _commands, balls, _plans, _predictions, _events = stats["received"]
+    assert states > 100 and balls > 0, stats
+    assert stats["dropped"] == 0 and stats["undecodable"] == 0, stats
+    assert (tmp / "observer.rrd").stat().st_size > 10_000
