@@ -6,6 +6,7 @@ use super::*;
 use crate::config::HandConfig;
 use catchds_robot::ArmDescription;
 use catchds_robot::kinematics::JointVector;
+use rapier3d::geometry::BvhOptimizationStrategy;
 
 /// The sets a world is built into.
 struct Sets {
@@ -359,7 +360,10 @@ impl World {
             params,
             pipeline: super::Workspace(PhysicsPipeline::new()),
             islands: IslandManager::new(),
-            broad_phase: BroadPhaseBvh::new(),
+            // About 20 colliders, nearly all on the arm: the tree's incremental
+            // re-optimisation each step (for large scenes) cost 1.5 % of a throw's step and
+            // changes no result here (seed-1 demo and traces byte-identical).
+            broad_phase: BroadPhaseBvh::with_optimization_strategy(BvhOptimizationStrategy::None),
             narrow_phase: NarrowPhase::new(),
             bodies: sets.bodies,
             colliders: sets.colliders,

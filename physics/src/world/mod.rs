@@ -103,6 +103,15 @@ pub const STEPS_PER_CONTROL: usize = 20;
 /// Control period \[s\] (50 Hz).
 pub const CONTROL_DT_S: f64 = PHYSICS_DT_S * STEPS_PER_CONTROL as f64;
 
+/// An arm joint's limits take part in Rapier's solve only while the joint is this close to
+/// one of them \[rad\]. Rapier builds a limit constraint for every step it is enabled, but
+/// one that is not violated can apply no impulse (its bounds are 0) and does nothing but
+/// clamp the motor's target velocity to what reaches the limit in one step. That target is
+/// the ramp's, at most `MotorConfig::max_speed_rad_s` (4 rad/s); 0.1 rad leaves room for
+/// 100 rad/s. So the solve is the same (the seed-1 demo and the traces byte-identical), and
+/// the limits cost nothing while the arm is clear of them: 7 % of a throw's step.
+const LIMIT_WATCH_RAD: f64 = 0.1;
+
 /// How far (in steps) Rapier's stored ball velocity must lead the velocity at the position's
 /// instant under constant acceleration a: v_stored = v − a·dt·lead with lead = 1/(2n), n the
 /// solver iterations. Rapier runs n substeps of dt/n, each symplectic Euler (v += a·dt/n,
@@ -485,9 +494,12 @@ impl World {
             }
             let target = (self.ramp[i] + self.bias[i] + self.offsets[i]) as f32;
             let target_vel = (delta / dt) as f32;
+            let lim = self.limits[i];
+            let clear = q > lim.min_rad + LIMIT_WATCH_RAD && q < lim.max_rad - LIMIT_WATCH_RAD;
             if let Some((mb, id)) = self.multibody_joints.get_mut_internal(self.arm_joints[i])
                 && let Some(link) = mb.link_mut(id)
             {
+                link.joint.data.limit_axes.set(JointAxesMask::ANG_X, !clear);
                 link.joint.data.set_motor(
                     JointAxis::AngX,
                     target,
@@ -509,28 +521,32 @@ impl World {
             let wake = self.config.hand.finger_wake_distance_m;
             let ball_gap = (from_vec(self.bodies[self.ball].translation()) - now.translation.vector).norm();
             let awake = wake <= 0.0 || self.grasp.is_some() || ball_gap < wake;
-            // Palm pose at the end of this step, extrapolated by its velocity (module doc).
-            // Rapier's linvel is the centre of mass's; the palm origin moves with this.
-            let v = from_vec(palm.velocity_at_point(palm.translation()));
-            let w = from_vec(palm.angvel());
-            let next = Isometry3::from_parts(
-                Translation3::from(now.translation.vector + v * dt),
-                UnitQuaternion::from_scaled_axis(w * dt) * now.rotation,
-            );
-            let segs = hand::segment_poses(&self.hand_q);
-            if awake != self.fingers_awake {
-                for (k, h) in self.finger_bodies.iter().enumerate() {
-                    let body = &mut self.bodies[*h];
-                    body.set_enabled(awake);
-                    if awake {
-                        body.set_position(to_pose(&(now * segs[k])), true);
+            // Asleep fingers that stay asleep (most of a throw's steps) need no poses.
+            if awake || self.fingers_awake {
+                // Palm pose at the end of this step, extrapolated by its velocity (module
+                // doc). Rapier's linvel is the centre of mass's; the palm origin moves with
+                // this.
+                let v = from_vec(palm.velocity_at_point(palm.translation()));
+                let w = from_vec(palm.angvel());
+                let next = Isometry3::from_parts(
+                    Translation3::from(now.translation.vector + v * dt),
+                    UnitQuaternion::from_scaled_axis(w * dt) * now.rotation,
+                );
+                let segs = hand::segment_poses(&self.hand_q);
+                if awake != self.fingers_awake {
+                    for (k, h) in self.finger_bodies.iter().enumerate() {
+                        let body = &mut self.bodies[*h];
+                        body.set_enabled(awake);
+                        if awake {
+                            body.set_position(to_pose(&(now * segs[k])), true);
+                        }
                     }
+                    self.fingers_awake = awake;
                 }
-                self.fingers_awake = awake;
-            }
-            if awake {
-                for (k, h) in self.finger_bodies.iter().enumerate() {
-                    self.bodies[*h].set_next_kinematic_position(to_pose(&(next * segs[k])));
+                if awake {
+                    for (k, h) in self.finger_bodies.iter().enumerate() {
+                        self.bodies[*h].set_next_kinematic_position(to_pose(&(next * segs[k])));
+                    }
                 }
             }
         }
