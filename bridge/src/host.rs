@@ -340,9 +340,23 @@ impl EnvHost {
     /// Answers a [`GymStep`] (encoded in `bytes`) for env index `i`: the encoded
     /// [`Transition`], or why it was refused (nothing changed then).
     pub fn step(&self, i: usize, bytes: &[u8], started: Instant) -> Result<Vec<u8>, ServiceError> {
+        let req = match codec::decode::<GymStep>(bytes) {
+            Ok(req) => req,
+            Err(e) => return Err(self.refuse(&mut self.slots[i].lock(), bad_request(e))),
+        };
+        self.step_request(i, &req, started).map(|t| codec::encode(&t))
+    }
+
+    /// [`EnvHost::step`] of a decoded request: its transition, not encoded (what the
+    /// in-process env writes into its arrays).
+    pub fn step_request(
+        &self,
+        i: usize,
+        req: &GymStep,
+        started: Instant,
+    ) -> Result<Transition, ServiceError> {
         let slot = &self.slots[i];
         let mut st = slot.lock();
-        let req = codec::decode::<GymStep>(bytes).map_err(|e| self.refuse(&mut st, bad_request(e)))?;
         let now = Instant::now();
         // An env an idle client holds is not this client's episode either: refused, and
         // left to the sweep.
@@ -358,7 +372,7 @@ impl EnvHost {
                 self.record(&mut st, &t, true);
                 drop(st);
                 t.timing.server_us = started.elapsed().as_secs_f64() * 1e6;
-                Ok(codec::encode(&t))
+                Ok(t)
             }
             Err(e) => Err(self.refuse(&mut st, env_error(e))),
         }

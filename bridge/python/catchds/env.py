@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import _client
-from .errors import BadSeedError, InvalidActionError, InvalidArgumentError, ProtocolError
+from .errors import BadSeedError, InvalidActionError, InvalidArgumentError, ProtocolError, service_error
 
 #: The action modes (see ``bridge/src/spec.rs``).
 ACTION_MODES = ("joint", "task", "residual")
@@ -144,6 +144,10 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         self._closed = False
         self._k_reset = _client.key_reset(self.env_id)
         self._k_step = _client.key_step(self.env_id)
+        # In this process a step skips the request and reply a server's would need: the
+        # native host writes the observation into this buffer (the same values, bit for bit).
+        self._host = self._client.host if isinstance(self._client, _client.InProcess) else None
+        self._obs_buf = np.zeros(self.observation_space.shape, dtype=np.float32)
 
     def spec_query(self) -> dict[str, Any]:
         """The server's ``GymSpec`` of this env (spaces, reward, limits, live status)."""
@@ -176,9 +180,24 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """One 20 ms control period with ``action`` (entries outside [-1, 1] are clipped)."""
         a = check_action(action, self.action_space.shape, self.action_mode)
+        if self._host is not None:
+            return self._step_in_process(a)
         msg = _client.step_message(self.client_id, a.tolist())
         t = self._client.query(self._k_step, _client.pack(msg), self.timeout)
         return self._transition(t)
+
+    def _step_in_process(self, a: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """:meth:`step` in this process: the transition :meth:`_transition` makes of a
+        server's reply, with no reply to decode."""
+        ok, r = self._host.step_into(self.env_id, self.client_id, a, self._obs_buf)
+        if not ok:
+            err = _client.unpack(r)
+            raise service_error(str(err["kind"]), str(err["message"]))
+        reward, terminated, truncated, info, timing = r
+        obs = self._obs_buf.copy()
+        self.last_timing = timing
+        self._last = (obs.copy(), dict(info))
+        return obs, reward, terminated, truncated, info
 
     def _transition(self, t: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """A ``Transition`` reply as gymnasium's tuple, or :class:`ProtocolError` for a reply

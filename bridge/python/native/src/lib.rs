@@ -25,9 +25,9 @@ use catchds_physics::scenario::Scenario;
 use catchds_robot::Robot;
 use catchds_schemas::PROTOCOL_VERSION;
 use catchds_schemas::codec;
-use catchds_schemas::gym::{ActionMode, BatchItem, BatchStep, ResetParams, Transition};
+use catchds_schemas::gym::{ActionMode, BatchItem, BatchStep, GymInfo, GymStep, ResetParams, Transition};
 use catchds_schemas::messages::{ErrorKind, ServiceError};
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2};
+use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::pybacked::PyBackedBytes;
@@ -202,6 +202,54 @@ impl Host {
     /// Answers a `GymStep` for env `env`.
     fn step<'py>(&self, py: Python<'py>, env: &str, request: PyBackedBytes) -> Reply<'py> {
         self.answer(py, env, |host, i, started| host.step(i, &request, started))
+    }
+
+    /// Steps env `env` for `client` with `action` as [`Host::step`] does, without a request
+    /// or reply to encode and decode: the observation is written into `obs` (float32, the
+    /// spec's width), and the rest comes back as `(True, (reward, terminated, truncated,
+    /// info, timing))`, `info` the dict the Python client makes of a `GymInfo` (its `None`
+    /// entries left out, the expert's arrays as float32 and float64 NumPy arrays) and
+    /// `timing` a `Timing`'s; or `(False, ServiceError bytes)`.
+    fn step_into<'py>(
+        &self,
+        py: Python<'py>,
+        env: &str,
+        client: u64,
+        action: PyReadonlyArray1<'py, f64>,
+        mut obs: PyReadwriteArray1<'py, f32>,
+    ) -> PyResult<(bool, Py<PyAny>)> {
+        let started = Instant::now();
+        let req = GymStep {
+            version: PROTOCOL_VERSION,
+            client,
+            action: action.as_array().iter().copied().collect(),
+        };
+        let out = slice_mut(&mut obs, "obs")?;
+        if out.len() != catchds_bridge::spec::OBS_DIM {
+            return Err(PyValueError::new_err(format!(
+                "step_into: obs of {} entries, give {}",
+                out.len(),
+                catchds_bridge::spec::OBS_DIM
+            )));
+        }
+        let r = self
+            .index(env)
+            .and_then(|i| py.detach(|| self.host.step_request(i, &req, started)));
+        match r {
+            Ok(t) => {
+                for (o, &x) in out.iter_mut().zip(&t.obs) {
+                    *o = x as f32;
+                }
+                let info = info_dict(py, &t.info)?;
+                let timing = PyDict::new(py);
+                timing.set_item("physics_us", t.timing.physics_us)?;
+                timing.set_item("env_us", t.timing.env_us)?;
+                timing.set_item("server_us", t.timing.server_us)?;
+                let rest = (t.reward, t.terminated, t.truncated, info, timing);
+                Ok((true, rest.into_pyobject(py)?.into_any().unbind()))
+            }
+            Err(e) => Ok((false, PyBytes::new(py, &codec::encode(&e)).into_any().unbind())),
+        }
     }
 
     /// Answers a `BatchStep`.
@@ -472,6 +520,41 @@ fn write_row(out: &mut OutSlices<'_>, i: usize, t: &Transition) -> (String, [Opt
             info.expert_phase.as_ref().map(wire_name),
         ],
     )
+}
+
+/// `info` as the Python client decodes a `GymInfo` (`catchds.env.info_of`): its fields in
+/// order, the `None` ones left out, the expert's action as float32 and its command as
+/// float64 arrays.
+fn info_dict<'py>(py: Python<'py>, info: &GymInfo) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("seed", info.seed)?;
+    d.set_item("scenario", &info.scenario)?;
+    d.set_item("steps", info.steps)?;
+    d.set_item("time_s", info.time_s)?;
+    if let Some(o) = &info.outcome {
+        d.set_item("outcome", wire_name(o))?;
+    }
+    if let Some(r) = &info.reason {
+        d.set_item("reason", r)?;
+    }
+    d.set_item("distance_m", info.distance_m)?;
+    d.set_item("reward_approach", info.reward_approach)?;
+    d.set_item("reward_catch", info.reward_catch)?;
+    d.set_item("reward_effort", info.reward_effort)?;
+    d.set_item("action_clipped", info.action_clipped)?;
+    if let Some(a) = &info.expert_action {
+        d.set_item(
+            "expert_action",
+            PyArray1::from_iter(py, a.iter().map(|&x| x as f32)),
+        )?;
+    }
+    if let Some(c) = &info.expert_command {
+        d.set_item("expert_command", PyArray1::from_slice(py, c))?;
+    }
+    if let Some(p) = &info.expert_phase {
+        d.set_item("expert_phase", wire_name(p))?;
+    }
+    Ok(d)
 }
 
 /// The mutable slices of a [`BatchOut`].
