@@ -348,7 +348,8 @@ impl EnvHost {
     }
 
     /// [`EnvHost::step`] of a decoded request: its transition, not encoded (what the
-    /// in-process env writes into its arrays).
+    /// in-process env writes into its arrays). The request is checked as decoding checks
+    /// it (a finite action of at most the protocol's width).
     pub fn step_request(
         &self,
         i: usize,
@@ -357,6 +358,9 @@ impl EnvHost {
     ) -> Result<Transition, ServiceError> {
         let slot = &self.slots[i];
         let mut st = slot.lock();
+        if let Err(e) = codec::Message::validate(req) {
+            return Err(self.refuse(&mut st, bad_request(e)));
+        }
         let now = Instant::now();
         // An env an idle client holds is not this client's episode either: refused, and
         // left to the sweep.

@@ -39,7 +39,7 @@ def episode_log(env: Any, seed: int, scenario: str, acts: np.ndarray, expert: bo
         if expert:
             a = info["expert_action"]
         obs, r, term, trunc, info = env.step(a)
-        log.append((obs.tobytes(), float(r), bool(term), bool(trunc), info))
+        log.append((obs.tobytes(), r, term, trunc, info))  # as given: types compared too
         if term or trunc:
             break
     return log
@@ -49,8 +49,10 @@ def same_info(a: dict[str, Any], b: dict[str, Any]) -> bool:
     if a.keys() != b.keys():
         return False
     for k in a:
+        if type(a[k]) is not type(b[k]):
+            return False
         if isinstance(a[k], np.ndarray):
-            if a[k].tobytes() != b[k].tobytes():
+            if a[k].dtype != b[k].dtype or a[k].tobytes() != b[k].tobytes():
                 return False
         elif a[k] != b[k]:
             return False
@@ -62,6 +64,8 @@ def same_log(a: list[Any], b: list[Any]) -> bool:
         return False
     for x, y in zip(a, b):
         if len(x) != len(y) or not same_info(x[-1], y[-1]) or x[:-1] != y[:-1]:
+            return False
+        if [type(v) for v in x[:-1]] != [type(v) for v in y[:-1]]:
             return False
     return True
 
@@ -226,6 +230,10 @@ def test_bad_input_in_process_gets_the_servers_typed_errors() -> None:
         catchds.CatchEnv(scenario="/nonexistent/scene.toml")
     with pytest.raises(catchds.InvalidArgumentError):
         catchds.CatchEnv(models="/nonexistent/models")
+    with pytest.raises(catchds.InvalidArgumentError):
+        catchds.CatchEnv(client_id=-1)
+    with pytest.raises(catchds.InvalidArgumentError):
+        catchds.CatchVectorEnv(num_envs=2, client_id=2**64)
     env.close()
 
 

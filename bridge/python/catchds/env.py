@@ -131,6 +131,8 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         self.expert = bool(expert)
         self.timeout = float(timeout)
         self.client_id = _client.PROCESS_CLIENT_ID if client_id is None else int(client_id)
+        if not 0 <= self.client_id < 2**64:
+            raise InvalidArgumentError(f"client_id {client_id!r}: give an integer in [0, 2**64)")
         self._client = _client.transport(connect, zenoh_config, envs=1, scenario=scenario, models=models)
         if isinstance(self._client, _client.InProcess) and scenario is not None:
             self.scenario = self._client.scenario  # a file's scenario goes by its name
@@ -146,7 +148,8 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         self._k_step = _client.key_step(self.env_id)
         # In this process a step skips the request and reply a server's would need: the
         # native host writes the observation into this buffer (the same values, bit for bit).
-        self._host = self._client.host if isinstance(self._client, _client.InProcess) else None
+        host = self._client.host if isinstance(self._client, _client.InProcess) else None
+        self._host = host if hasattr(host, "step_into") else None  # else a module built before it
         self._obs_buf = np.zeros(self.observation_space.shape, dtype=np.float32)
 
     def spec_query(self) -> dict[str, Any]:
@@ -189,6 +192,8 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
     def _step_in_process(self, a: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """:meth:`step` in this process: the transition :meth:`_transition` makes of a
         server's reply, with no reply to decode."""
+        if not a.flags.aligned:
+            a = a.copy()
         ok, r = self._host.step_into(self.env_id, self.client_id, a, self._obs_buf)
         if not ok:
             err = _client.unpack(r)

@@ -180,6 +180,8 @@ class CatchVectorEnv(VectorEnv):
         self.expert = bool(expert)
         self.render_mode = None
         self.client_id = _client.PROCESS_CLIENT_ID if client_id is None else int(client_id)
+        if not 0 <= self.client_id < 2**64:
+            raise InvalidArgumentError(f"client_id {client_id!r}: give an integer in [0, 2**64)")
         self.server_spec: dict[str, Any] = self._client.query(
             _client.key_spec(self._hosts[0].env_ids[0]), None, self.timeout
         )

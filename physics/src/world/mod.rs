@@ -104,12 +104,15 @@ pub const STEPS_PER_CONTROL: usize = 20;
 pub const CONTROL_DT_S: f64 = PHYSICS_DT_S * STEPS_PER_CONTROL as f64;
 
 /// An arm joint's limits take part in Rapier's solve only while the joint is this close to
-/// one of them \[rad\]. Rapier builds a limit constraint for every step it is enabled, but
-/// one that is not violated can apply no impulse (its bounds are 0) and does nothing but
-/// clamp the motor's target velocity to what reaches the limit in one step. That target is
-/// the ramp's, at most `MotorConfig::max_speed_rad_s` (4 rad/s); 0.1 rad leaves room for
-/// 100 rad/s. So the solve is the same (the seed-1 demo and the traces byte-identical), and
-/// the limits cost nothing while the arm is clear of them: 7 % of a throw's step.
+/// one of them \[rad\], or closer than twice what it can move in one step at its speed plus
+/// its ramp's (whichever is larger). Rapier builds a limit constraint in every substep for
+/// every joint that has one, with an LU solve each; one that is not violated can apply no
+/// impulse (its bounds are 0) and does nothing but clamp the motor's target velocity to
+/// what reaches the limit within the substep. That target is the ramp's, at most
+/// `MotorConfig::max_speed_rad_s` (4 rad/s by default). So, a joint that can neither reach
+/// its limit nor be clamped within the step is solved the same without it: checked, not
+/// only argued, by the seed-1 demo and the traces staying byte-identical. The limits then
+/// cost nothing while the arm is clear of them, 7 % of a throw's step.
 const LIMIT_WATCH_RAD: f64 = 0.1;
 
 /// How far (in steps) Rapier's stored ball velocity must lead the velocity at the position's
@@ -495,7 +498,10 @@ impl World {
             let target = (self.ramp[i] + self.bias[i] + self.offsets[i]) as f32;
             let target_vel = (delta / dt) as f32;
             let lim = self.limits[i];
-            let clear = q > lim.min_rad + LIMIT_WATCH_RAD && q < lim.max_rad - LIMIT_WATCH_RAD;
+            let speed = self.arm_speed(i);
+            let reach = LIMIT_WATCH_RAD.max(2.0 * (m.max_speed_rad_s[i] + speed.abs()) * dt);
+            // A NaN angle or speed keeps the limits in.
+            let clear = speed.is_finite() && q > lim.min_rad + reach && q < lim.max_rad - reach;
             if let Some((mb, id)) = self.multibody_joints.get_mut_internal(self.arm_joints[i])
                 && let Some(link) = mb.link_mut(id)
             {
@@ -583,6 +589,13 @@ impl World {
             Some((mb, id)) => mb
                 .link(id)
                 .map_or(f64::NAN, |l| l.joint.coords()[3] as f64 - self.offsets[i]),
+            None => f64::NAN,
+        }
+    }
+
+    fn arm_speed(&self, i: usize) -> f64 {
+        match self.multibody_joints.get(self.arm_joints[i]) {
+            Some((mb, id)) => mb.link(id).map_or(f64::NAN, |l| mb.joint_velocity(l)[0] as f64),
             None => f64::NAN,
         }
     }

@@ -3,12 +3,16 @@
 //! [`Host`] wraps the bridge's [`EnvHost`], the same value the Zenoh server answers from, so
 //! a request gets the same reply bytes here as over the network: the Python package decodes
 //! both with one code path (`catchds._client`), and an in-process env gives the spec,
-//! observations, rewards and infos of a server's, bit for bit. Every call that runs envs
-//! releases the GIL while they work; a batch spreads over the host's threads.
+//! observations, rewards and infos of a server's, bit for bit. The hot calls skip the
+//! bytes: `step_into` (one env) and `batch_into` (a vector env) run the decoded request
+//! and write their results into NumPy arrays, with the values the client would have
+//! decoded. Every call that runs envs releases the GIL while they work; a batch spreads
+//! over the host's threads.
 //!
 //! Requests and replies are the MessagePack messages of `catchds_schemas::gym`. A refused
 //! request comes back as `(False, ServiceError bytes)`, an answered one as `(True, reply
-//! bytes)`, as a Zenoh reply is either `ok` or `err`.
+//! bytes)` (or, for the `_into` calls, `(True, results)`), as a Zenoh reply is either `ok`
+//! or `err`.
 
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
@@ -237,6 +241,13 @@ impl Host {
             .and_then(|i| py.detach(|| self.host.step_request(i, &req, started)));
         match r {
             Ok(t) => {
+                if t.obs.len() != out.len() {
+                    return Err(PyValueError::new_err(format!(
+                        "step_into: the env gave {} observation entries, not {}",
+                        t.obs.len(),
+                        out.len()
+                    )));
+                }
                 for (o, &x) in out.iter_mut().zip(&t.obs) {
                     *o = x as f32;
                 }
