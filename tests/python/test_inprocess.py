@@ -237,6 +237,39 @@ def test_bad_input_in_process_gets_the_servers_typed_errors() -> None:
     env.close()
 
 
+def test_two_threads_stepping_one_env_get_the_steps_one_after_the_other() -> None:
+    """The native host serialises the steps of one env; each thread gets its own
+    observation, the one a single thread would have seen at that step."""
+    import threading
+
+    zero = np.zeros(16, np.float32)
+    env = catchds.CatchEnv()
+    env.reset(seed=1)  # the ball hits the ground at step 41: 30 steps stay in the episode
+    alone = {info["steps"]: obs for obs, _, _, _, info in (env.step(zero) for _ in range(30))}
+    env.reset(seed=1)
+    seen: list[tuple[int, np.ndarray]] = []
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            for _ in range(15):
+                obs, _, _, _, info = env.step(zero)
+                seen.append((info["steps"], obs))
+        except BaseException as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=run) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    env.close()
+    assert errors == []
+    assert sorted(k for k, _ in seen) == list(range(1, 31))
+    for k, obs in seen:
+        np.testing.assert_array_equal(obs, alone[k])
+
+
 def test_a_scenario_file_runs_in_process_under_its_name(tmp_path: Any) -> None:
     scene = tmp_path / "gentle_wire.toml"
     scene.write_text('[scene]\nkind = "wire"\namplitude_m = [0.01, 0.02]\n')

@@ -147,10 +147,9 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         self._k_reset = _client.key_reset(self.env_id)
         self._k_step = _client.key_step(self.env_id)
         # In this process a step skips the request and reply a server's would need: the
-        # native host writes the observation into this buffer (the same values, bit for bit).
+        # native host writes the observation into a new array (the same values, bit for bit).
         host = self._client.host if isinstance(self._client, _client.InProcess) else None
         self._host = host if hasattr(host, "step_into") else None  # else a module built before it
-        self._obs_buf = np.zeros(self.observation_space.shape, dtype=np.float32)
 
     def spec_query(self) -> dict[str, Any]:
         """The server's ``GymSpec`` of this env (spaces, reward, limits, live status)."""
@@ -194,12 +193,14 @@ class CatchEnv(gym.Env[np.ndarray, np.ndarray]):
         server's reply, with no reply to decode."""
         if not a.flags.aligned:
             a = a.copy()
-        ok, r = self._host.step_into(self.env_id, self.client_id, a, self._obs_buf)
+        # A new array each step, not a buffer kept by the env: as cheap as the copy it
+        # replaces, and two threads stepping this env at once each get their own.
+        obs = np.empty(self.observation_space.shape, dtype=np.float32)
+        ok, r = self._host.step_into(self.env_id, self.client_id, a, obs)
         if not ok:
             err = _client.unpack(r)
             raise service_error(str(err["kind"]), str(err["message"]))
         reward, terminated, truncated, info, timing = r
-        obs = self._obs_buf.copy()
         self.last_timing = timing
         self._last = (obs.copy(), dict(info))
         return obs, reward, terminated, truncated, info
