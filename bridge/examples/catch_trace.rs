@@ -14,7 +14,8 @@
 //! `--bound true-path` plans on the ball's true path instead of the prediction (the same
 //! seed simulated first with the arm held at rest, cut at the ball's first touch of the
 //! hand; the catcher's own prediction takes over from the first touch), as in
-//! `controller/CATCHER.md`.
+//! `controller/CATCHER.md`. `--rolling-resistance MU` sets the palm skin's μ_r
+//! (`SkinConfig::rolling_resistance`, 0.3 by default), for the sweep in `physics/CONTACT.md`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
 use catchds_bridge::expert::Expert;
@@ -48,6 +49,14 @@ fn main() {
         Some("true-path") => true,
         Some(other) => panic!("--bound takes no-roll, rigid or true-path, not {other:?}"),
     };
+    if let Some(i) = args.iter().position(|a| a == "--rolling-resistance") {
+        let mu: f64 = args
+            .get(i + 1)
+            .and_then(|s| s.parse().ok())
+            .filter(|m: &f64| m.is_finite() && *m >= 0.0)
+            .expect("--rolling-resistance takes a coefficient ≥ 0 (the skin's μ_r)");
+        scen.world.hand.skin.rolling_resistance = mu;
+    }
     let seeds: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     let models = catchds_bridge::models::load(std::path::Path::new("target/models")).unwrap();
     let proto = Catcher::new(&Robot::default(), models, CatcherConfig::default()).unwrap();
