@@ -150,15 +150,7 @@ pub(super) fn log_solids(
                     .with_translations(at)
                     .with_quaternions(rot);
                 if full {
-                    let (len, r): (Vec<f32>, Vec<f32>) = sizes
-                        .map(|k| {
-                            if let Kind::Capsule(l, r) = k {
-                                (l, r)
-                            } else {
-                                (0.0, 0.0)
-                            }
-                        })
-                        .unzip();
+                    let (len, r) = lengths_and_radii(sizes);
                     a = a
                         .with_lengths(len)
                         .with_radii(r)
@@ -182,15 +174,7 @@ pub(super) fn log_solids(
                     .with_centers(at)
                     .with_quaternions(rot);
                 if full {
-                    let (len, r): (Vec<f32>, Vec<f32>) = sizes
-                        .map(|k| {
-                            if let Kind::Cylinder(l, r) = k {
-                                (l, r)
-                            } else {
-                                (0.0, 0.0)
-                            }
-                        })
-                        .unzip();
+                    let (len, r) = lengths_and_radii(sizes);
                     a = a
                         .with_lengths(len)
                         .with_radii(r)
@@ -202,6 +186,16 @@ pub(super) fn log_solids(
         }
     }
     Ok(())
+}
+
+/// The lengths and radii of capsules or cylinders, for Rerun's columns.
+fn lengths_and_radii(kinds: impl Iterator<Item = Kind>) -> (Vec<f32>, Vec<f32>) {
+    kinds
+        .map(|k| match k {
+            Kind::Capsule(l, r) | Kind::Cylinder(l, r) => (l, r),
+            Kind::Box(_) | Kind::Sphere(_) => (0.0, 0.0),
+        })
+        .unzip()
 }
 
 /// The reachable workspace's boundary (the catcher's default workspace model) as points.
