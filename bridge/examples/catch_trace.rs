@@ -3,7 +3,7 @@
 //! period: the palm surface's velocity under the ball, the ball's position and velocity, gravity, the hand closure and every contact
 //! (`*`: touching). `cargo run --release -p catchds-bridge --example catch_trace -- [scenario
 //! name or TOML file]
-//! [seeds] [--ticks | --phases | --exits] [--from S]`: seeds S … S + seeds − 1 (S = 1 unless
+//! [seeds] [--ticks | --phases | --exits] [--from S] [--bound B] [--rolling-resistance MU]`: seeds S … S + seeds − 1 (S = 1 unless
 //! given); `--ticks` tick times by phase, `--phases` the catcher's phase every period,
 //! `--exits` one line per seed: how the ball met the palm (the palm's slope from
 //! horizontal, how far the palm and the plan's palm direction were from −v̂, the ball's
@@ -50,6 +50,11 @@ fn main() {
         Some(other) => panic!("--bound takes no-roll, rigid or true-path, not {other:?}"),
     };
     if let Some(i) = args.iter().position(|a| a == "--rolling-resistance") {
+        assert!(
+            matches!(bound, None | Some("true-path")),
+            "--rolling-resistance sets the skin that --bound {} replaces: give one of them",
+            bound.unwrap_or_default()
+        );
         let mu: f64 = args
             .get(i + 1)
             .and_then(|s| s.parse().ok())

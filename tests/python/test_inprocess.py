@@ -244,14 +244,17 @@ def test_two_threads_stepping_one_env_get_the_steps_one_after_the_other() -> Non
 
     zero = np.zeros(16, np.float32)
     env = catchds.CatchEnv()
+    assert env._host is not None, "a native module without step_into: nothing to test"
     env.reset(seed=1)  # the ball hits the ground at step 41: 30 steps stay in the episode
     alone = {info["steps"]: obs for obs, _, _, _, info in (env.step(zero) for _ in range(30))}
     env.reset(seed=1)
     seen: list[tuple[int, np.ndarray]] = []
     errors: list[BaseException] = []
+    start = threading.Barrier(2)
 
     def run() -> None:
         try:
+            start.wait(timeout=30)
             for _ in range(15):
                 obs, _, _, _, info = env.step(zero)
                 seen.append((info["steps"], obs))
@@ -262,8 +265,9 @@ def test_two_threads_stepping_one_env_get_the_steps_one_after_the_other() -> Non
     for t in threads:
         t.start()
     for t in threads:
-        t.join()
+        t.join(timeout=60)
     env.close()
+    assert not any(t.is_alive() for t in threads)
     assert errors == []
     assert sorted(k for k, _ in seen) == list(range(1, 31))
     for k, obs in seen:
