@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import threading
 import warnings
 from collections.abc import Iterator
 from typing import Any
@@ -240,8 +241,6 @@ def test_bad_input_in_process_gets_the_servers_typed_errors() -> None:
 def test_two_threads_stepping_one_env_get_the_steps_one_after_the_other() -> None:
     """The native host serialises the steps of one env; each thread gets its own
     observation, the one a single thread would have seen at that step."""
-    import threading
-
     zero = np.zeros(16, np.float32)
     env = catchds.CatchEnv()
     assert env._host is not None, "a native module without step_into: nothing to test"
